@@ -1,0 +1,31 @@
+# `make demo` and `make test` do all the set-up on a fresh machine (see tools/setup.sh).
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+DEMO   ?= demo
+HOUSES ?= 10
+SEED   ?= 0
+SIZE   ?= 320x256
+
+.PHONY: setup demo test lint bench clean
+
+$(STAMP): pyproject.toml tools/setup.sh
+	VENV=$(VENV) tools/setup.sh
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+
+demo: $(STAMP)
+	$(VENV)/bin/m3d2 synth --out $(DEMO)/world --houses $(HOUSES) --seed $(SEED) --image-size $(SIZE)
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(DEMO)

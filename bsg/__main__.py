@@ -1,0 +1,3 @@
+from bsg.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,24 @@
+"""The ``bsg`` command line."""
+
+from __future__ import annotations
+
+from m3d2.commands import dispatch
+
+COMMANDS = {
+    "make-r4r": ("bsg.nav.r4r", "generate R4R from R2R by joining same-scan paths (published rule)"),
+    "baseline": ("bsg.nav.baselines", "run a baseline agent (stop, random, shortest, forward) and write a submission"),
+    "eval-nav": ("bsg.nav.evaluate", "score a navigation submission (NE, SR, OSR, SPL, TL, nDTW, SDTW, CLS, RGS)"),
+    "show-episode": ("bsg.nav.render", "draw the nav graph with a reference and a predicted path (PNG)"),
+    "train-det": ("bsg.det.train", "train the BEV detector on Matterport3D^2 shards"),
+    "predict": ("bsg.det.predict", "write detections for a split in the m3d2 predictions table format"),
+    "extract-bev": ("bsg.det.extract", "write the BEV feature store of a trained detector"),
+    "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),
+}
+
+
+def main(argv=None) -> int:
+    return dispatch("bsg", "BEV Scene Graph for vision-language navigation.", COMMANDS, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

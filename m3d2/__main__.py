@@ -1,0 +1,3 @@
+from m3d2.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,23 @@
+"""The ``m3d2`` command line."""
+
+from __future__ import annotations
+
+from m3d2.commands import dispatch
+
+COMMANDS = {
+    "synth": ("m3d2.synth.cli", "write a procedural world in the raw Matterport3D formats"),
+    "build": ("m3d2.build.cli", "build Matterport3D^2 shards (boxes, visibility, Parquet + MCAP) from raw scans"),
+    "validate": ("m3d2.shards.validate", "check a build: schemas, checksums, references, finite values"),
+    "stats": ("m3d2.shards.stats", "print the statistics table of a build"),
+    "show": ("m3d2.shards.show", "draw one viewpoint: BEV boxes and frusta beside the six images"),
+    "export": ("m3d2.shards.export", "export a build to other toolkits' formats (mmdet3d infos)"),
+    "eval": ("m3d2.eval.cli", "score 3D detections against a build (AP/AR at IoU 0.25 and 0.50)"),
+}
+
+
+def main(argv=None) -> int:
+    return dispatch("m3d2", "Matterport3D^2 dataset toolkit.", COMMANDS, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
