@@ -1,0 +1,90 @@
+"""Where files live in a Matterport3D ``v1/scans`` tree and in a world folder (what ``m3d2 synth`` writes).
+
+World folder layout (real users arrange the official files the same way)::
+
+    DIR/v1/scans/<scan>/house_segmentations/<scan>.house, <scan>.ply
+    DIR/v1/scans/<scan>/undistorted_camera_parameters/<scan>.conf
+    DIR/v1/scans/<scan>/undistorted_color_images/<pano>_i<cam>_<yaw>.jpg
+    DIR/v1/scans/<scan>/undistorted_depth_images/<pano>_d<cam>_<yaw>.png
+    DIR/connectivity/<scan>_connectivity.json, scans.txt
+    DIR/tasks/R2R_<split>.json, REVERIE_<split>.json, BBoxes.json
+    DIR/splits/<split>.txt
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ScanPaths:
+    """Paths of one scan below a ``v1/scans`` folder."""
+
+    scans_root: Path
+    scan: str
+
+    @property
+    def root(self) -> Path:
+        return Path(self.scans_root) / self.scan
+
+    @property
+    def house(self) -> Path:
+        return self.root / "house_segmentations" / f"{self.scan}.house"
+
+    @property
+    def ply(self) -> Path:
+        return self.root / "house_segmentations" / f"{self.scan}.ply"
+
+    @property
+    def conf(self) -> Path:
+        return self.root / "undistorted_camera_parameters" / f"{self.scan}.conf"
+
+    @property
+    def color_dir(self) -> Path:
+        return self.root / "undistorted_color_images"
+
+    @property
+    def depth_dir(self) -> Path:
+        return self.root / "undistorted_depth_images"
+
+
+@dataclass(frozen=True)
+class WorldPaths:
+    """Paths of a world folder (``m3d2 synth --out DIR``, or the official files arranged alike)."""
+
+    root: Path
+
+    def __init__(self, root: str | os.PathLike):
+        object.__setattr__(self, "root", Path(root))
+
+    @property
+    def scans_root(self) -> Path:
+        return self.root / "v1" / "scans"
+
+    def scan(self, scan: str) -> ScanPaths:
+        return ScanPaths(self.scans_root, scan)
+
+    @property
+    def connectivity_dir(self) -> Path:
+        return self.root / "connectivity"
+
+    def connectivity(self, scan: str) -> Path:
+        return self.connectivity_dir / f"{scan}_connectivity.json"
+
+    @property
+    def tasks_dir(self) -> Path:
+        return self.root / "tasks"
+
+    def task(self, dataset: str, split: str) -> Path:
+        """``dataset`` is R2R, REVERIE or R4R."""
+        return self.tasks_dir / f"{dataset}_{split}.json"
+
+    @property
+    def bboxes(self) -> Path:
+        return self.tasks_dir / "BBoxes.json"
+
+    @property
+    def splits_dir(self) -> Path:
+        return self.root / "splits"
