@@ -1,0 +1,309 @@
+"""R2R- and REVERIE-style tasks for a generated house: shortest paths with templated instructions.
+
+Instructions name rooms, objects and spatial relations. Where the house makes a plain name ambiguous
+they disambiguate by layout: "the bedroom with the plant" when there are two bedrooms, "the chair
+closest to the window" when a room has two chairs; that is the situation the BSG paper claims BEV
+perception helps with. Headings follow the Matterport3DSimulator: 0 faces +y, clockwise positive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from m3d2.annotations import class_by_mpcat40
+from m3d2.io.tasks import BBoxEntry, R2RItem, ReverieItem
+from m3d2.synth.catalog import KINDS
+
+NOT_LANDMARKS = {"wall", "floor", "ceiling", "rug", "ceiling lamp", "box"}
+VERBS = {
+    "chair": ["wipe down", "bring me", "move"],
+    "door": ["close", "open"],
+    "table": ["clean", "wipe"],
+    "picture": ["straighten", "dust"],
+    "cabinet": ["open", "clean"],
+    "cushion": ["fluff", "bring me"],
+    "window": ["open", "clean"],
+    "sofa": ["vacuum", "clean"],
+    "bed": ["make", "tidy"],
+    "chest_of_drawers": ["open", "dust"],
+    "plant": ["water"],
+    "sink": ["clean", "scrub"],
+    "toilet": ["clean", "flush"],
+    "tv_monitor": ["turn off", "dust"],
+    "lighting": ["turn on", "turn off"],
+    "shelving": ["dust", "tidy"],
+    "appliances": ["clean", "check"],
+}
+
+
+@dataclass
+class HouseTasks:
+    """What the task generator needs to know about one house (world frame, metres)."""
+
+    scan: str
+    names: list[str]  # viewpoint ids, connectivity order
+    positions: np.ndarray  # (N, 3)
+    vp_room: list[int]
+    included: np.ndarray  # (N,) bool
+    graph: nx.Graph  # over included node indices, weight = distance
+    room_types: list[str]
+    object_names: list[str]  # category mapping names, O-line order
+    object_rooms: list[int]
+    object_centers: np.ndarray  # (M, 3)
+    seen: dict[int, dict[int, BBoxEntry]]  # viewpoint index -> object index -> what the panorama sees of it
+
+
+def _heading(a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    return float(np.arctan2(d[0], d[1]) % (2 * np.pi))
+
+
+def _turn(delta: float) -> str:
+    delta = (delta + np.pi) % (2 * np.pi) - np.pi
+    if abs(delta) > np.deg2rad(135):
+        return "turn around"
+    if delta > np.deg2rad(35):
+        return "turn right"
+    if delta < -np.deg2rad(35):
+        return "turn left"
+    return "go straight"
+
+
+class Describer:
+    """Noun phrases for rooms and objects that stay unambiguous within the house."""
+
+    def __init__(self, house: HouseTasks, rng: np.random.Generator):
+        self.h, self.rng = house, rng
+
+    def landmark_objects(self, room: int) -> list[int]:
+        return [
+            k
+            for k, (n, r) in enumerate(zip(self.h.object_names, self.h.object_rooms))
+            if r == room and n not in NOT_LANDMARKS
+        ]
+
+    def room(self, room: int) -> str:
+        h = self.h
+        kind = h.room_types[room]
+        twins = [r for r, t in enumerate(h.room_types) if t == kind and r != room]
+        if not twins:
+            return f"the {kind}"
+        mine = {h.object_names[k] for k in self.landmark_objects(room)}
+        others = set().union(*({h.object_names[k] for k in self.landmark_objects(r)} for r in twins))
+        unique = sorted(mine - others - {"door", "window", "picture"})
+        if unique:
+            return f"the {kind} with the {unique[self.rng.integers(len(unique))]}"
+        return f"the other {kind}" if room > twins[0] else f"the first {kind}"
+
+    def object(self, obj: int) -> str:
+        """'the sofa', or 'the chair closest to the window' when the room has several chairs."""
+        h = self.h
+        name, room = h.object_names[obj], h.object_rooms[obj]
+        same = [k for k in self.landmark_objects(room) if h.object_names[k] == name]
+        if len(same) < 2:
+            return f"the {name}"
+        refs = [k for k in self.landmark_objects(room) if h.object_names[k] != name]
+        refs += [k for k, n in enumerate(h.object_names) if n == "door" and h.object_rooms[k] == room]
+        for ref in [refs[i] for i in self.rng.permutation(len(refs))]:
+            d = np.linalg.norm(h.object_centers[same] - h.object_centers[ref], axis=1)
+            order = np.argsort(d)
+            if same[order[0]] == obj and d[order[1]] - d[order[0]] > 0.5:
+                return f"the {name} closest to the {h.object_names[ref]}"
+            if same[order[-1]] == obj and d[order[-1]] - d[order[-2]] > 0.5:
+                return f"the {name} furthest from the {h.object_names[ref]}"
+        return f"one of the {name}s"
+
+    def nearest_object(self, vp: int, exclude=()) -> int | None:
+        """The landmark object of the viewpoint's room nearest to it (within 2.5 m)."""
+        cands = [k for k in self.landmark_objects(self.h.vp_room[vp]) if k not in exclude]
+        if not cands:
+            return None
+        d = np.linalg.norm(self.h.object_centers[cands][:, :2] - self.h.positions[vp, :2], axis=1)
+        k = int(np.argmin(d))
+        return cands[k] if d[k] < 2.5 else None
+
+
+def r2r_instructions(house: HouseTasks, path: list[int], heading: float, rng: np.random.Generator) -> list[str]:
+    """Three instructions (different styles and detail) for a path of viewpoint indices."""
+    desc = Describer(house, rng)
+    pos = house.positions
+    rooms = [house.vp_room[v] for v in path]
+    goal_obj = desc.nearest_object(path[-1])
+    stop = (
+        f"{rng.choice(['next to', 'by', 'in front of', 'near'])} {desc.object(goal_obj)}"
+        if goal_obj is not None
+        else f"in {desc.room(rooms[-1])}"
+    )
+    first_turn = _turn(_heading(pos[path[0]], pos[path[1]]) - heading)
+
+    # Style 1: step by step with rooms and landmarks.
+    steps = [
+        f"{first_turn.capitalize()} and walk {'out of' if rooms[1] != rooms[0] else 'through'} {desc.room(rooms[0])}"
+    ]
+    used = {goal_obj}
+    for k in range(1, len(path) - 1):
+        if rooms[k] != rooms[k - 1]:
+            steps.append(f"go through the door into {desc.room(rooms[k])}")
+        turn = _turn(_heading(pos[path[k]], pos[path[k + 1]]) - _heading(pos[path[k - 1]], pos[path[k]]))
+        lm = desc.nearest_object(path[k], exclude=used)
+        if lm is not None and rng.random() < 0.7:
+            used.add(lm)
+            steps.append(f"walk past {desc.object(lm)}" + (f" and {turn}" if turn != "go straight" else ""))
+        elif turn != "go straight":
+            steps.append(turn)
+    if rooms[-1] != rooms[-2]:
+        steps.append(f"enter {desc.room(rooms[-1])}")
+    one = ", ".join(steps) + f". Stop {stop}."
+
+    # Style 2: goal-directed and short.
+    two = f"Go to {desc.room(rooms[-1])} and stop {stop}."
+    if rooms[-1] == rooms[0]:
+        two = f"Walk across {desc.room(rooms[0])} and wait {stop}."
+
+    # Style 3: turn by turn, few names.
+    turns = [first_turn]
+    for k in range(1, len(path) - 1):
+        t = _turn(_heading(pos[path[k]], pos[path[k + 1]]) - _heading(pos[path[k - 1]], pos[path[k]]))
+        if t != "go straight" and t != turns[-1]:
+            turns.append(t)
+    route = ", then ".join(turns[:3])
+    three = f"{route.capitalize()}. Keep walking until you reach {desc.room(rooms[-1])}; wait {stop}."
+    return [one, two, three]
+
+
+def _sample_paths(house: HouseTasks, rng, count: int, min_hops=3, max_hops=6, goals=None) -> list[list[int]]:
+    lengths = dict(nx.all_pairs_dijkstra_path_length(house.graph))
+    nodes = sorted(house.graph.nodes)
+    paths, seen = [], set()
+    for _ in range(count * 30):
+        if len(paths) >= count:
+            break
+        s = nodes[rng.integers(len(nodes))]
+        g = nodes[rng.integers(len(nodes))] if goals is None else goals[rng.integers(len(goals))]
+        if s == g or (s, g) in seen or g not in lengths.get(s, {}):
+            continue
+        path = nx.dijkstra_path(house.graph, s, g)
+        if not (min_hops <= len(path) - 1 <= max_hops) or lengths[s][g] < 3.0:
+            continue
+        seen.add((s, g))
+        paths.append(path)
+    return paths
+
+
+def _distance(house: HouseTasks, path: list[int]) -> float:
+    return float(sum(np.linalg.norm(house.positions[a] - house.positions[b]) for a, b in zip(path, path[1:])))
+
+
+def sample_r2r(house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool) -> list[R2RItem]:
+    """``count`` R2R items; ``hide_goal`` writes the test-split form (start viewpoint only, no distance)."""
+    items = []
+    for k, path in enumerate(_sample_paths(house, rng, count)):
+        heading = float(rng.uniform(0, 2 * np.pi))
+        instr = r2r_instructions(house, path, heading, rng)
+        vps = [house.names[v] for v in path]
+        items.append(
+            R2RItem(
+                first_path_id + k,
+                house.scan,
+                vps[:1] if hide_goal else vps,
+                heading,
+                instr,
+                None if hide_goal else _distance(house, path),
+            )
+        )
+    return items
+
+
+def sample_reverie(house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool) -> list[ReverieItem]:
+    """REVERIE items: a target object of the 17 classes, reached at the viewpoint that sees it from closest."""
+    classes = class_by_mpcat40()
+    targets = {}
+    for vp, objs in house.seen.items():
+        if not house.included[vp]:
+            continue
+        for obj in objs:
+            name = house.object_names[obj]
+            if name in KINDS and KINDS[name].mpcat40 in classes:
+                d = np.linalg.norm(house.object_centers[obj] - house.positions[vp])
+                if obj not in targets or d < targets[obj][1]:
+                    targets[obj] = (vp, d)
+    objs = sorted(targets)
+    items = []
+    desc = Describer(house, rng)
+    for _ in range(count * 5):
+        if len(items) >= count or not objs:
+            break
+        obj = objs[rng.integers(len(objs))]
+        goal = targets[obj][0]
+        paths = _sample_paths(house, rng, 1, min_hops=2, max_hops=6, goals=[goal])
+        if not paths:
+            continue
+        path = paths[0]
+        mp = KINDS[house.object_names[obj]].mpcat40
+        verb = VERBS[classes[mp].name]
+        target = desc.object(obj)
+        room = desc.room(house.object_rooms[obj])
+        short = [
+            f"Go to {room} and {rng.choice(verb)} {target}.",
+            f"In {room}, {rng.choice(verb)} {target}.",
+            f"{rng.choice(verb).capitalize()} {target} in {room}.",
+        ]
+        long = [s[:-1] + f", starting from {desc.room(house.vp_room[path[0]])}." for s in short]
+        pid = first_path_id + len(items)
+        vps = [house.names[v] for v in path]
+        items.append(
+            ReverieItem(
+                pid,
+                house.scan,
+                vps[:1] if hide_goal else vps,
+                float(rng.uniform(0, 2 * np.pi)),
+                short,
+                None if hide_goal else _distance(house, path),
+                obj_id=obj,
+                id=f"{pid}_{obj}",
+                instructions_l=long,
+            )
+        )
+    return items
+
+
+# Matterport3DSimulator discretised views: 12 headings x 3 elevations (-30, 0, +30 degrees), 640 x 480, vfov 60.
+VIEW_W, VIEW_H = 640, 480
+VIEW_F = (VIEW_H / 2) / np.tan(np.deg2rad(30))
+
+
+def view_boxes(directions: np.ndarray) -> tuple[list[int], list[list[float]]]:
+    """For (N, 3) world directions of an object's visible pixels seen from a panorama centre, the
+    discretised view indices that show it (at least 20 points inside the view) and one ``[x, y, w, h]``
+    box per view."""
+    d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    visible_pos, boxes = [], []
+    for ix in range(36):
+        h = np.deg2rad((ix % 12) * 30.0)
+        e = np.deg2rad((ix // 12 - 1) * 30.0)
+        fwd = np.array([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)])
+        right = np.array([np.cos(h), -np.sin(h), 0.0])
+        up = np.cross(right, fwd)
+        z = d @ fwd
+        ok = z > 1e-3
+        if ok.sum() < 20:
+            continue
+        x = VIEW_W / 2 + VIEW_F * (d[ok] @ right) / z[ok]
+        y = VIEW_H / 2 - VIEW_F * (d[ok] @ up) / z[ok]
+        inside = (x >= 0) & (x < VIEW_W) & (y >= 0) & (y < VIEW_H)
+        if inside.sum() < 20:
+            continue
+        x, y = x[inside], y[inside]
+        visible_pos.append(ix)
+        boxes.append(
+            [
+                round(float(x.min()), 1),
+                round(float(y.min()), 1),
+                round(float(x.max() - x.min()), 1),
+                round(float(y.max() - y.min()), 1),
+            ]
+        )
+    return visible_pos, boxes

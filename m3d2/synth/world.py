@@ -1,0 +1,222 @@
+"""``m3d2 synth``: write a procedural world in the raw Matterport3D, connectivity and R2R/REVERIE formats.
+
+One house per task (``--workers`` processes); every house draws from its own random streams derived from
+``(seed, house index)``, so the output bytes depend only on the seed and the configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import string
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+from tqdm import tqdm
+
+from m3d2 import __version__
+from m3d2.annotations import SPLITS
+from m3d2.io.atomic import write_text_atomic
+from m3d2.io.conf import write_conf
+from m3d2.io.connectivity import write_connectivity, write_scans_txt
+from m3d2.io.house import write_house
+from m3d2.io.images import color_image_name, depth_image_name, write_color, write_depth
+from m3d2.io.layout import WorldPaths
+from m3d2.io.ply import write_house_ply
+from m3d2.io.tasks import BBoxEntry, write_bboxes, write_r2r, write_reverie
+from m3d2.synth.catalog import STRUCTURE
+from m3d2.synth.instructions import HouseTasks, sample_r2r, sample_reverie, view_boxes
+from m3d2.synth.layout import generate_layout
+from m3d2.synth.navgraph import connectivity_nodes, navigation_graph
+from m3d2.synth.records import Panorama, conf_records, house_records, mesh_records
+from m3d2.synth.render import Renderer, assemble
+from m3d2.synth.rig import panorama_rig, sample_intrinsics
+
+TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
+MIN_INCLUDED = 8
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Everything that determines the generated world."""
+
+    houses: int = 10
+    seed: int = 0
+    width: int = 320
+    height: int = 256
+    jpeg_quality: int = 90
+    r2r_paths_per_house: int = 40
+    reverie_paths_per_house: int = 20
+    val_seen_fraction: float = 0.15
+    viewpoint_spacing: float = 1.7
+    max_edge: float = 3.0
+    visible_fraction: float = 0.002  # of one image's pixels, summed over the 18 images, to count as seen
+
+
+def scan_ids(seed: int, n: int) -> list[str]:
+    """``n`` distinct 11-character ids in the style of the real scan ids (``[0-9A-Za-z]``)."""
+    alphabet = np.array(list(string.digits + string.ascii_letters))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5CA9]))
+    out: list[str] = []
+    while len(out) < n:
+        s = "".join(alphabet[rng.integers(len(alphabet), size=11)])
+        if s not in out:
+            out.append(s)
+    return out
+
+
+def house_splits(n: int) -> list[str]:
+    """Split of each house index: about 70 / 15 / 15 % train / val_unseen / test, each non-empty when n >= 3."""
+    if n < 3:
+        return ["train"] * n
+    n_val = n_test = max(1, int(0.15 * n + 0.5))
+    return ["train"] * (n - n_val - n_test) + ["val_unseen"] * n_val + ["test"] * n_test
+
+
+def _streams(seed: int, house_index: int) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, house_index]).spawn(5)]
+
+
+def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthConfig, progress: bool = False) -> dict:
+    """Generate and write one house. Returns its tasks, BBoxes entries and a summary."""
+    rng_layout, rng_rig, rng_records, rng_tasks, rng_names = _streams(cfg.seed, house_index)
+    paths = WorldPaths(root)
+    sp = paths.scan(scan)
+    W, H = cfg.width, cfg.height
+
+    for _ in range(20):
+        layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
+        mesh = assemble(layout.objects)
+        renderer = Renderer(mesh)
+        visible, unobstructed, included = navigation_graph(
+            renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge
+        )
+        if included.sum() >= MIN_INCLUDED:
+            break
+    else:
+        raise RuntimeError(f"house {house_index}: no layout with {MIN_INCLUDED} connected viewpoints")
+
+    names = [rng_names.bytes(16).hex() for _ in range(len(layout.viewpoints))]
+    intrinsics = sample_intrinsics(rng_rig, W, H)
+    structure = {k for k, o in enumerate(layout.objects) if o.name in STRUCTURE}
+    min_pixels = cfg.visible_fraction * W * H
+    panoramas, seen = [], {}
+    sp.color_dir.mkdir(parents=True, exist_ok=True)
+    sp.depth_dir.mkdir(parents=True, exist_ok=True)
+    bar = tqdm(range(len(names)), desc=f"{scan} viewpoints", leave=False, disable=not progress)
+    for v in bar:
+        center = layout.viewpoints[v]
+        offset, cams = panorama_rig(rng_rig, center, intrinsics)
+        panoramas.append(Panorama(names[v], layout.viewpoint_rooms[v], center, offset, cams))
+        ids, pts = [], []
+        for cam in cams:
+            rgb, depth, obj, points = renderer.render(cam.K, cam.cam_to_world, W, H)
+            write_color(sp.color_dir / color_image_name(names[v], cam.camera, cam.yaw), rgb, cfg.jpeg_quality)
+            write_depth(sp.depth_dir / depth_image_name(names[v], cam.camera, cam.yaw), depth)
+            ids.append(obj.ravel())
+            pts.append(points.reshape(-1, 3))
+        ids, pts = np.concatenate(ids), np.concatenate(pts)
+        counts = np.bincount(ids[ids >= 0], minlength=len(layout.objects))
+        entries = {}
+        for k in np.nonzero(counts >= min_pixels)[0]:
+            if k in structure:
+                continue
+            hit = np.nonzero(ids == k)[0]
+            hit = hit[:: max(1, len(hit) // 4000)]
+            pos, boxes = view_boxes(pts[hit].astype(np.float64) - center)
+            if pos:
+                entries[int(k)] = BBoxEntry(layout.objects[k].name, pos, boxes)
+        seen[v] = entries
+
+    house = house_records(rng_records, scan, layout, mesh, panoramas, W, H)
+    write_house(sp.house, house)
+    write_house_ply(sp.ply, mesh_records(layout, mesh, house))
+    write_conf(sp.conf, conf_records(panoramas))
+    offsets = np.array([p.heading_offset for p in panoramas])
+    nodes = connectivity_nodes(
+        names, layout.viewpoints, offsets, layout.camera_heights, visible, unobstructed, included
+    )
+    write_connectivity(paths.connectivity(scan), nodes)
+
+    graph = nx.Graph()
+    idx = np.nonzero(included)[0]
+    graph.add_nodes_from(int(i) for i in idx)
+    for i in idx:
+        for j in idx:
+            if i < j and unobstructed[i, j]:
+                graph.add_edge(
+                    int(i), int(j), weight=float(np.linalg.norm(layout.viewpoints[i] - layout.viewpoints[j]))
+                )
+    tasks = HouseTasks(
+        scan,
+        names,
+        layout.viewpoints,
+        layout.viewpoint_rooms,
+        included,
+        graph,
+        [r.type for r in layout.rooms],
+        [o.name for o in layout.objects],
+        [o.region for o in layout.objects],
+        np.array([o.box()[:3] for o in layout.objects]),
+        seen,
+    )
+    base = (house_index + 1) * 10000
+    hide = split == "test"
+    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide)
+    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide)
+    if split == "train":
+        n_vs = int(round(cfg.val_seen_fraction * len(r2r)))
+        m_vs = int(round(cfg.val_seen_fraction * len(reverie)))
+        r2r_by = {"train": r2r[: len(r2r) - n_vs], "val_seen": r2r[len(r2r) - n_vs :]}
+        rev_by = {"train": reverie[: len(reverie) - m_vs], "val_seen": reverie[len(reverie) - m_vs :]}
+    else:
+        r2r_by, rev_by = {split: r2r}, {split: reverie}
+    bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
+    summary = {
+        "scan": scan,
+        "split": split,
+        "viewpoints": len(names),
+        "included": int(included.sum()),
+        "objects": len(layout.objects),
+        "faces": int(len(mesh.faces)),
+        "rooms": [r.type for r in layout.rooms],
+    }
+    return {"r2r": r2r_by, "reverie": rev_by, "bboxes": bboxes, "summary": summary}
+
+
+def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, progress: bool = True) -> dict:
+    """Write the whole world under ``root``. Returns the summary that is also written to ``root/synth.json``."""
+    root = str(root)
+    paths = WorldPaths(root)
+    scans = scan_ids(cfg.seed, cfg.houses)
+    splits = house_splits(cfg.houses)
+    jobs = [(root, scan, i, splits[i], cfg) for i, scan in enumerate(scans)]
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = [pool.submit(synth_house, *job) for job in jobs]
+            results = [f.result() for f in tqdm(futures, desc="houses", disable=not progress)]
+    else:
+        results = [synth_house(*job, progress=progress) for job in tqdm(jobs, desc="houses", disable=not progress)]
+
+    write_scans_txt(paths.connectivity_dir / "scans.txt", scans)
+    for split in SPLITS:
+        listed = [s for s, sp in zip(scans, splits) if sp == split]
+        write_text_atomic(paths.splits_dir / f"{split}.txt", "".join(f"{s}\n" for s in listed))
+    for split in TASK_SPLITS:
+        write_r2r(paths.task("R2R", split), [it for r in results for it in r["r2r"].get(split, [])])
+        write_reverie(paths.task("REVERIE", split), [it for r in results for it in r["reverie"].get(split, [])])
+    bboxes = {}
+    for r in results:
+        bboxes.update(r["bboxes"])
+    write_bboxes(paths.bboxes, bboxes)
+    summary = {
+        "tool": "m3d2 synth",
+        "version": __version__,
+        "config": asdict(cfg),
+        "houses": [r["summary"] for r in results],
+    }
+    write_text_atomic(Path(root) / "synth.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    return summary
