@@ -174,10 +174,14 @@ def r2r_instructions(house: HouseTasks, path: list[int], heading: float, rng: np
     return [one, two, three]
 
 
-def _sample_paths(house: HouseTasks, rng, count: int, min_hops=3, max_hops=6, goals=None) -> list[list[int]]:
+def _sample_paths(house: HouseTasks, rng, count: int, min_hops=3, max_hops=6, goals=None, starts=None):
+    """Up to ``count`` distinct shortest paths (lists of viewpoint indices) of ``min_hops..max_hops`` edges and
+    at least 3 m, between random included nodes (or the given ``starts`` / ``goals``)."""
     lengths = dict(nx.all_pairs_dijkstra_path_length(house.graph))
-    nodes = sorted(house.graph.nodes)
+    nodes = sorted(house.graph.nodes) if starts is None else sorted(starts)
     paths, seen = [], set()
+    if not nodes:
+        return paths
     for _ in range(count * 30):
         if len(paths) >= count:
             break
@@ -238,7 +242,8 @@ def sample_reverie(house: HouseTasks, rng, count: int, first_path_id: int, hide_
             break
         obj = objs[rng.integers(len(objs))]
         goal = targets[obj][0]
-        paths = _sample_paths(house, rng, 1, min_hops=2, max_hops=6, goals=[goal])
+        blind = [v for v in house.graph.nodes if obj not in house.seen.get(v, {})]  # start out of sight
+        paths = _sample_paths(house, rng, 1, min_hops=2, max_hops=6, goals=[goal], starts=blind)
         if not paths:
             continue
         path = paths[0]

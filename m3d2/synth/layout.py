@@ -423,7 +423,7 @@ def _viewpoints(rng, rooms: list[Room], doors: list[Door], objects: list[SceneOb
             blocked[o.region].append(o.footprint.buffer(0.4))
     free = {}
     for r in rooms:
-        inner = shapely_box(*(r.lo + WALL_HALF + 0.35), *(r.hi - WALL_HALF - 0.35))
+        inner = shapely_box(*(r.lo + WALL_HALF + 0.55), *(r.hi - WALL_HALF - 0.55))
         free[r.index] = inner.difference(unary_union(blocked[r.index])) if blocked[r.index] else inner
     for d in doors:
         for room_index, sign in ((d.rooms[0], -1.0), (d.rooms[1], 1.0)):

@@ -14,7 +14,7 @@ import open3d as o3d
 
 from m3d2.geometry import rotation_z
 from m3d2.synth.layout import SceneObject
-from m3d2.synth.rig import pixel_directions, pixel_rays
+from m3d2.synth.rig import pixel_directions
 
 NUM_WAVES = 3
 
@@ -68,7 +68,7 @@ def assemble(objects: list[SceneObject]) -> SceneMesh:
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         dirs[oi] = d * rng.uniform(1.5, 9.0, (NUM_WAVES, 1))
         phase[oi] = rng.uniform(0, 2 * np.pi, NUM_WAVES)
-        amp[oi] = {"wall": 0.04, "ceiling": 0.02, "floor": 0.12}.get(o.name, rng.uniform(0.08, 0.2))
+        amp[oi] = {"wall": 0.03, "ceiling": 0.02, "floor": 0.12}.get(o.name, rng.uniform(0.08, 0.2))
     return SceneMesh(
         np.concatenate(verts),
         np.concatenate(colors),
@@ -108,6 +108,8 @@ class Renderer:
         self._wave_phase = (mesh.wave_phase - 2 * np.pi * np.einsum("okd,od->ok", k_world, mesh.object_origin)).astype(
             np.float32
         )
+        self._wave_amp = mesh.wave_amp.astype(np.float32)
+        self._face_albedo = mesh.part_color[mesh.face_part].astype(np.float32)
         self._directions: dict = {}
 
     def cast(self, rays: np.ndarray):
@@ -123,25 +125,27 @@ class Renderer:
         (H, W) (-1 where nothing was hit) and the hit points float32 (H, W, 3) in the world."""
         key = (K.tobytes(), width, height)
         if key not in self._directions:
-            self._directions[key] = pixel_directions(K, width, height)
-        rays = pixel_rays(K, cam_to_world, width, height, self._directions[key])
-        t, face, normals = self.cast(rays)
-        hitmask = face >= 0
+            d = pixel_directions(K, width, height)
+            self._directions[key] = (d, 1.0 / np.linalg.norm(d, axis=1), np.empty((len(d), 6), np.float32))
+        directions, inv_norm, rays = self._directions[key]  # the ray buffer is reused (no page faults)
+        rays[:, :3] = cam_to_world[:3, 3]
+        rays[:, 3:] = directions @ cam_to_world[:3, :3].T.astype(np.float32)
+        hit = self.scene.cast_rays(o3d.core.Tensor(rays))
+        t = hit["t_hit"].numpy()
+        face = hit["primitive_ids"].numpy().astype(np.int64)
+        miss = ~np.isfinite(t)
+        face[miss] = 0  # shade something harmless, blank it below
+        t[miss] = 0.0
         m = self.mesh
-        t_hit = np.where(hitmask, t, 0).astype(np.float32)
-        points = rays[:, :3] + rays[:, 3:] * t_hit[:, None]
-        obj = np.full(t.shape, -1, dtype=np.int32)
-        f = face[hitmask]
-        o = m.face_object[f]
-        obj[hitmask] = o
-        p = points[hitmask]
-        phase = np.einsum("nkd,nd->nk", self._wave_k[o], p) + self._wave_phase[o]  # (n, NUM_WAVES)
-        texture = 1.0 + m.wave_amp[o].astype(np.float32) * np.sin(phase).sum(axis=1)
-        d = rays[hitmask, 3:]
-        lambert = np.abs((normals[hitmask] * d).sum(axis=1)) / np.linalg.norm(d, axis=1)
-        th = t_hit[hitmask]
-        light = (0.35 + 0.65 * lambert) * (0.55 + 0.45 / (1.0 + 0.015 * th * th))
-        color = np.zeros((t.size, 3), dtype=np.float32)
-        color[hitmask] = m.part_color[m.face_part[f]].astype(np.float32) * (texture * light)[:, None]
+        obj = m.face_object[face]
+        points = rays[:, :3] + rays[:, 3:] * t[:, None]
+        phase = np.einsum("nkd,nd->nk", self._wave_k[obj], points) + self._wave_phase[obj]  # (N, NUM_WAVES)
+        texture = 1.0 + self._wave_amp[obj] * np.sin(phase).sum(axis=1)
+        lambert = np.abs(np.einsum("nd,nd->n", hit["primitive_normals"].numpy(), rays[:, 3:])) * inv_norm
+        light = (0.35 + 0.65 * lambert) * (0.55 + 0.45 / (1.0 + 0.015 * t * t))
+        color = self._face_albedo[face] * (texture * light)[:, None]
+        color[miss] = 0.0
         rgb = np.clip(color * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(height, width, 3)
-        return rgb, t_hit.reshape(height, width), obj.reshape(height, width), points.reshape(height, width, 3)
+        obj = obj.astype(np.int32)
+        obj[miss] = -1
+        return rgb, t.reshape(height, width), obj.reshape(height, width), points.reshape(height, width, 3)

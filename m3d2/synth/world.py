@@ -76,6 +76,11 @@ def house_splits(n: int) -> list[str]:
     return ["train"] * (n - n_val - n_test) + ["val_unseen"] * n_val + ["test"] * n_test
 
 
+def _held_out(n: int, fraction: float) -> int:
+    """How many of ``n`` train-house paths go to val_seen: the fraction, but at least one when n >= 2."""
+    return 0 if n < 2 else max(1, int(round(fraction * n)))
+
+
 def _streams(seed: int, house_index: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, house_index]).spawn(5)]
 
@@ -168,8 +173,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide)
     reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide)
     if split == "train":
-        n_vs = int(round(cfg.val_seen_fraction * len(r2r)))
-        m_vs = int(round(cfg.val_seen_fraction * len(reverie)))
+        n_vs = _held_out(len(r2r), cfg.val_seen_fraction)
+        m_vs = _held_out(len(reverie), cfg.val_seen_fraction)
         r2r_by = {"train": r2r[: len(r2r) - n_vs], "val_seen": r2r[len(r2r) - n_vs :]}
         rev_by = {"train": reverie[: len(reverie) - m_vs], "val_seen": reverie[len(reverie) - m_vs :]}
     else:

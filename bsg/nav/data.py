@@ -1,0 +1,129 @@
+"""R2R / REVERIE / R4R episodes: one per instruction, validated against the world's nav graphs.
+
+The three datasets differ only in a small :class:`TaskSpec` (file prefix, reader, whether the goal is an
+object, the default action budget); everything downstream (env, metrics, baselines) is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from bsg.nav.world import NAV_SPLITS, NavWorld
+from m3d2.errors import FormatError, InputError
+from m3d2.io.tasks import R2RItem, read_r2r, read_reverie
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What distinguishes one instruction dataset from another."""
+
+    name: str
+    file_prefix: str
+    reader: Callable[..., list[R2RItem]]
+    object_goal: bool
+    max_actions: int
+
+
+DATASETS = {
+    "r2r": TaskSpec("r2r", "R2R", read_r2r, object_goal=False, max_actions=15),
+    "reverie": TaskSpec("reverie", "REVERIE", read_reverie, object_goal=True, max_actions=15),
+    "r4r": TaskSpec("r4r", "R4R", read_r2r, object_goal=False, max_actions=30),
+}
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One instruction with its reference path (viewpoint ids; only the start on a test split).
+
+    ``heading`` is the start heading (radians, simulator convention). For REVERIE ``obj_id`` is the target
+    object and ``goal_viewpoints`` the viewpoints that see it; for R2R/R4R they are None / empty.
+    """
+
+    instr_id: str
+    scan: str
+    path: tuple[str, ...]
+    heading: float
+    instruction: str
+    path_id: int
+    has_goal: bool
+    obj_id: int | None = None
+    goal_viewpoints: frozenset[str] = frozenset()
+
+    @property
+    def start(self) -> str:
+        return self.path[0]
+
+    @property
+    def goal(self) -> str:
+        """The last reference viewpoint (InputError on a split without goals)."""
+        if not self.has_goal:
+            raise InputError(f"instruction {self.instr_id}: this split has no reference path (test split?)")
+        return self.path[-1]
+
+
+def get_spec(dataset: str) -> TaskSpec:
+    try:
+        return DATASETS[dataset.lower()]
+    except KeyError:
+        raise InputError(f"unknown dataset '{dataset}' (choose from {', '.join(DATASETS)})") from None
+
+
+def _validate(world: NavWorld, path, i: int, item: R2RItem) -> None:
+    where = f"[{i}].{{}} (path_id {item.path_id})"
+    if not world.has_scan(item.scan):
+        raise FormatError(path, None, where.format("scan"),
+                          f"a scan with {world.paths.connectivity(item.scan).name}", item.scan)
+    graph = world.graph(item.scan)
+    for k, vp in enumerate(item.path):
+        if vp not in graph.index:
+            raise FormatError(path, None, where.format(f"path[{k}]"),
+                              f"an included viewpoint of scan {item.scan}", vp)
+    idx = graph.indices(item.path)
+    for k in range(len(idx) - 1):
+        if not graph.has_edge(idx[k], idx[k + 1]):
+            raise FormatError(path, None, where.format(f"path[{k + 1}]"),
+                              f"a neighbour of {item.path[k]} in the nav graph", item.path[k + 1])
+
+
+def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
+    """Read ``tasks/<PREFIX>_<split>.json`` and expand it to one :class:`Episode` per instruction (file order).
+
+    Validates that every scan has a connectivity file, every reference viewpoint is an included node, consecutive
+    reference viewpoints are joined by an edge, and (REVERIE) the target object is visible from some viewpoint;
+    errors name the task file, the entry and the field.
+    """
+    spec = get_spec(dataset)
+    if split not in NAV_SPLITS:
+        raise InputError(f"unknown split '{split}' (choose from {', '.join(NAV_SPLITS)})")
+    path = world.paths.task(spec.file_prefix, split)
+    if not path.exists():
+        raise InputError(f"{path}: no {spec.file_prefix} file for split '{split}'")
+    episodes: list[Episode] = []
+    for i, item in enumerate(spec.reader(path)):
+        _validate(world, path, i, item)
+        has_goal = item.distance is not None or len(item.path) > 1
+        obj_id, goals = None, frozenset()
+        if spec.object_goal and getattr(item, "obj_id", None) is not None:
+            obj_id = item.obj_id
+            goals = world.object_viewpoints(item.scan, obj_id)
+            if not goals:
+                raise FormatError(path, None, f"[{i}].objId (path_id {item.path_id})",
+                                  f"an object visible from some viewpoint in {world.paths.bboxes.name}", obj_id)
+        elif spec.object_goal:
+            has_goal = False
+        for j, text in enumerate(item.instructions):
+            episodes.append(Episode(
+                instr_id=item.instr_id(j), scan=item.scan, path=tuple(item.path), heading=item.heading,
+                instruction=text, path_id=item.path_id, has_goal=has_goal, obj_id=obj_id, goal_viewpoints=goals,
+            ))
+    return episodes
+
+
+def add_task_arguments(parser: argparse.ArgumentParser, *, split_default: str | None = "val_unseen") -> None:
+    """The ``--data``, ``--dataset`` and ``--split`` options shared by the navigation commands."""
+    parser.add_argument("--data", required=True, help="folder holding connectivity/ and tasks/ (m3d2 synth --out)")
+    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="instruction dataset")
+    parser.add_argument("--split", default=split_default, required=split_default is None, choices=NAV_SPLITS,
+                        help=f"split (default {split_default})")

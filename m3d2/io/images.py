@@ -1,0 +1,129 @@
+"""Matterport3D undistorted images: file names, 16-bit depth PNGs and colour JPEGs.
+
+Names: ``<pano>_i<camera>_<yaw>.jpg`` (colour) and ``<pano>_d<camera>_<yaw>.png`` (depth), camera 0..2
+(0 looks ~41 degrees up, 1 is horizontal, 2 looks ~42 degrees down), yaw 0..5 (60 degrees apart).
+Depth PNGs hold z-depth (along the camera axis) in units of 0.25 mm (``DEPTH_UNITS_PER_METRE``); 0 means no
+reading. Colour arrays are uint8 (H, W, 3) RGB with the origin at the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from m3d2.errors import FormatError, InputError
+from m3d2.io.atomic import write_bytes_atomic
+
+DEPTH_UNITS_PER_METRE = 4000
+NUM_CAMERAS = 3
+NUM_YAWS = 6
+HORIZONTAL_CAMERA = 1
+
+_NAME_RE = re.compile(r"(?P<pano>[^\s/\\]+)_(?P<kind>[id])(?P<camera>[0-9]+)_(?P<yaw>[0-9]+)\.(?P<ext>jpg|png)")
+_EXTENSION = {"i": "jpg", "d": "png"}
+
+
+def _image_name(pano: str, kind: str, camera: int, yaw: int) -> str:
+    if not isinstance(pano, str) or not pano or any(c.isspace() or c in "/\\" for c in pano):
+        raise InputError(f"panorama name: expected a non-empty str without whitespace or slashes, got {pano!r}")
+    if not (isinstance(camera, (int, np.integer)) and 0 <= camera < NUM_CAMERAS):
+        raise InputError(f"camera: expected an integer in 0..{NUM_CAMERAS - 1}, got {camera!r}")
+    if not (isinstance(yaw, (int, np.integer)) and 0 <= yaw < NUM_YAWS):
+        raise InputError(f"yaw: expected an integer in 0..{NUM_YAWS - 1}, got {yaw!r}")
+    return f"{pano}_{kind}{int(camera)}_{int(yaw)}.{_EXTENSION[kind]}"
+
+
+def color_image_name(pano: str, camera: int, yaw: int) -> str:
+    """``<pano>_i<camera>_<yaw>.jpg``."""
+    return _image_name(pano, "i", camera, yaw)
+
+
+def depth_image_name(pano: str, camera: int, yaw: int) -> str:
+    """``<pano>_d<camera>_<yaw>.png``."""
+    return _image_name(pano, "d", camera, yaw)
+
+
+def parse_image_name(name: str | os.PathLike) -> tuple[str, str, int, int]:
+    """``(pano, kind, camera, yaw)`` of an image file name (a path: its last component); ``kind`` is 'i'
+    (colour, .jpg) or 'd' (depth, .png). FormatError when the name does not follow the pattern."""
+    base = Path(name).name
+    m = _NAME_RE.fullmatch(base)
+    if (not m or _EXTENSION[m["kind"]] != m["ext"] or int(m["camera"]) >= NUM_CAMERAS or int(m["yaw"]) >= NUM_YAWS
+            or len(m["camera"]) > 1 or len(m["yaw"]) > 1):
+        raise FormatError(name, None, "image name", "'<pano>_i<0..2>_<0..5>.jpg' or '<pano>_d<0..2>_<0..5>.png'",
+                          base)
+    return m["pano"], m["kind"], int(m["camera"]), int(m["yaw"])
+
+
+def _read_bytes(path) -> np.ndarray:
+    try:
+        return np.fromfile(path, dtype=np.uint8)
+    except FileNotFoundError as e:
+        raise FormatError(path, None, "file", "an existing image file", "missing") from e
+    except IsADirectoryError as e:
+        raise FormatError(path, None, "file", "an image file", "a directory") from e
+
+
+def read_depth(path: str | os.PathLike) -> np.ndarray:
+    """float32 (H, W) z-depth in metres from a 16-bit PNG; 0 = no reading."""
+    data = _read_bytes(path)
+    if data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
+        raise FormatError(path, None, "depth image", "a PNG file", data[:8].tobytes())
+    units = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if units is None:
+        raise FormatError(path, None, "depth image", "a decodable PNG", "corrupt data")
+    if units.ndim != 2 or units.dtype != np.uint16:
+        channels = 1 if units.ndim == 2 else units.shape[2]
+        raise FormatError(path, None, "depth image", "a single-channel 16-bit PNG", f"{channels} x {units.dtype}")
+    return units.astype(np.float32) / np.float32(DEPTH_UNITS_PER_METRE)
+
+
+def depth_to_units(depth_m) -> np.ndarray:
+    """uint16 (H, W) depth units of a (H, W) depth in metres: rounded to the nearest 0.25 mm, 0 for non-finite
+    or non-positive depths (and depths below 0.125 mm), clipped at 65535 (16.38 m)."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    if depth.ndim != 2:
+        raise InputError(f"depth: expected a (H, W) array in metres, got shape {depth.shape}")
+    valid = np.isfinite(depth) & (depth > 0)
+    units = np.rint(np.where(valid, depth, 0.0) * DEPTH_UNITS_PER_METRE)
+    return np.clip(units, 0, np.iinfo(np.uint16).max).astype(np.uint16)
+
+
+def write_depth(path: str | os.PathLike, depth_m) -> None:
+    """Write a (H, W) depth in metres as a 16-bit PNG (see :func:`depth_to_units`), atomically."""
+    ok, png = cv2.imencode(".png", depth_to_units(depth_m))
+    if not ok:
+        raise InputError(f"write_depth: OpenCV could not encode a PNG for {path}")
+    write_bytes_atomic(path, png.tobytes())
+
+
+def read_color(path: str | os.PathLike) -> np.ndarray:
+    """uint8 (H, W, 3) RGB of an image file (JPEG or anything OpenCV decodes); EXIF orientation is ignored."""
+    data = _read_bytes(path)
+    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
+    if bgr is None:
+        raise FormatError(path, None, "colour image", "a decodable image", "corrupt data")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_jpeg(rgb, quality: int = 90) -> bytes:
+    """JPEG bytes of a uint8 (H, W, 3) RGB array (OpenCV/libjpeg: same input and quality => same bytes)."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise InputError(f"encode_jpeg: expected a uint8 (H, W, 3) RGB array, got {rgb.dtype} {rgb.shape}")
+    if not (isinstance(quality, (int, np.integer)) and 0 <= quality <= 100):
+        raise InputError(f"encode_jpeg: quality must be an integer in 0..100, got {quality!r}")
+    bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+    ok, jpg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise InputError("encode_jpeg: OpenCV could not encode a JPEG")
+    return jpg.tobytes()
+
+
+def write_color(path: str | os.PathLike, rgb, quality: int = 90) -> None:
+    """Write a uint8 (H, W, 3) RGB array as a JPEG, atomically."""
+    write_bytes_atomic(path, encode_jpeg(rgb, quality))

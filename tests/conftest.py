@@ -1,0 +1,17 @@
+"""Shared fixtures: a tiny procedural world generated once per test session."""
+
+from __future__ import annotations
+
+import pytest
+
+from m3d2.synth.world import SynthConfig, synth_world
+
+TINY = SynthConfig(houses=3, seed=0, width=64, height=48, r2r_paths_per_house=6, reverie_paths_per_house=3)
+
+
+@pytest.fixture(scope="session")
+def tiny_world(tmp_path_factory):
+    """Path of a 3-house world at 64x48 (train / val_unseen / test: one house each)."""
+    root = tmp_path_factory.mktemp("tiny_world")
+    synth_world(root, TINY, workers=1, progress=False)
+    return root

@@ -1,0 +1,77 @@
+"""Episodes: one per instruction, keyed and validated against the world's graphs and BBoxes.json."""
+
+import json
+
+import pytest
+
+from bsg.nav.data import load_episodes
+from bsg.nav.toy import LINE_SCAN, write_line_world, write_toy_world
+from bsg.nav.world import NavWorld
+from m3d2.errors import FormatError, InputError
+
+
+@pytest.fixture
+def line(tmp_path):
+    write_line_world(tmp_path)
+    return tmp_path
+
+
+def _rewrite(path, mutate):
+    data = json.loads(path.read_text())
+    mutate(data)
+    path.write_text(json.dumps(data))
+
+
+def test_r2r_and_reverie_episodes(line):
+    world = NavWorld(line)
+    eps = load_episodes(world, "r2r", "val_seen")
+    assert [e.instr_id for e in eps] == ["0_0", "0_1"]
+    assert eps[1].instruction == "go on" and eps[0].path == ("v0", "v1", "v2", "v3") and eps[0].goal == "v3"
+    (rev,) = load_episodes(world, "REVERIE", "val_seen")
+    assert rev.instr_id == "1_7_0" and rev.obj_id == 7
+    assert rev.goal_viewpoints == {"v3", "v4"}  # v5 lists the lamp with no visible_pos: not a goal
+    assert world.visible_objects(LINE_SCAN, "v1") == [8] and world.visible_objects(LINE_SCAN, "v0") == []
+
+
+def test_unknown_scan_viewpoint_and_jump_name_the_entry(line):
+    world_file = line / "tasks" / "R2R_val_seen.json"
+
+    def check(mutate, match):
+        original = world_file.read_text()
+        _rewrite(world_file, mutate)
+        with pytest.raises(FormatError, match=match) as e:
+            load_episodes(NavWorld(line), "r2r", "val_seen")
+        assert "R2R_val_seen.json" in str(e.value)
+        world_file.write_text(original)
+
+    check(lambda d: d[0].update(scan="nope0000000"), r"\[0\]\.scan \(path_id 0\).*nope0000000_connectivity")
+    check(lambda d: d[0]["path"].__setitem__(2, "ghost"), r"\[0\]\.path\[2\] \(path_id 0\).*included viewpoint")
+    check(lambda d: d[0].update(path=["v0", "v2"]), r"\[0\]\.path\[1\].*neighbour of v0")
+
+
+def test_reverie_target_must_be_visible(line):
+    _rewrite(line / "tasks" / "REVERIE_val_seen.json", lambda d: d[0].update(objId=99))
+    with pytest.raises(FormatError, match=r"\[0\]\.objId \(path_id 1\).*BBoxes.json"):
+        load_episodes(NavWorld(line), "reverie", "val_seen")
+
+
+def test_missing_files_and_bad_names(tmp_path, line):
+    with pytest.raises(InputError, match="no connectivity folder"):
+        NavWorld(tmp_path / "empty")
+    world = NavWorld(line)
+    with pytest.raises(InputError, match="R4R_val_seen.json"):
+        load_episodes(world, "r4r", "val_seen")
+    with pytest.raises(InputError, match="unknown dataset 'cvdn'"):
+        load_episodes(world, "cvdn", "val_seen")
+    with pytest.raises(InputError, match="unknown split 'dev'"):
+        load_episodes(world, "r2r", "dev")
+
+
+def test_test_split_has_no_goal(tmp_path):
+    write_toy_world(tmp_path, n_scans=1, paths_per_split=2, splits=("test",))
+    world = NavWorld(tmp_path)
+    eps = load_episodes(world, "r2r", "test")
+    assert len(eps) == 6 and all(len(e.path) == 1 and not e.has_goal for e in eps)
+    with pytest.raises(InputError, match="no reference path"):
+        _ = eps[0].goal
+    assert not any(e.has_goal for e in load_episodes(world, "reverie", "test"))
