@@ -65,16 +65,37 @@ def test_house_content_all_classes_and_obb_convention(tiny_world):
 
 
 def test_readers_round_trip_synth_output(tiny_world, tmp_path):
-    sp = WorldPaths(tiny_world).scan(scans_of(tiny_world)[0])
+    """Every reader parses what synth wrote, and writing the parsed object back gives the same bytes."""
+    from m3d2.io.conf import write_conf
+    from m3d2.io.connectivity import write_connectivity
+    from m3d2.io.ply import write_house_ply
+    from m3d2.io.tasks import write_bboxes, write_r2r, write_reverie
+
+    w = WorldPaths(tiny_world)
+    scan = scans_of(tiny_world)[0]
+    sp = w.scan(scan)
     house = read_house(sp.house)
-    write_house(tmp_path / "h.house", house)
-    assert (tmp_path / "h.house").read_bytes() == sp.house.read_bytes()
     mesh = read_house_ply(sp.ply)
+    cases = [
+        (sp.house, lambda p: write_house(p, house)),
+        (sp.ply, lambda p: write_house_ply(p, mesh)),
+        (sp.conf, lambda p: write_conf(p, read_conf(sp.conf))),
+        (w.connectivity(scan), lambda p: write_connectivity(p, read_connectivity(w.connectivity(scan)))),
+        (w.task("R2R", "train"), lambda p: write_r2r(p, read_r2r(w.task("R2R", "train")))),
+        (w.task("R2R", "test"), lambda p: write_r2r(p, read_r2r(w.task("R2R", "test")))),
+        (w.task("REVERIE", "val_unseen"), lambda p: write_reverie(p, read_reverie(w.task("REVERIE", "val_unseen")))),
+        (w.bboxes, lambda p: write_bboxes(p, read_bboxes(w.bboxes))),
+    ]
+    for original, write in cases:
+        copy = tmp_path / original.name
+        write(copy)
+        assert copy.read_bytes() == original.read_bytes(), original.name
     assert mesh.num_faces > 1000 and mesh.segment_id.max() < len(house.objects)
-    seg_ids = {e.id for e in house.segments}
-    assert set(np.unique(mesh.material_id).tolist()) <= seg_ids
-    cat_of = {c.mapping_index for c in house.categories}
-    assert set(np.unique(mesh.category_id).tolist()) <= cat_of
+    assert set(np.unique(mesh.material_id).tolist()) <= {e.id for e in house.segments}
+    assert set(np.unique(mesh.category_id).tolist()) <= {c.mapping_index for c in house.categories}
+    # Objects listed without faces exist (as in real scans) and are the only ones without faces.
+    with_faces = set(np.unique(mesh.segment_id).tolist())
+    assert with_faces <= set(range(len(house.objects)))
 
 
 def test_conf_matches_house_images(tiny_world):
@@ -238,3 +259,26 @@ def test_cli_synth_and_bad_size(tmp_path, capsys):
 
     assert main(["synth", "--out", str(tmp_path / "w"), "--houses", "1", "--image-size", "3x", "--quiet"]) == 2
     assert "--image-size" in capsys.readouterr().err
+
+
+def test_cli_writes_a_world(tmp_path, capsys):
+    from m3d2.cli import main
+
+    out = tmp_path / "w"
+    args = ["synth", "--out", str(out), "--houses", "1", "--image-size", "32x24", "--r2r-paths", "2",
+            "--reverie-paths", "1", "--workers", "1", "--quiet"]
+    assert main(args) == 0
+    assert "wrote 1 houses" in capsys.readouterr().out
+    scan = scans_of(out)[0]
+    assert read_color(next(WorldPaths(out).scan(scan).color_dir.iterdir())).shape == (24, 32, 3)
+
+
+@pytest.mark.slow
+def test_full_size_images(tmp_path):
+    """Real-size 1280 x 1024 images with real-like intrinsics (fx about 1076)."""
+    cfg = SynthConfig(houses=1, width=1280, height=1024, r2r_paths_per_house=2, reverie_paths_per_house=1)
+    synth_world(tmp_path, cfg, workers=1, progress=False)
+    sp = WorldPaths(tmp_path).scan(scans_of(tmp_path)[0])
+    conf = read_conf(sp.conf)
+    assert 1068 <= conf.scans[0].K[0, 0] <= 1084
+    assert read_depth(sp.depth_dir / conf.scans[0].depth_name).shape == (1024, 1280)
