@@ -254,6 +254,13 @@ def test_determinism_same_seed_same_bytes(tmp_path):
     assert meta["config"]["seed"] == 7
 
 
+def test_parallel_workers_write_the_same_bytes(tmp_path):
+    cfg = SynthConfig(houses=2, seed=3, width=32, height=24, r2r_paths_per_house=2, reverie_paths_per_house=1)
+    synth_world(tmp_path / "one", cfg, workers=1, progress=False)
+    synth_world(tmp_path / "two", cfg, workers=2, progress=False)
+    assert _digest(tmp_path / "one") == _digest(tmp_path / "two")
+
+
 def test_cli_synth_and_bad_size(tmp_path, capsys):
     from m3d2.cli import main
 
