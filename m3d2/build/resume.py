@@ -1,0 +1,43 @@
+"""Resuming a build: is a scan's previous manifest entry still valid, and removing a scan's stale outputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from m3d2.build.fingerprint import images_fingerprint, record_matches
+from m3d2.build.task import ScanTask, input_files
+from m3d2.shards.schema import TABLES, mcap_file, scan_outputs
+
+
+def is_up_to_date(task: ScanTask) -> bool:
+    """Whether ``task.previous`` is an ok entry of the same split whose output files and input files all still
+    match their records (sizes first, then checksums; the images are the ones of the previous cameras table)."""
+    prev = task.previous
+    if not prev or prev.get("status") != "ok" or prev.get("split") != task.split:
+        return False
+    outputs = scan_outputs(task.out, task.split, task.scan)
+    if set(prev.get("outputs", {})) != set(outputs):
+        return False
+    if not all(record_matches(prev["outputs"][k], p, task.out) for k, p in outputs.items()):
+        return False
+    files = input_files(task.config, task.scan)
+    if set(prev.get("inputs", {})) != set(files) | {"images"}:
+        return False
+    if not all(record_matches(prev["inputs"][k], p, root) for k, (p, root) in files.items()):
+        return False
+    cameras = pq.read_table(outputs["cameras"], columns=["image"])["image"].to_pylist()
+    return images_fingerprint([Path(task.config.scans) / im for im in cameras]) == prev["inputs"]["images"]
+
+
+def remove_outputs(out: str | Path, scan: str, keep_split: str | None = None) -> None:
+    """Delete the scan's table files in every split folder but ``keep_split``, and its MCAP when ``keep_split``
+    is None (a failed scan leaves no outputs; a scan that moved to another split leaves none behind)."""
+    out = Path(out)
+    for table in TABLES:
+        for f in (out / table).glob(f"split=*/{scan}.parquet"):
+            if keep_split is None or f.parent.name != f"split={keep_split}":
+                f.unlink()
+    if keep_split is None:
+        mcap_file(out, scan).unlink(missing_ok=True)

@@ -1,0 +1,155 @@
+"""Plan and run a build: choose the scans, resume from the manifest, run the per-scan tasks, write the manifest.
+
+Executors run the same :func:`m3d2.build.scan.run_scan` per scan: in this process (``workers == 1``), in a
+process pool (``workers > 1``, one scan per task) or on Ray (``executor="ray"``: a cluster when
+``RAY_ADDRESS`` is set, else a local Ray instance with ``workers`` CPUs; the scans and output folders must
+be on a file system every Ray worker sees). The manifest is rewritten after every finished scan, so a killed
+build resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import shutil
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from tqdm import tqdm
+
+from m3d2 import __version__
+from m3d2.annotations import annotations_dir, load_scan_splits
+from m3d2.build.config import BuildConfig, RunOptions
+from m3d2.build.resume import remove_outputs
+from m3d2.build.scan import run_scan
+from m3d2.build.task import ScanTask
+from m3d2.errors import InputError
+from m3d2.shards.manifest import read_manifest, write_manifest
+from m3d2.shards.schema import MANIFEST, MCAP_DIR, TABLES
+
+RAY_HINT = "--executor ray needs Ray, which is not installed: pip install ray (or pip install 'bsg-m3d2[ray]')"
+
+
+def select_scans(cfg: BuildConfig, scan_ids: tuple[str, ...] | None) -> list[tuple[str, str]]:
+    """Sorted ``(scan, split)`` pairs to build: ``scan_ids`` or every scan folder of ``cfg.scans``. A scan that
+    is missing or in no split is an InputError naming it."""
+    splits = load_scan_splits(cfg.splits)
+    source = cfg.splits or str(annotations_dir() / "splits")
+    available = sorted(p.name for p in Path(cfg.scans).iterdir() if p.is_dir())
+    if scan_ids:
+        missing = sorted(set(scan_ids) - set(available))
+        if missing:
+            raise InputError(f"--scan-ids: scan {missing[0]} is not a folder of {cfg.scans}")
+        chosen = sorted(set(scan_ids))
+    else:
+        chosen = available
+    if not chosen:
+        raise InputError(f"--scans {cfg.scans}: no scan folders")
+    for scan in chosen:
+        if scan not in splits:
+            raise InputError(f"scan {scan} is in no split of {source} (list it in a <split>.txt of --splits, or "
+                             "limit the build with --scan-ids)")
+    return [(scan, splits[scan]) for scan in chosen]
+
+
+def _config_difference(old: dict, new: dict) -> str:
+    keys = sorted(set(old) | set(new))
+    return "; ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys if old.get(k) != new.get(k))
+
+
+def previous_entries(cfg: BuildConfig, run: RunOptions) -> dict[str, dict]:
+    """The scan entries of an existing build in ``run.out`` to resume from ({} when there is none). With
+    ``overwrite`` the old tables, MCAPs and manifest are deleted; a build made with another config or tool
+    version is an InputError without it."""
+    out = Path(run.out)
+    if not (out / MANIFEST).exists():
+        return {}
+    if run.overwrite:
+        for name in (*TABLES, MCAP_DIR):
+            shutil.rmtree(out / name, ignore_errors=True)
+        (out / MANIFEST).unlink()
+        return {}
+    data = read_manifest(out)
+    if data.get("version") != __version__:
+        raise InputError(f"{out} was built by m3d2 {data.get('version')}, this is {__version__}; pass --overwrite "
+                         "to rebuild it, or choose another --out")
+    if data["config"] != cfg.to_dict():
+        diff = _config_difference(data["config"], cfg.to_dict())
+        raise InputError(f"{out} holds a build made with another config ({diff}); pass --overwrite to replace "
+                         "it, or choose another --out")
+    return dict(data["scans"])
+
+
+def _ray_results(tasks: list[ScanTask], workers: int) -> Iterator[tuple[str, dict, bool]]:
+    try:
+        import ray
+    except ImportError as e:
+        raise InputError(RAY_HINT) from e
+    if not ray.is_initialized():
+        kwargs = {} if os.environ.get("RAY_ADDRESS") else {"num_cpus": workers, "include_dashboard": False}
+        ray.init(log_to_driver=False, **kwargs)
+    remote = ray.remote(num_cpus=1)(run_scan)
+    pending = {remote.remote(t): t for t in tasks}
+    while pending:
+        (ref,), _ = ray.wait(list(pending), num_returns=1)
+        task = pending.pop(ref)
+        try:
+            yield ray.get(ref)
+        except Exception as e:  # the worker died (run_scan itself turns data errors into failed entries)
+            yield _worker_died(task, e)
+
+
+def _worker_died(task: ScanTask, error: Exception) -> tuple[str, dict, bool]:
+    remove_outputs(task.out, task.scan)
+    reason = f"worker process died: {type(error).__name__}: {error}".splitlines()[0]
+    return task.scan, {"status": "failed", "split": task.split, "reason": reason}, False
+
+
+def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tuple[str, dict, bool]]:
+    """Yield ``run_scan`` results in completion order."""
+    if executor == "ray":
+        yield from _ray_results(tasks, workers)
+    elif workers == 1 or len(tasks) == 1:
+        for t in tasks:
+            yield run_scan(t)
+    else:
+        # forkserver: workers fork from a clean server that imported the builder once (no inherited Open3D or
+        # BLAS threads, no per-worker import cost); spawn where there is no forkserver. One scan per task.
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["m3d2.build.scan"])
+        else:
+            ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
+            futures = {pool.submit(run_scan, t): t for t in tasks}
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except Exception as e:  # a worker process died (killed, out of memory): fail its scan
+                    yield _worker_died(futures[future], e)
+
+
+def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
+    """Build (or resume) ``run.out``. Returns the final manifest dict plus ``run`` counts of this invocation
+    (``built``, ``reused``, ``failed`` scan lists)."""
+    selected = select_scans(cfg, run.scan_ids)
+    entries = previous_entries(cfg, run)
+    Path(run.out).mkdir(parents=True, exist_ok=True)
+    in_process = run.executor == "local" and (run.workers == 1 or len(selected) == 1)
+    tasks = [ScanTask(scan, split, run.out, cfg, entries.get(scan), progress=run.progress and in_process)
+             for scan, split in selected]
+    done = {"built": [], "reused": [], "failed": []}
+    bar = tqdm(total=len(tasks), desc="scans", unit="scan", disable=not run.progress)
+    for scan, entry, reused in execute(tasks, run.workers, run.executor):
+        entries[scan] = entry
+        write_manifest(run.out, cfg.to_dict(), entries)
+        kind = "failed" if entry["status"] != "ok" else "reused" if reused else "built"
+        done[kind].append(scan)
+        if kind == "failed":
+            tqdm.write(f"scan {scan} failed: {entry['reason']}")
+        bar.update(1)
+        bar.set_postfix(built=len(done["built"]), reused=len(done["reused"]), failed=len(done["failed"]))
+    bar.close()
+    manifest = write_manifest(run.out, cfg.to_dict(), entries)
+    return {**manifest, "run": done}

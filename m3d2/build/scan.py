@@ -1,0 +1,166 @@
+"""The per-scan task of ``m3d2 build``: boxes, visibility, Parquet tables and MCAP of one scan.
+
+:func:`run_scan` is what the executors (process pool, Ray) run: it holds one scan in memory, writes that scan's
+output files atomically and returns its manifest entry (it never raises for bad data; a failed scan comes back
+with ``status: failed`` and a one-line reason, and its outputs are removed). A scan whose previous entry still
+matches its inputs, its outputs and the build config is not rebuilt.
+"""
+
+from __future__ import annotations
+
+import io
+import traceback
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+from tqdm import tqdm
+
+from m3d2.annotations import load_classes
+from m3d2.build.boxes import ObjectBoxes, object_boxes
+from m3d2.build.fingerprint import HashingStream, bytes_record, file_record, images_record, sha256_bytes
+from m3d2.build.mcap_scan import ScanMcapWriter
+from m3d2.build.resume import is_up_to_date, remove_outputs
+from m3d2.build.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
+from m3d2.build.task import ScanTask, connectivity_path, input_files
+from m3d2.build.viewpoints import ScanViewpoints, scan_viewpoints
+from m3d2.build.visibility import MeshRaycaster, centre_visibility
+from m3d2.errors import FormatError
+from m3d2.io.atomic import atomic_write, write_bytes_atomic
+from m3d2.io.conf import read_conf
+from m3d2.io.connectivity import read_connectivity
+from m3d2.io.house import read_house
+from m3d2.io.layout import ScanPaths
+from m3d2.io.ply import read_house_ply
+from m3d2.shards.schema import scan_outputs
+
+_INPUT_KINDS = {"house": ".house file", "ply": "house mesh .ply", "conf": "camera .conf file",
+                "connectivity": "connectivity file"}
+
+
+def _check_exists(files: dict[str, tuple[Path, Path]]) -> None:
+    for name, (path, _) in files.items():
+        if not path.is_file():
+            raise FormatError(path, None, "file", f"an existing {_INPUT_KINDS[name]}", "missing")
+
+
+def read_jpeg(path: Path, size: tuple[int, int]) -> bytes:
+    """The bytes of a JPEG whose header says it is ``size`` = (width, height); FormatError otherwise.
+    Only the header is parsed: the bytes are passed through, never decoded."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as e:
+        raise FormatError(path, None, "file", "an existing colour image", "missing") from e
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            fmt, got = im.format, im.size
+    except (UnidentifiedImageError, OSError) as e:
+        raise FormatError(path, None, "colour image", "a JPEG file", "unreadable data") from e
+    if fmt != "JPEG":
+        raise FormatError(path, None, "colour image", "a JPEG file", fmt)
+    if tuple(got) != tuple(size):
+        raise FormatError(path, None, "image size", f"{size[0]}x{size[1]} (the .house I line)", f"{got[0]}x{got[1]}")
+    return data
+
+
+def annotate(objects: ObjectBoxes, vps: ScanViewpoints, raycaster: MeshRaycaster,
+             max_distance: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """(V, M) visibility bitmasks and the (V, M) mask of annotated (viewpoint, object) pairs."""
+    visible = centre_visibility(raycaster, vps.K, vps.cam2world, vps.sizes, objects.boxes[:, :3],
+                                objects.object_ids)
+    annotated = visible != 0
+    if max_distance is not None:
+        distance = np.linalg.norm(objects.boxes[None, :, :3] - vps.positions[:, None], axis=2)
+        annotated &= distance <= max_distance
+    return visible, annotated
+
+
+def write_mcap(path: Path, scans_root: Path, objects: ObjectBoxes, vps: ScanViewpoints, visible: np.ndarray,
+               annotated: np.ndarray, progress: bool = False) -> tuple[dict, list[str], list[int]]:
+    """Stream the scan's MCAP to ``path`` (atomically), reading each viewpoint's six JPEGs once. Returns the
+    MCAP's (bytes, sha256) and the sha256 digests and sizes of the images in cameras-table order."""
+    digests, sizes = [], []
+    with atomic_write(path, "wb") as f:
+        stream = HashingStream(f)
+        writer = ScanMcapWriter(stream)
+        writer.write_objects(objects.boxes, objects.class_ids, objects.object_ids)
+        for v in tqdm(range(len(vps)), desc=f"{path.stem} viewpoints", leave=False, disable=not progress):
+            jpegs = [read_jpeg(scans_root / im, tuple(vps.sizes[v, k])) for k, im in enumerate(vps.images[v])]
+            digests += [sha256_bytes(j) for j in jpegs]
+            sizes += [len(j) for j in jpegs]
+            m = np.flatnonzero(annotated[v])
+            ego = objects.boxes[m].copy()
+            ego[:, :3] -= vps.positions[v]
+            writer.write_viewpoint(v, vps.positions[v], vps.K[v], vps.cam2ego[v], vps.sizes[v], jpegs, ego,
+                                   objects.class_ids[m], objects.object_ids[m], visible[v, m])
+        writer.finish()
+    return {"bytes": stream.size, "sha256": stream.hash.hexdigest()}, digests, sizes
+
+
+def build_scan(task: ScanTask) -> dict:
+    """Build one scan (see the module docstring) and return its manifest entry; FormatError on bad inputs."""
+    cfg, scan = task.config, task.scan
+    paths = ScanPaths(Path(cfg.scans), scan)
+    files = input_files(cfg, scan)
+    _check_exists(files)
+    inputs = {k: file_record(p, root) for k, (p, root) in files.items()}  # before reading: what was used
+    conn = connectivity_path(cfg, scan)
+    nodes = read_connectivity(conn) if conn is not None else None
+    house, mesh, conf = read_house(paths.house), read_house_ply(paths.ply), read_conf(paths.conf)
+    objects = object_boxes(house, mesh, cfg.box_source, cfg.min_vertices, cfg.min_extent)
+    vps = scan_viewpoints(paths, house, conf, nodes, conn)
+    raycaster = MeshRaycaster(mesh.vertices, mesh.faces, mesh.segment_id)
+    del mesh
+    visible, annotated = annotate(objects, vps, raycaster, cfg.max_distance)
+    del raycaster
+
+    outputs = scan_outputs(task.out, task.split, scan)
+    mcap, digests, sizes = write_mcap(outputs["mcap"], Path(cfg.scans), objects, vps, visible, annotated,
+                                      task.progress)
+    records = {"mcap": {"path": outputs["mcap"].relative_to(task.out).as_posix(), **mcap}}
+    num_boxes = annotated.sum(axis=1)
+    tables = {
+        "viewpoints": viewpoints_table(scan, vps, num_boxes),
+        "cameras": cameras_table(scan, vps, sizes, digests),
+        "boxes": boxes_table(scan, vps, objects, visible, annotated),
+        "objects": objects_table(scan, objects),
+    }
+    for name, table in tables.items():
+        data = parquet_bytes(table)
+        write_bytes_atomic(outputs[name], data)
+        records[name] = bytes_record(data, outputs[name], task.out)
+    remove_outputs(task.out, scan, keep_split=task.split)
+
+    inputs["images"] = images_record(digests, sizes)
+    names = [c.name for c in load_classes()]
+    per_class = Counter(objects.class_ids[np.nonzero(annotated)[1]].tolist())
+    return {
+        "status": "ok",
+        "split": task.split,
+        "inputs": inputs,
+        "outputs": {k: records[k] for k in outputs},
+        "counts": {
+            "viewpoints": len(vps),
+            "viewpoints_with_boxes": int((num_boxes > 0).sum()),
+            "boxes": int(num_boxes.sum()),
+            "objects": len(objects),
+            "boxes_per_class": {names[c]: per_class[c] for c in sorted(per_class)},
+        },
+        "skipped": objects.skipped,
+        "non_target": objects.non_target,
+    }
+
+
+def run_scan(task: ScanTask) -> tuple[str, dict, bool]:
+    """``(scan, manifest entry, reused)``; any exception becomes a failed entry with a one-line reason."""
+    try:
+        if is_up_to_date(task):
+            return task.scan, task.previous, True
+        return task.scan, build_scan(task), False
+    except Exception as e:  # a bad scan must not stop the others; the reason goes to the manifest
+        remove_outputs(task.out, task.scan)
+        reason = str(e) if isinstance(e, FormatError) else f"{type(e).__name__}: {e}"
+        last = traceback.extract_tb(e.__traceback__)[-1]
+        detail = "" if isinstance(e, FormatError) else f" (at {Path(last.filename).name}:{last.lineno})"
+        return task.scan, {"status": "failed", "split": task.split, "reason": reason.splitlines()[0] + detail}, False

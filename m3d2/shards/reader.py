@@ -1,0 +1,166 @@
+"""Random access to the viewpoints of a build: six decoded images, calibrations and boxes per viewpoint.
+
+The ``viewpoints``, ``cameras`` and ``boxes`` tables are read once into numpy arrays indexed by
+``(scan, viewpoint)``; :meth:`ShardReader.sample` is then O(1) plus the decoding of six JPEGs, which are read
+from the source ``--scans`` folder (the ``cameras.image`` paths). A reader holds no open files, so it pickles
+(DataLoader workers).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.dataset as ds
+
+from m3d2.errors import FormatError, InputError
+from m3d2.io.images import read_color
+from m3d2.shards.manifest import read_manifest
+from m3d2.shards.schema import BOX_COLUMNS, NUM_CAMERAS
+
+
+@dataclass(frozen=True, eq=False)
+class ViewpointSample:
+    """One viewpoint of a build.
+
+    ``position`` (3,) float64 world position of the panorama centre (= ego origin). ``images`` (6, H, W, 3)
+    uint8 RGB of cameras i1_0..i1_5 or None; ``K`` (6, 3, 3) float64 (pixels, top-left origin); ``cam2ego``
+    (6, 4, 4) float64 OpenCV camera -> ego. ``boxes`` (N, 7) float64 ego frame ``(cx, cy, cz, dx, dy, dz, yaw)``
+    canonical; ``class_ids`` (N,) int64 (annotations/classes.csv); ``object_ids`` (N,) int64 .house O indices;
+    ``visible_cams`` (N,) uint8 bitmask of the cameras that see each box centre.
+    """
+
+    scan: str
+    viewpoint: str
+    split: str
+    position: np.ndarray
+    images: np.ndarray | None
+    K: np.ndarray
+    cam2ego: np.ndarray
+    boxes: np.ndarray
+    class_ids: np.ndarray
+    object_ids: np.ndarray
+    visible_cams: np.ndarray
+
+
+def _read_table(root: Path, table: str) -> pa.Table:
+    folder = root / table
+    if not folder.is_dir():
+        raise FormatError(folder, None, "table", f"a Parquet dataset folder '{table}/' (a build folder)", "missing")
+    return ds.dataset(folder, format="parquet", partitioning="hive").to_table()
+
+
+def _sorted(table: pa.Table, keys: list[str]) -> pa.Table:
+    return table.sort_by([(k, "ascending") for k in keys]) if table.num_rows else table
+
+
+def _strings(table: pa.Table, column: str) -> np.ndarray:
+    return np.asarray(table[column].to_pylist(), dtype=object)
+
+
+class ShardReader:
+    """Read a build folder ``root`` (written by ``m3d2 build``); images come from ``scans_root`` (default: the
+    ``--scans`` folder recorded in the manifest)."""
+
+    def __init__(self, root: str | os.PathLike, scans_root: str | os.PathLike | None = None):
+        self.root = Path(root)
+        manifest = read_manifest(self.root)
+        self.scans_root = Path(scans_root) if scans_root is not None else Path(manifest["config"]["scans"])
+
+        vps = _sorted(_read_table(self.root, "viewpoints"), ["scan", "viewpoint"])
+        self._scan, self._viewpoint = _strings(vps, "scan"), _strings(vps, "viewpoint")
+        self._split = _strings(vps, "split")
+        self._position = np.stack([vps[c].to_numpy() for c in ("x", "y", "z")], axis=1).astype(np.float64)
+        keys = list(zip(self._scan.tolist(), self._viewpoint.tolist()))
+        self._index = {k: i for i, k in enumerate(keys)}
+        if len(self._index) != len(keys):
+            raise FormatError(self.root / "viewpoints", None, "viewpoint", "each (scan, viewpoint) once", "repeats")
+        V = len(keys)
+
+        cams = _sorted(_read_table(self.root, "cameras"), ["scan", "viewpoint", "camera"])
+        rows = self._rows(cams, "cameras")
+        expected_rows, expected_cams = np.repeat(np.arange(V), NUM_CAMERAS), np.tile(np.arange(NUM_CAMERAS), V)
+        if not (np.array_equal(rows, expected_rows) and np.array_equal(cams["camera"].to_numpy(), expected_cams)):
+            raise FormatError(self.root / "cameras", None, "camera", f"cameras 0..{NUM_CAMERAS - 1} of every viewpoint",
+                              f"{cams.num_rows} rows for {V} viewpoints")
+        self._K = np.asarray(cams["K"].combine_chunks().flatten(), dtype=np.float64).reshape(V, NUM_CAMERAS, 3, 3)
+        self._cam2ego = np.asarray(cams["cam2ego"].combine_chunks().flatten(), dtype=np.float64).reshape(
+            V, NUM_CAMERAS, 4, 4)
+        self._images = _strings(cams, "image").reshape(V, NUM_CAMERAS)
+        self._sizes = np.stack([cams["width"].to_numpy(), cams["height"].to_numpy()], axis=1).astype(
+            np.int64).reshape(V, NUM_CAMERAS, 2)
+
+        boxes = _sorted(_read_table(self.root, "boxes"), ["scan", "viewpoint", "object_id"])
+        box_rows = self._rows(boxes, "boxes")
+        self._boxes = (np.stack([boxes[c].to_numpy() for c in BOX_COLUMNS], axis=1).astype(np.float64)
+                       if boxes.num_rows else np.zeros((0, 7)))
+        self._class_ids = boxes["class_id"].to_numpy().astype(np.int64)
+        self._object_ids = boxes["object_id"].to_numpy().astype(np.int64)
+        self._visible = boxes["visible_cams"].to_numpy().astype(np.uint8)
+        # boxes are sorted like the viewpoints, so each viewpoint's boxes are one slice
+        self._start = np.searchsorted(box_rows, np.arange(V), side="left")
+        self._stop = np.searchsorted(box_rows, np.arange(V), side="right")
+
+    def _rows(self, table: pa.Table, name: str) -> np.ndarray:
+        """Viewpoint row of every row of ``table``; FormatError for a (scan, viewpoint) not in viewpoints."""
+        pairs = zip(table["scan"].to_pylist(), table["viewpoint"].to_pylist())
+        rows = np.fromiter((self._index.get(k, -1) for k in pairs), dtype=np.int64, count=table.num_rows)
+        if (rows < 0).any():
+            i = int(np.argmax(rows < 0))
+            raise FormatError(self.root / name, None, "viewpoint", "a viewpoint of the viewpoints table",
+                              f"{table['scan'][i]}/{table['viewpoint'][i]}")
+        return rows
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def splits(self) -> list[str]:
+        return sorted(set(self._split.tolist()))
+
+    def keys(self, split: str | None = None, min_boxes: int = 0) -> list[tuple[str, str]]:
+        """Sorted ``(scan, viewpoint)`` of ``split`` (all splits when None) with at least ``min_boxes`` boxes."""
+        n = self._stop - self._start
+        mask = n >= min_boxes
+        if split is not None:
+            mask &= self._split == split
+        return [(self._scan[i], self._viewpoint[i]) for i in np.flatnonzero(mask)]
+
+    def sample(self, scan: str, viewpoint: str, images: bool = True) -> ViewpointSample:
+        """The sample of one viewpoint (see :class:`ViewpointSample`); ``images=False`` skips the JPEGs."""
+        i = self._row(scan, viewpoint)
+        sl = slice(self._start[i], self._stop[i])
+        pixels = None
+        if images:
+            pixels = np.stack([read_color(self.scans_root / p) for p in self._images[i]])
+        return ViewpointSample(
+            scan=scan, viewpoint=viewpoint, split=self._split[i], position=self._position[i].copy(), images=pixels,
+            K=self._K[i].copy(), cam2ego=self._cam2ego[i].copy(), boxes=self._boxes[sl].copy(),
+            class_ids=self._class_ids[sl].copy(), object_ids=self._object_ids[sl].copy(),
+            visible_cams=self._visible[sl].copy(),
+        )
+
+    def _row(self, scan: str, viewpoint: str) -> int:
+        i = self._index.get((scan, viewpoint))
+        if i is None:
+            raise InputError(f"{self.root}: no viewpoint {scan}/{viewpoint} in the build")
+        return i
+
+    def image_paths(self, scan: str, viewpoint: str) -> list[Path]:
+        """The six source JPEG paths of a viewpoint."""
+        return [self.scans_root / p for p in self._images[self._row(scan, viewpoint)]]
+
+    def image_sizes(self, scan: str, viewpoint: str) -> np.ndarray:
+        """(6, 2) int64 ``(width, height)`` of the six images of a viewpoint."""
+        return self._sizes[self._row(scan, viewpoint)].copy()
+
+    def iter_split(self, split: str | None = None, images: bool = True) -> Iterator[ViewpointSample]:
+        """Samples of ``split`` (all when None) in key order."""
+        for scan, vp in self.keys(split):
+            yield self.sample(scan, vp, images=images)
+
+    def __iter__(self) -> Iterator[ViewpointSample]:
+        return self.iter_split(None)

@@ -1,0 +1,259 @@
+"""``m3d2 validate DIR``: check a build folder and print one line per problem (exit code 1 when there is any).
+
+Checks: the manifest (format, per-scan status); every output file against its manifest size and checksum,
+and no table or MCAP file that the manifest does not list; the schema of every Parquet file; per scan the
+references between the tables (cameras 0..5 of every viewpoint, boxes of known viewpoints and objects,
+class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the manifest counts), finite values,
+canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
+bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint). With
+``--inputs`` the source files are re-hashed against the manifest and the cameras table.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+from mcap.reader import make_reader
+
+from m3d2.annotations import SPLITS, load_classes
+from m3d2.build.fingerprint import file_record, record_matches
+from m3d2.errors import FormatError
+from m3d2.shards.manifest import read_manifest
+from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, scan_outputs
+
+# Per viewpoint: /tf, six calibrations, six images, /boxes; per scan: /objects.
+MESSAGES_PER_VIEWPOINT = 2 + 2 * NUM_CAMERAS
+TOL = 1e-6
+
+
+class Problems:
+    """Collects one line per problem; ``rows`` lists offending row indices (the first few are named)."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def add(self, where, what: str, rows=None) -> None:
+        if rows is not None:
+            rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows)
+            if not len(rows):
+                return
+            shown = ", ".join(map(str, rows[:5].tolist())) + (f" and {len(rows) - 5} more" if len(rows) > 5 else "")
+            what = f"rows {shown}: {what}"
+        self.lines.append(f"{where}: {what}")
+
+
+def _col(table, name) -> np.ndarray:
+    return table[name].to_numpy(zero_copy_only=False)
+
+
+def _check_schema(problems: Problems, path: Path, table: str) -> bool:
+    schema = pq.read_schema(path)
+    expected = SCHEMAS[table]
+    ok = True
+    for field in expected:
+        if field.name not in schema.names:
+            problems.add(path, f"column '{field.name}' missing")
+            ok = False
+        elif (got := schema.field(field.name).type) != field.type:
+            problems.add(path, f"column '{field.name}': expected type {field.type}, got {got}")
+            ok = False
+    return ok
+
+
+def _check_boxes(problems: Problems, where: Path, boxes: np.ndarray) -> None:
+    problems.add(where, "non-finite box values", ~np.isfinite(boxes).all(axis=1))
+    problems.add(where, "box sizes must be > 0", ~(boxes[:, 3:6] > 0).all(axis=1))
+    problems.add(where, "not canonical (dx < dy)", boxes[:, 3] < boxes[:, 4])
+    yaw = boxes[:, 6]
+    problems.add(where, "not canonical (yaw outside [-pi/2, pi/2))", (yaw < -np.pi / 2) | (yaw >= np.pi / 2))
+
+
+def check_scan(problems: Problems, root: Path, scan: str, entry: dict, classes) -> dict:
+    """Checks of one ok scan's four tables; returns its counts as found in the tables."""
+    files = scan_outputs(root, entry["split"], scan)
+    if not all(_check_schema(problems, files[t], t) for t in TABLES if files[t].is_file()):
+        return {}
+    t = {name: pq.read_table(files[name]) for name in TABLES}
+    for name, table in t.items():
+        problems.add(files[name], f"scan column is not '{scan}'", _col(table, "scan") != scan)
+    vp, cams, boxes, objs = t["viewpoints"], t["cameras"], t["boxes"], t["objects"]
+
+    names = _col(vp, "viewpoint")
+    index = {n: i for i, n in enumerate(names.tolist())}
+    if len(index) != len(names):
+        problems.add(files["viewpoints"], "repeated viewpoint names")
+    pos = np.stack([_col(vp, c) for c in ("x", "y", "z")], axis=1).astype(np.float64).reshape(-1, 3)
+    problems.add(files["viewpoints"], "non-finite position", ~np.isfinite(pos).all(axis=1))
+    height = vp["height"].to_numpy(zero_copy_only=False).astype(np.float64)  # null -> NaN
+    problems.add(files["viewpoints"], "height must be finite and > 0 (or null)",
+                 ~np.isnan(height) & ~(np.isfinite(height) & (height > 0)))
+    problems.add(files["viewpoints"], "index must be 0..V-1 in row order", _col(vp, "index") != np.arange(len(names)))
+
+    cam_vp = np.array([index.get(n, -1) for n in _col(cams, "viewpoint").tolist()], dtype=np.int64)
+    problems.add(files["cameras"], "viewpoint not in the viewpoints table", cam_vp < 0)
+    pairs = set(zip(cam_vp.tolist(), _col(cams, "camera").tolist()))
+    missing = [names[v] for v in range(len(names)) if not all((v, k) in pairs for k in range(NUM_CAMERAS))]
+    if missing or cams.num_rows != NUM_CAMERAS * len(names):
+        problems.add(files["cameras"], f"expected cameras 0..5 of each of the {len(names)} viewpoints once, got "
+                     f"{cams.num_rows} rows" + (f" (incomplete: {missing[0]})" if missing else ""))
+    K = np.asarray(cams["K"].combine_chunks().flatten(), dtype=np.float64).reshape(-1, 3, 3)
+    T = np.asarray(cams["cam2ego"].combine_chunks().flatten(), dtype=np.float64).reshape(-1, 4, 4)
+    problems.add(files["cameras"], "K must be finite [fx 0 cx; 0 fy cy; 0 0 1] with fx, fy > 0",
+                 ~np.isfinite(K).all(axis=(1, 2)) | ~(K[:, 0, 0] > 0) | ~(K[:, 1, 1] > 0)
+                 | (np.abs(K[:, 2] - [0, 0, 1]).max(axis=1) > 0) | (K[:, 0, 1] != 0) | (K[:, 1, 0] != 0))
+    R = T[:, :3, :3]
+    ortho = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2)) if len(R) else np.zeros(0)
+    problems.add(files["cameras"], "cam2ego must be rigid (finite, orthonormal rotation, det +1, last row 0 0 0 1)",
+                 ~np.isfinite(T).all(axis=(1, 2)) | (ortho > 1e-6) | (np.linalg.det(R) < 0)
+                 | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > 0))
+    problems.add(files["cameras"], "width and height must be > 0",
+                 (_col(cams, "width") <= 0) | (_col(cams, "height") <= 0))
+
+    obj_ids = _col(objs, "object_id")
+    obj_index = {int(o): i for i, o in enumerate(obj_ids.tolist())}
+    if len(obj_index) != len(obj_ids):
+        problems.add(files["objects"], "repeated object ids")
+    world = np.stack([_col(objs, c) for c in BOX_COLUMNS], axis=1).astype(np.float64).reshape(-1, 7)
+    _check_boxes(problems, files["objects"], world)
+    problems.add(files["objects"], "num_points must be >= 3", _col(objs, "num_points") < 3)
+
+    for table, path in ((objs, files["objects"]), (boxes, files["boxes"])):
+        cid = _col(table, "class_id")
+        cname = _col(table, "class_name")
+        bad = (cid < 0) | (cid >= len(classes))
+        bad |= np.array([not b and classes[int(c)].name != n for b, c, n in zip(bad, cid, cname)], dtype=bool)
+        problems.add(path, "class_name / class_id not a pair of annotations/classes.csv", bad)
+
+    box_vp = np.array([index.get(n, -1) for n in _col(boxes, "viewpoint").tolist()], dtype=np.int64)
+    box_obj = np.array([obj_index.get(int(o), -1) for o in _col(boxes, "object_id").tolist()], dtype=np.int64)
+    problems.add(files["boxes"], "viewpoint not in the viewpoints table", box_vp < 0)
+    problems.add(files["boxes"], "object_id not in the objects table", box_obj < 0)
+    ego = np.stack([_col(boxes, c) for c in BOX_COLUMNS], axis=1).astype(np.float64).reshape(-1, 7)
+    _check_boxes(problems, files["boxes"], ego)
+    known = (box_vp >= 0) & (box_obj >= 0)
+    expect = world[np.where(known, box_obj, 0)].copy()
+    expect[:, :3] -= pos[np.where(known, box_vp, 0)] if len(pos) else 0
+    diff = np.abs(ego - expect)  # both canonical, so the sizes and yaw are equal too
+    problems.add(files["boxes"], "ego box differs from the object's world box minus the viewpoint position",
+                 known & (diff.max(axis=1) > TOL))
+    distance = _col(boxes, "distance")
+    problems.add(files["boxes"], "distance differs from |(cx, cy, cz)|",
+                 ~(np.abs(distance - np.linalg.norm(ego[:, :3], axis=1)) <= TOL))
+    vis = _col(boxes, "visible_cams").astype(np.int64)
+    problems.add(files["boxes"], "visible_cams must be in 1..63", (vis < 1) | (vis > 63))
+    pairs = list(zip(box_vp.tolist(), box_obj.tolist()))
+    if len(set(pairs)) != len(pairs):
+        problems.add(files["boxes"], "a (viewpoint, object) pair appears twice")
+    per_vp = np.bincount(box_vp[box_vp >= 0], minlength=len(names))
+    problems.add(files["viewpoints"], "num_boxes differs from the rows of the boxes table",
+                 _col(vp, "num_boxes") != per_vp)
+    return {"viewpoints": len(names), "viewpoints_with_boxes": int((per_vp > 0).sum()), "boxes": boxes.num_rows,
+            "objects": objs.num_rows}
+
+
+def check_mcap(problems: Problems, path: Path, num_viewpoints: int) -> None:
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception as e:  # any decoding error of the file is a problem to report, not a crash
+        problems.add(path, f"unreadable MCAP ({type(e).__name__}: {e})")
+        return
+    if summary is None or summary.statistics is None:
+        problems.add(path, "MCAP without a summary section")
+        return
+    expected = 1 + MESSAGES_PER_VIEWPOINT * num_viewpoints
+    if summary.statistics.message_count != expected:
+        problems.add(path, f"expected {expected} messages ({num_viewpoints} viewpoints), got "
+                     f"{summary.statistics.message_count}")
+
+
+def check_inputs(problems: Problems, root: Path, scans_root: Path, connectivity: Path | None, scan: str,
+                 entry: dict) -> None:
+    """Re-hash the source files of one scan against the manifest and the cameras table."""
+    for key, record in entry["inputs"].items():
+        if key == "images" or key == "connectivity" and connectivity is None:
+            continue
+        base = connectivity if key == "connectivity" else scans_root
+        path = base / record["path"]
+        if not path.is_file() or file_record(path, base) != record:
+            problems.add(path, f"input {key} changed since the build (size or sha256 differs)")
+    cams = pq.read_table(scan_outputs(root, entry["split"], scan)["cameras"], columns=["image", "image_sha256"])
+    for image, digest in zip(_col(cams, "image").tolist(), _col(cams, "image_sha256").tolist()):
+        path = scans_root / image
+        if not path.is_file() or file_record(path, scans_root)["sha256"] != digest:
+            problems.add(path, "source image missing or changed since the build")
+
+
+def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: str | os.PathLike | None = None
+                   ) -> list[str]:
+    """Every problem of the build folder ``root``, one line each (empty when the build is valid)."""
+    root = Path(root)
+    problems = Problems()
+    try:
+        manifest = read_manifest(root)
+    except FormatError as e:
+        return [str(e)]
+    config = manifest["config"]
+    scans_root = Path(scans_root) if scans_root is not None else Path(config.get("scans", ""))
+    classes = load_classes()
+    listed: set[Path] = set()
+    for scan, entry in manifest["scans"].items():
+        where = f"{root / 'manifest.json'}: scan {scan}"
+        if entry.get("status") != "ok":
+            problems.add(where, f"failed: {entry.get('reason')}")
+            continue
+        if entry.get("split") not in SPLITS:
+            problems.add(where, f"split must be one of {', '.join(SPLITS)}, got {entry.get('split')!r}")
+            continue
+        files = scan_outputs(root, entry["split"], scan)
+        present = set()  # outputs that exist and have a record: their content is checked too
+        for key, path in files.items():
+            listed.add(path)
+            record = entry.get("outputs", {}).get(key)
+            if record is None:
+                problems.add(where, f"no output record for {key}")
+            elif not path.is_file():
+                problems.add(path, "missing (listed in the manifest)")
+            else:
+                present.add(key)
+                if not record_matches(record, path, root):
+                    problems.add(path, "size or sha256 differs from the manifest")
+        if not set(TABLES) <= present:
+            continue
+        counts = check_scan(problems, root, scan, entry, classes)
+        for key, value in counts.items():
+            if entry["counts"].get(key) != value:
+                problems.add(where, f"counts.{key} is {entry['counts'].get(key)}, the tables hold {value}")
+        if counts and "mcap" in present:
+            check_mcap(problems, files["mcap"], counts["viewpoints"])
+        if inputs:
+            connectivity = Path(config["connectivity"]) if config.get("connectivity") else None
+            check_inputs(problems, root, scans_root, connectivity, scan, entry)
+    on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
+    for path in sorted(on_disk - listed):
+        problems.add(path, "not listed in the manifest (left over from another build?)")
+    return problems.lines
+
+
+def add_arguments(p) -> None:
+    p.add_argument("root", metavar="DIR", help="build folder written by 'm3d2 build'")
+    p.add_argument("--inputs", action="store_true", help="also re-hash the source files (house, ply, conf, "
+                   "connectivity, images) against the manifest")
+    p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
+
+
+def run(args) -> int:
+    lines = validate_build(args.root, inputs=args.inputs, scans_root=args.scans_root)
+    for line in lines:
+        print(line)
+    if lines:
+        print(f"{len(lines)} problem(s) in {args.root}")
+        return 1
+    manifest = read_manifest(args.root)
+    t = manifest["totals"]
+    print(f"ok: {args.root}: {t['scans_ok']} scans, {t['viewpoints']} viewpoints, {t['boxes']} boxes, "
+          f"{t['objects']} objects")
+    return 0
