@@ -1,0 +1,272 @@
+"""The detector's configuration: frozen dataclasses loaded from YAML, with type-checked ``--set`` overrides.
+
+Every number of the paper (sec. 3.1, 3.3, Implementation Details, supplementary Training Details) is a field
+whose default is the paper's value. A YAML file holds up to five sections (``model``, ``loss``, ``data``,
+``optim``, ``train``); a key that is not a field is an error, and so is a value of the wrong type.
+Only the ``build_*`` factories read these objects; everything else takes explicit arguments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from m3d2.errors import FormatError, InputError
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Backbone, BEV encoder (voxel sampling) and DETR-style head. Lengths in metres, ego frame."""
+
+    backbone: str = "cnn"  # cnn (from scratch) | timm (by name) | precomputed (features given as input)
+    cnn_channels: tuple[int, ...] = (32, 64, 128, 256)  # one stride-2 stage per entry
+    timm_name: str = "vit_base_patch16_224"
+    timm_pretrained: bool = False
+    feature_channels: int = 768  # channels of precomputed features (ViT-B/16 tokens in the official code)
+    embed_dim: int = 256
+    num_heads: int = 8
+    ffn_dim: int = 512
+    dropout: float = 0.1
+    bev_h: int = 11  # cells along y
+    bev_w: int = 11  # cells along x
+    x_range: tuple[float, float] = (-5.0, 5.0)
+    y_range: tuple[float, float] = (-5.0, 5.0)
+    num_z: int = 4  # height anchors per BEV query
+    z_range: tuple[float, float] = (-1.0, 2.0)
+    num_offsets: int = 2  # learned sampling points per height anchor (deformable attention)
+    depth_eps: float = 1e-5  # a reference point with camera depth <= eps is masked
+    encoder_layers: int = 6
+    decoder_layers: int = 6
+    num_queries: int = 100
+    num_classes: int = 17
+    box_z_range: tuple[float, float] = (-2.0, 2.5)  # range of predicted box centre heights
+    box_mode: str = "obb"  # obb (oriented targets) | aabb (axis-aligned targets, yaw 0: the official release)
+    topk: int = 50  # detections kept per viewpoint by post-processing
+
+    def __post_init__(self):
+        _check(self.backbone in ("cnn", "timm", "precomputed"), "model.backbone", "cnn, timm or precomputed")
+        _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
+        _check(self.embed_dim % self.num_heads == 0, "model.embed_dim", "a multiple of model.num_heads")
+        _check(self.embed_dim % 2 == 0, "model.embed_dim", "an even number")
+        for name in ("bev_h", "bev_w", "num_z", "num_offsets", "encoder_layers", "decoder_layers", "num_queries"):
+            _check(getattr(self, name) >= 1, f"model.{name}", ">= 1")
+        for name in ("x_range", "y_range", "z_range", "box_z_range"):
+            lo, hi = getattr(self, name)
+            _check(lo < hi, f"model.{name}", "[low, high] with low < high")
+        _check(len(self.cnn_channels) >= 1, "model.cnn_channels", "at least one stage")
+        _check(0.0 <= self.dropout < 1.0, "model.dropout", "in [0, 1)")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Hungarian matching costs and loss weights (DETR3D / BEVFormer values, as the paper)."""
+
+    focal_alpha: float = 0.25
+    focal_gamma: float = 2.0
+    cls_weight: float = 2.0
+    bbox_weight: float = 0.25
+    match_cls_cost: float = 2.0
+    match_bbox_cost: float = 0.25
+    aux_loss: bool = True  # losses on every decoder layer, not only the last
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """What is read from the shards and how: image size fed to the network, splits, loader workers."""
+
+    image_size: tuple[int, int] = (1024, 1280)  # (H, W) the six images are resized to; K scaled alike
+    train_split: str = "train"
+    val_split: str = "val_unseen"
+    filter_to_range: bool = True  # drop training boxes whose centre lies outside the BEV range
+    num_workers: int = 2
+
+    def __post_init__(self):
+        _check(min(self.image_size) >= 8, "data.image_size", "[H, W] of at least 8 pixels")
+        _check(self.num_workers >= 0, "data.num_workers", ">= 0")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """AdamW with linear warm-up then cosine decay, gradient clipping."""
+
+    lr: float = 1e-4
+    weight_decay: float = 0.01
+    betas: tuple[float, float] = (0.9, 0.999)
+    backbone_lr_mult: float = 1.0
+    warmup_steps: int = 500
+    min_lr_ratio: float = 1e-3  # the cosine ends at lr * min_lr_ratio
+    grad_clip: float = 35.0  # max gradient norm; 0 disables
+
+    def __post_init__(self):
+        _check(self.lr > 0, "optim.lr", "> 0")
+        _check(self.warmup_steps >= 0, "optim.warmup_steps", ">= 0")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Length of the run, batch, logging / validation / checkpoint periods, seed, device."""
+
+    max_steps: int = 200_000
+    batch_size: int = 8  # per process
+    log_every: int = 50
+    eval_every: int = 5000
+    ckpt_every: int = 1000
+    seed: int = 0
+    device: str = "auto"  # auto | cpu | cuda
+    select_metric: str = "mAP@0.25"  # best.pt maximises this val metric (val loss when m3d2 eval is missing)
+
+    def __post_init__(self):
+        for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
+            _check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
+        _check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
+
+
+@dataclass(frozen=True)
+class DetConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+def _check(ok: bool, where: str, expected: str) -> None:
+    if not ok:
+        raise InputError(f"config field '{where}': expected {expected}")
+
+
+def to_dict(cfg) -> dict:
+    """A plain nested dict (lists instead of tuples): what checkpoints and ``config.yaml`` store."""
+
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        return v
+
+    return plain(dataclasses.asdict(cfg))
+
+
+def to_yaml(cfg: DetConfig) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)
+
+
+def from_dict(data: dict, source: str = "<dict>") -> DetConfig:
+    """Build a :class:`DetConfig` from a nested dict; unknown sections/keys and wrong types are errors."""
+    if not isinstance(data, dict):
+        raise FormatError(source, None, "<root>", "a mapping of sections", type(data).__name__)
+    section_types = typing.get_type_hints(DetConfig)
+    unknown = set(data) - set(section_types)
+    if unknown:
+        raise FormatError(source, None, sorted(unknown)[0], f"one of the sections {', '.join(section_types)}")
+    sections = {name: _build_section(cls, data.get(name) or {}, source, name) for name, cls in section_types.items()}
+    return DetConfig(**sections)
+
+
+def _build_section(cls: type, values: dict, source: str, section: str):
+    if not isinstance(values, dict):
+        raise FormatError(source, None, section, "a mapping of fields", values)
+    hints = typing.get_type_hints(cls)
+    unknown = set(values) - set(hints)
+    if unknown:
+        raise FormatError(source, None, f"{section}.{sorted(unknown)[0]}", f"a field of {section}: {', '.join(hints)}")
+    kwargs = {k: _coerce(v, hints[k], source, f"{section}.{k}") for k, v in values.items()}
+    return cls(**kwargs)
+
+
+def _coerce(value, tp, source: str, where: str):
+    """Check ``value`` (parsed YAML) against the annotation ``tp``; ints are accepted for floats."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise FormatError(source, None, where, f"a list ({_type_name(tp)})", value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], source, where) for v in value)
+        if len(value) != len(args):
+            raise FormatError(source, None, where, f"a list of {len(args)} ({_type_name(tp)})", value)
+        return tuple(_coerce(v, a, source, where) for v, a in zip(value, args))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise FormatError(source, None, where, "true or false", value)
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise FormatError(source, None, where, "an integer", value)
+        return value
+    if tp is float:
+        if isinstance(value, str):  # PyYAML reads 1e-4 (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                raise FormatError(source, None, where, "a number", value) from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise FormatError(source, None, where, "a number", value)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise FormatError(source, None, where, "a string", value)
+        return value
+    raise TypeError(f"unsupported config annotation {tp!r} for {where}")  # a programming error, not input
+
+
+def _type_name(tp) -> str:
+    return tp.__name__ if isinstance(tp, type) and not isinstance(tp, types.GenericAlias) else str(tp)
+
+
+def resolve_config_path(path: str | os.PathLike) -> Path:
+    """``path`` as given, or a name of a config shipped in ``bsg/configs`` (``det_demo`` or ``det_demo.yaml``)."""
+    p = Path(path)
+    if p.exists():
+        return p
+    for candidate in (CONFIG_DIR / p.name, CONFIG_DIR / f"{p.name}.yaml"):
+        if candidate.exists():
+            return candidate
+    raise InputError(f"config file not found: {path} (nor a shipped config in {CONFIG_DIR})")
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: typing.Sequence[str] = ()) -> DetConfig:
+    """Read a YAML config (defaults when ``path`` is None) and apply ``section.key=value`` overrides.
+
+    Override values are parsed as YAML (``8``, ``0.5``, ``true``, ``[128, 160]``) and type-checked.
+    """
+    data: dict = {}
+    source = "<defaults>"
+    if path is not None:
+        p = resolve_config_path(path)
+        source = str(p)
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise FormatError(p, None, "<yaml>", "valid YAML", str(e).splitlines()[0]) from e
+    cfg = from_dict(data, source)
+    return apply_overrides(cfg, overrides)
+
+
+def apply_overrides(cfg: DetConfig, overrides: typing.Sequence[str]) -> DetConfig:
+    """Return ``cfg`` with each ``section.key=value`` applied (same checks as a YAML file)."""
+    data = to_dict(cfg)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) != 2:
+            raise InputError(f"--set {item!r}: expected section.key=value, e.g. model.num_z=8")
+        section, name = parts
+        if section not in data or name not in data[section]:
+            raise InputError(f"--set {item!r}: unknown config field '{key}'")
+        try:
+            data[section][name] = yaml.safe_load(raw)
+        except yaml.YAMLError as e:
+            raise InputError(f"--set {item!r}: value is not valid YAML") from e
+    try:
+        return from_dict(data, "--set")
+    except FormatError as e:
+        raise InputError(str(e)) from e

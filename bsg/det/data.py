@@ -1,0 +1,119 @@
+"""Training data from the shards: one viewpoint = six resized images, scaled intrinsics, cam-to-ego, boxes.
+
+The reader is anything with the ``m3d2.shards.ShardReader`` API (``keys(split)``, ``sample(scan, viewpoint,
+images)``); :func:`open_reader` opens a build folder. Resizing the images to ``(H, W)`` scales ``K`` by
+``diag(W / W0, H / H0, 1)``: with pixel coordinates measured from the top-left corner (m3d2.geometry) the
+continuous image point ``u`` maps to ``u * W / W0`` exactly.
+"""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from bsg.det.boxes import axis_aligned, encode_boxes
+from m3d2.errors import FormatError, InputError
+
+
+def open_reader(root: str | os.PathLike):
+    """``m3d2.shards.ShardReader(root)``; imported here so the rest of the package works without the builder."""
+    try:
+        from m3d2.shards import ShardReader
+    except ImportError as e:
+        raise InputError(f"--shards {root}: m3d2.shards.ShardReader is not available ({e})") from e
+    if not os.path.isdir(root):
+        raise InputError(f"--shards {root}: not a folder (expected a build folder written by 'm3d2 build')")
+    return ShardReader(root)
+
+
+def resize_views(images: np.ndarray, K: np.ndarray, size_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """images (N, H0, W0, 3) uint8, K (N, 3, 3) -> images (N, H, W, 3) and the matching K (N, 3, 3)."""
+    H, W = size_hw
+    H0, W0 = images.shape[1:3]
+    if (H0, W0) == (H, W):
+        return images, np.asarray(K, dtype=np.float64)
+    interp = cv2.INTER_AREA if H < H0 else cv2.INTER_LINEAR
+    out = np.stack([cv2.resize(im, (W, H), interpolation=interp) for im in images])
+    scale = np.diag([W / W0, H / H0, 1.0])
+    return out, scale @ np.asarray(K, dtype=np.float64)
+
+
+class DetectionDataset(Dataset):
+    """Item ``i`` of ``keys``: a dict with ``images`` (6, 3, H, W) uint8, ``K`` (6, 3, 3) and ``cam2ego``
+    (6, 4, 4) float32, ``boxes`` (n, 7) float32 ego-frame targets, ``labels`` (n,) int64, ``key`` (scan, vp).
+
+    ``box_mode`` ``aabb`` turns the targets into their enclosing axis-aligned boxes (yaw 0); ``bev_range``
+    ``(x_lo, x_hi, y_lo, y_hi)``, when given, drops targets whose centre lies outside the BEV grid.
+    """
+
+    def __init__(self, reader, keys, image_size: tuple[int, int], box_mode: str = "obb", bev_range=None):
+        self.reader, self.keys = reader, list(keys)
+        self.image_size, self.box_mode, self.bev_range = tuple(image_size), box_mode, bev_range
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def __getitem__(self, i: int) -> dict:
+        scan, vp = self.keys[i]
+        s = self.reader.sample(scan, vp, images=True)
+        images, K = resize_views(np.asarray(s.images), s.K, self.image_size)
+        boxes = np.asarray(s.boxes, dtype=np.float64).reshape(-1, 7)
+        labels = np.asarray(s.class_ids, dtype=np.int64).reshape(-1)
+        if not np.isfinite(boxes).all() or len(labels) != len(boxes):
+            raise FormatError(f"{scan}/{vp}", None, "boxes", "finite (N, 7) boxes with N class ids")
+        if self.box_mode == "aabb":
+            boxes = axis_aligned(boxes)
+        if self.bev_range is not None:
+            x_lo, x_hi, y_lo, y_hi = self.bev_range
+            keep = (boxes[:, 0] >= x_lo) & (boxes[:, 0] < x_hi) & (boxes[:, 1] >= y_lo) & (boxes[:, 1] < y_hi)
+            boxes, labels = boxes[keep], labels[keep]
+        return {
+            "images": torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2))),  # (6, 3, H, W)
+            "K": torch.from_numpy(K).float(),
+            "cam2ego": torch.from_numpy(np.asarray(s.cam2ego, dtype=np.float64)).float(),
+            "boxes": torch.from_numpy(boxes).float(),
+            "labels": torch.from_numpy(labels),
+            "key": (scan, vp),
+        }
+
+
+def collate(items: list[dict]) -> dict:
+    """Stack the camera tensors to (B, 6, ...); targets stay a list of dicts with ``labels``, ``boxes`` and
+    their 8-vector ``codes``."""
+    return {
+        "images": torch.stack([it["images"] for it in items]),
+        "K": torch.stack([it["K"] for it in items]),
+        "cam2ego": torch.stack([it["cam2ego"] for it in items]),
+        "targets": [{"labels": it["labels"], "boxes": it["boxes"], "codes": encode_boxes(it["boxes"])} for it in items],
+        "keys": [it["key"] for it in items],
+    }
+
+
+class ResumableSampler(Sampler[int]):
+    """DistributedSampler's order (a permutation per ``seed + epoch``, padded by wrap-around to a multiple of
+    ``world``, rank ``r`` taking every ``world``-th index from ``r``) that can start part-way through an
+    epoch, so a resumed run sees exactly the samples an uninterrupted one would."""
+
+    def __init__(self, n: int, seed: int, rank: int = 0, world: int = 1, shuffle: bool = True):
+        self.n, self.seed, self.rank, self.world, self.shuffle = n, seed, rank, world, shuffle
+        self.per_rank = -(-n // world)
+        self.epoch, self.start = 0, 0
+
+    def set_epoch(self, epoch: int, start: int = 0) -> None:
+        self.epoch, self.start = epoch, start
+
+    def __iter__(self):
+        if self.shuffle:
+            g = torch.Generator().manual_seed(self.seed + self.epoch)
+            order = torch.randperm(self.n, generator=g).tolist()
+        else:
+            order = list(range(self.n))
+        order = (order * (-(-self.per_rank * self.world // max(self.n, 1))))[: self.per_rank * self.world]
+        return iter(order[self.rank :: self.world][self.start :])
+
+    def __len__(self) -> int:
+        return self.per_rank - self.start

@@ -1,0 +1,120 @@
+"""DETR-style 3D box head on the BEV features (paper sec. 3.3).
+
+Object queries carry a reference point in the normalised box range; each decoder layer (self-attention,
+cross-attention to the BEV cells, FFN) predicts 17 class logits and a box encoding
+``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` whose centre refines the reference point
+(DETR3D's iterative refinement). Outputs of every layer are returned for the auxiliary losses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from bsg.det.encoder import FFN
+
+
+def inverse_sigmoid(x: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+    x = x.clamp(eps, 1 - eps)
+    return torch.log(x / (1 - x))
+
+
+class MLP(nn.Module):
+    def __init__(self, d_in: int, hidden: int, d_out: int, layers: int = 2):
+        super().__init__()
+        dims = [d_in] + [hidden] * (layers - 1) + [d_out]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
+
+    def forward(self, x):
+        for i, layer in enumerate(self.layers):
+            x = layer(x) if i == len(self.layers) - 1 else torch.relu(layer(x))
+        return x
+
+
+class DecoderLayer(nn.Module):
+    """Self-attention over object queries -> cross-attention to the BEV cells -> FFN (post-norm)."""
+
+    def __init__(self, dim: int, num_heads: int, ffn_dim: int, dropout: float):
+        super().__init__()
+        self.self_attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
+        self.cross_attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
+        self.ffn = FFN(dim, ffn_dim, dropout)
+        self.norms = nn.ModuleList([nn.LayerNorm(dim) for _ in range(3)])
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x, query_pos, bev, bev_pos):
+        q = x + query_pos
+        x = self.norms[0](x + self.dropout(self.self_attn(q, q, x, need_weights=False)[0]))
+        attn = self.cross_attn(x + query_pos, bev + bev_pos, bev, need_weights=False)[0]
+        x = self.norms[1](x + self.dropout(attn))
+        return self.norms[2](x + self.dropout(self.ffn(x)))
+
+
+class DetectionHead(nn.Module):
+    """BEV features (B, Q_bev, D) -> per-layer ``logits`` (L, B, Q, C) and box ``codes`` (L, B, Q, 8).
+
+    Centres are ``sigmoid(inverse_sigmoid(ref) + delta)`` scaled to ``x_range, y_range, box_z_range`` (ego
+    metres), so a prediction never leaves the BEV range. With ``axis_aligned`` the yaw code is fixed to
+    ``(sin, cos) = (0, 1)``.
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        num_queries: int,
+        num_layers: int,
+        num_heads: int,
+        ffn_dim: int,
+        dropout: float,
+        num_classes: int,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+        box_z_range: tuple[float, float],
+        cell_centres: torch.Tensor,
+        axis_aligned: bool = False,
+    ):
+        super().__init__()
+        self.axis_aligned = axis_aligned
+        self.query_embed = nn.Embedding(num_queries, dim)
+        self.query_ref = nn.Embedding(num_queries, 3)  # initial reference points, pre-sigmoid
+        nn.init.uniform_(self.query_ref.weight, -2.0, 2.0)
+        self.ref_pos = MLP(3, dim, dim)  # reference point -> query positional encoding
+        self.bev_pos = MLP(2, dim, dim)  # BEV cell centre -> key positional encoding
+        self.layers = nn.ModuleList([DecoderLayer(dim, num_heads, ffn_dim, dropout) for _ in range(num_layers)])
+        self.cls_branches = nn.ModuleList([nn.Linear(dim, num_classes) for _ in range(num_layers)])
+        self.reg_branches = nn.ModuleList([MLP(dim, dim, 8) for _ in range(num_layers)])
+        lo = torch.tensor([x_range[0], y_range[0], box_z_range[0]])
+        span = torch.tensor([x_range[1], y_range[1], box_z_range[1]]) - lo
+        self.register_buffer("box_lo", lo, persistent=False)
+        self.register_buffer("box_span", span, persistent=False)
+        self.register_buffer("bev_xy", (cell_centres - lo[:2]) / span[:2], persistent=False)  # (Q_bev, 2) in [0, 1]
+        self._reset_parameters()
+
+    def _reset_parameters(self):
+        prior = -math.log((1 - 0.01) / 0.01)  # focal-loss prior: every class starts at probability 0.01
+        for cls, reg in zip(self.cls_branches, self.reg_branches):
+            nn.init.constant_(cls.bias, prior)
+            last = reg.layers[-1]
+            nn.init.zeros_(last.weight)
+            with torch.no_grad():
+                last.bias.copy_(torch.tensor([0.0, 0.0, 0.0, math.log(0.5), math.log(0.5), math.log(0.5), 0.0, 1.0]))
+
+    def forward(self, bev: torch.Tensor) -> dict[str, torch.Tensor]:
+        B = bev.shape[0]
+        x = self.query_embed.weight[None].expand(B, -1, -1)  # (B, Q, D)
+        ref = self.query_ref.weight.sigmoid()[None].expand(B, -1, -1)  # (B, Q, 3) in [0, 1]
+        bev_pos = self.bev_pos(self.bev_xy)[None]  # (1, Q_bev, D)
+        all_logits, all_codes = [], []
+        for layer, cls, reg in zip(self.layers, self.cls_branches, self.reg_branches):
+            x = layer(x, self.ref_pos(ref), bev, bev_pos)
+            delta = reg(x)  # (B, Q, 8)
+            centre01 = (inverse_sigmoid(ref) + delta[..., :3]).sigmoid()
+            rest = delta[..., 3:]
+            if self.axis_aligned:
+                rest = torch.cat([rest[..., :3], torch.zeros_like(rest[..., 3:4]), torch.ones_like(rest[..., 4:5])], -1)
+            all_codes.append(torch.cat([centre01 * self.box_span + self.box_lo, rest], dim=-1))
+            all_logits.append(cls(x))
+            ref = centre01.detach()
+        return {"logits": torch.stack(all_logits), "codes": torch.stack(all_codes)}

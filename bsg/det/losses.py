@@ -1,0 +1,100 @@
+"""Set-prediction losses (paper sec. 3.3): sigmoid focal loss on classes, L1 on matched box encodings.
+
+:class:`SetCriterion` returns a dict of named, unweighted terms: ``loss_cls`` / ``loss_bbox`` for the last
+decoder layer and ``loss_cls_<l>`` / ``loss_bbox_<l>`` for the earlier ones (auxiliary losses).
+:func:`weighted_total` applies the weights, in one place. Both terms are normalised by the number of
+ground-truth boxes in the global batch (averaged over DDP processes, as DETR), so a run over W processes
+with batch b equals one process with batch W * b.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+
+from bsg.det.matcher import HungarianMatcher, build_matcher
+
+
+def sigmoid_focal_loss(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
+    """Summed focal loss (Lin et al.) of logits (..., C) against one-hot ``targets`` of the same shape."""
+    p = logits.sigmoid()
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
+    p_t = p * targets + (1 - p) * (1 - targets)
+    alpha_t = alpha * targets + (1 - alpha) * (1 - targets)
+    return (alpha_t * ce * (1 - p_t).pow(gamma)).sum()
+
+
+class SetCriterion(torch.nn.Module):
+    def __init__(self, matcher: HungarianMatcher, num_classes: int, alpha: float, gamma: float, aux_loss: bool = True):
+        super().__init__()
+        self.matcher, self.num_classes, self.alpha, self.gamma, self.aux_loss = (
+            matcher,
+            num_classes,
+            alpha,
+            gamma,
+            aux_loss,
+        )
+
+    @staticmethod
+    def _matched(indices, targets, device):
+        """Flatten the per-viewpoint matches: (batch index, query index) of the predictions, target labels
+        and target codes, each of length M = number of matched pairs in the batch."""
+        batch = torch.cat([torch.full_like(src, b) for b, (src, _) in enumerate(indices)]).to(device)
+        query = torch.cat([src for src, _ in indices]).to(device)
+        labels = torch.cat([t["labels"][tgt.to(t["labels"].device)] for t, (_, tgt) in zip(targets, indices)])
+        codes = torch.cat([t["codes"][tgt.to(t["codes"].device)] for t, (_, tgt) in zip(targets, indices)])
+        return batch, query, labels.to(device), codes.to(device)
+
+    def loss_labels(self, logits, matched, num_boxes) -> dict[str, torch.Tensor]:
+        """logits (B, Q, C): matched queries should score their class, every other query nothing."""
+        batch, query, labels, _ = matched
+        onehot = torch.zeros_like(logits)
+        onehot[batch, query, labels] = 1.0
+        return {"loss_cls": sigmoid_focal_loss(logits, onehot, self.alpha, self.gamma) / num_boxes}
+
+    def loss_boxes(self, codes, matched, num_boxes) -> dict[str, torch.Tensor]:
+        """codes (B, Q, 8): L1 between matched predicted and target encodings."""
+        batch, query, _, tgt = matched
+        return {"loss_bbox": F.l1_loss(codes[batch, query], tgt.to(codes.dtype), reduction="sum") / num_boxes}
+
+    def layer_losses(self, logits, codes, targets, num_boxes) -> dict[str, torch.Tensor]:
+        matched = self._matched(self.matcher(logits, codes, targets), targets, logits.device)
+        return {**self.loss_labels(logits, matched, num_boxes), **self.loss_boxes(codes, matched, num_boxes)}
+
+    def forward(self, outputs: dict[str, torch.Tensor], targets: list[dict], across_ranks: bool = True):
+        """``outputs`` from the model (``logits`` (L, B, Q, C), ``codes`` (L, B, Q, 8)); ``targets[b]`` has
+        ``labels`` (n_b,) and ``codes`` (n_b, 8) on the outputs' device. ``across_ranks=False`` normalises by
+        this process's boxes only (evaluation on one process). Returns the dict of unweighted terms."""
+        logits, codes = outputs["logits"], outputs["codes"]
+        num_boxes = torch.tensor(float(sum(len(t["labels"]) for t in targets)), device=logits.device)
+        if across_ranks and dist.is_available() and dist.is_initialized():
+            dist.all_reduce(num_boxes)
+            num_boxes = num_boxes / dist.get_world_size()
+        num_boxes = num_boxes.clamp_min(1.0)
+        terms = self.layer_losses(logits[-1], codes[-1], targets, num_boxes)
+        if self.aux_loss:
+            for layer in range(logits.shape[0] - 1):
+                aux = self.layer_losses(logits[layer], codes[layer], targets, num_boxes)
+                terms.update({f"{k}_{layer}": v for k, v in aux.items()})
+        return terms
+
+
+def loss_weights(cls_weight: float, bbox_weight: float) -> dict[str, float]:
+    """Weight of a term by its name's stem (``loss_cls_3`` has the weight of ``loss_cls``)."""
+    return {"loss_cls": cls_weight, "loss_bbox": bbox_weight}
+
+
+def weighted_total(terms: dict[str, torch.Tensor], weights: dict[str, float]) -> torch.Tensor:
+    """The training loss: sum of every term times the weight of its stem."""
+    total = 0.0
+    for name, value in terms.items():
+        stem = name.rstrip("0123456789").rstrip("_")
+        total = total + weights[stem] * value
+    return total
+
+
+def build_criterion(cfg) -> tuple[SetCriterion, dict[str, float]]:
+    c = cfg.loss
+    criterion = SetCriterion(build_matcher(cfg), cfg.model.num_classes, c.focal_alpha, c.focal_gamma, c.aux_loss)
+    return criterion, loss_weights(c.cls_weight, c.bbox_weight)

@@ -1,0 +1,88 @@
+"""The BEV detector: six camera images -> backbone features -> BEV features B -> 3D boxes.
+
+Inputs per viewpoint are the six horizontal cameras (m3d2 shards): images, intrinsics ``K`` for the image
+size fed to the network and ``cam2ego`` (OpenCV camera -> ego frame). Outputs are in the ego frame, metres.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD, build_backbone
+from bsg.det.encoder import BEVEncoder
+from bsg.det.head import DetectionHead
+
+
+class BEVDetector(nn.Module):
+    def __init__(self, backbone: nn.Module, encoder: BEVEncoder, head: DetectionHead):
+        super().__init__()
+        self.backbone, self.encoder, self.head = backbone, encoder, head
+        self.register_buffer("pixel_mean", torch.tensor(PIXEL_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
+        self.register_buffer("pixel_std", torch.tensor(PIXEL_STD).view(1, 3, 1, 1) * 255, persistent=False)
+
+    def forward(self, K, cam2ego, images=None, features=None, image_hw=None) -> dict[str, torch.Tensor]:
+        """K (B, N, 3, 3), cam2ego (B, N, 4, 4), and either ``images`` (B, N, 3, H, W) RGB in [0, 255]
+        (uint8 or float) or precomputed ``features`` (B, N, C, Hf, Wf) with ``image_hw`` = (H, W) of the
+        images K refers to.
+
+        Returns ``logits`` (L, B, Q, 17) and ``codes`` (L, B, Q, 8) for the L decoder layers (the last is
+        the prediction), and ``bev`` (B, bev_h * bev_w, D).
+        """
+        bev = self.encode_bev(K, cam2ego, images=images, features=features, image_hw=image_hw)
+        return {**self.head(bev), "bev": bev}
+
+    def encode_bev(self, K, cam2ego, images=None, features=None, image_hw=None) -> torch.Tensor:
+        """BEV features (B, bev_h * bev_w, D) alone (what ``bsg extract-bev`` stores)."""
+        feats, image_hw = self.camera_features(images, features, image_hw)
+        return self.encoder(feats, K.float(), cam2ego.float(), image_hw)
+
+    def camera_features(self, images, features, image_hw):
+        """(B, N, D, Hf, Wf) features of every camera, computed in one backbone call over B * N images."""
+        if (images is None) == (features is None):
+            raise ValueError("BEVDetector: give exactly one of images or features")
+        if images is not None:
+            B, N, C, H, W = images.shape
+            x = (images.reshape(B * N, C, H, W).float() - self.pixel_mean) / self.pixel_std  # (B*N, 3, H, W)
+            image_hw = (H, W)
+        else:
+            if image_hw is None:
+                raise ValueError("BEVDetector: precomputed features need image_hw, the size K refers to")
+            B, N, C, H, W = features.shape
+            x = features.reshape(B * N, C, H, W).float()  # (B*N, C, Hf, Wf)
+        f = self.backbone(x)
+        return f.view(B, N, *f.shape[1:]), tuple(image_hw)  # (B, N, D, Hf, Wf)
+
+
+def build_model(cfg) -> BEVDetector:
+    m = cfg.model
+    encoder = BEVEncoder(
+        dim=m.embed_dim,
+        bev_h=m.bev_h,
+        bev_w=m.bev_w,
+        x_range=m.x_range,
+        y_range=m.y_range,
+        num_z=m.num_z,
+        z_range=m.z_range,
+        num_offsets=m.num_offsets,
+        num_layers=m.encoder_layers,
+        num_heads=m.num_heads,
+        ffn_dim=m.ffn_dim,
+        dropout=m.dropout,
+        depth_eps=m.depth_eps,
+    )
+    head = DetectionHead(
+        dim=m.embed_dim,
+        num_queries=m.num_queries,
+        num_layers=m.decoder_layers,
+        num_heads=m.num_heads,
+        ffn_dim=m.ffn_dim,
+        dropout=m.dropout,
+        num_classes=m.num_classes,
+        x_range=m.x_range,
+        y_range=m.y_range,
+        box_z_range=m.box_z_range,
+        cell_centres=encoder.cell_centres,
+        axis_aligned=m.box_mode == "aabb",
+    )
+    return BEVDetector(build_backbone(cfg), encoder, head)

@@ -1,0 +1,114 @@
+"""``bsg predict``: detections of a split in the predictions table that ``m3d2 eval`` reads.
+
+Table (Parquet): one row per detection, columns ``scan, viewpoint, class_name`` (str), ``score`` (float64 in
+[0, 1]), ``cx, cy, cz, dx, dy, dz, yaw`` (float64; ego frame, gravity centre, full extents, canonical
+``dx >= dy``, ``yaw in [-pi/2, pi/2)``). Rows are ordered by key, then by descending score.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from torch.utils.data import DataLoader
+from tqdm import tqdm
+
+from bsg.det.baseline import prior_from_reader
+from bsg.det.checkpoint import load_model
+from bsg.det.data import DetectionDataset, collate, open_reader
+from bsg.det.distributed import resolve_device
+from bsg.det.postprocess import Detections, postprocess
+from m3d2.annotations import SPLITS, class_names
+from m3d2.errors import InputError
+from m3d2.io.atomic import atomic_write
+
+BOX_COLUMNS = ("cx", "cy", "cz", "dx", "dy", "dz", "yaw")
+
+
+def predictions_table(results: list[tuple[tuple[str, str], Detections]], min_score: float = 0.0) -> pa.Table:
+    """Rows of every viewpoint's detections with ``score >= min_score`` (schema in the module docstring)."""
+    names = np.asarray(class_names())
+    cols: dict[str, list] = {"scan": [], "viewpoint": [], "class_name": [], "score": [], "boxes": []}
+    for (scan, vp), det in sorted(results, key=lambda r: r[0]):
+        keep = det.scores >= min_score
+        n = int(keep.sum())
+        cols["scan"] += [scan] * n
+        cols["viewpoint"] += [vp] * n
+        cols["class_name"] += names[det.labels[keep]].tolist()
+        cols["score"].append(det.scores[keep])
+        cols["boxes"].append(det.boxes[keep])
+    scores = np.concatenate(cols["score"]) if cols["score"] else np.zeros(0)
+    boxes = np.concatenate(cols["boxes"]) if cols["boxes"] else np.zeros((0, 7))
+    arrays = {
+        "scan": pa.array(cols["scan"], pa.string()),
+        "viewpoint": pa.array(cols["viewpoint"], pa.string()),
+        "class_name": pa.array(cols["class_name"], pa.string()),
+        "score": pa.array(scores.astype(np.float64)),
+    }
+    arrays.update({c: pa.array(boxes[:, i].astype(np.float64)) for i, c in enumerate(BOX_COLUMNS)})
+    return pa.table(arrays)
+
+
+def write_predictions(table: pa.Table, path: str | os.PathLike) -> None:
+    with atomic_write(path, "wb") as f:
+        pq.write_table(table, f)
+
+
+def to_device(batch: dict, device: torch.device) -> dict:
+    """Move the camera tensors and the targets of a collated batch to ``device``."""
+    out = {k: batch[k].to(device, non_blocking=True) for k in ("images", "K", "cam2ego")}
+    out["targets"] = [{k: v.to(device) for k, v in t.items()} for t in batch["targets"]]
+    out["keys"] = batch["keys"]
+    return out
+
+
+@torch.no_grad()
+def predict(model, loader, device: torch.device, topk: int, progress: bool = True) -> list:
+    """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode)."""
+    model.eval()
+    results = []
+    for batch in tqdm(loader, desc="predict", disable=not progress, leave=False):
+        b = to_device(batch, device)
+        out = model(b["K"], b["cam2ego"], images=b["images"])
+        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk)))
+    return results
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--ckpt", help="checkpoint written by 'bsg train-det' (RUN/best.pt)")
+    source.add_argument(
+        "--prior", action="store_true", help="no-image baseline: class / position frequencies of the train split"
+    )
+    parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to predict (default val_unseen)")
+    parser.add_argument("-o", "--out", required=True, help="output Parquet file")
+    parser.add_argument("--topk", type=int, default=None, help="detections per viewpoint (default: model.topk, 50)")
+    parser.add_argument("--min-score", type=float, default=0.0, help="drop detections scoring below this")
+    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+
+
+def run(args: argparse.Namespace) -> int:
+    reader = open_reader(args.shards)
+    keys = reader.keys(split=args.split)
+    if not keys:
+        raise InputError(f"--split {args.split}: no viewpoints in {args.shards}")
+    if args.prior:
+        prior = prior_from_reader(reader, "train", topk=args.topk or 50)
+        results = [(key, prior) for key in keys]
+    else:
+        device = resolve_device(args.device)
+        model, cfg = load_model(args.ckpt, device)
+        ds = DetectionDataset(reader, keys, cfg.data.image_size, cfg.model.box_mode)
+        loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)
+        results = predict(model, loader, device, args.topk or cfg.model.topk)
+    table = predictions_table(results, args.min_score)
+    write_predictions(table, args.out)
+    print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split} to {args.out}")
+    return 0

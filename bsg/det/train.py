@@ -1,0 +1,56 @@
+"""``bsg train-det``: train the BEV detector on Matterport3D^2 shards (``torchrun`` for several processes).
+
+bsg train-det --shards DIR --config det_demo --out RUN [--resume] [--set model.num_z=8 ...]
+torchrun --nproc_per_node 2 -m bsg train-det --shards DIR --config det_demo --out RUN
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bsg.det.checkpoint import load_checkpoint
+from bsg.det.config import apply_overrides, from_dict, load_config
+from bsg.det.data import open_reader
+from bsg.det.engine import NonFiniteLoss, train
+from bsg.det.validation import m3d2_evaluator
+from m3d2.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--config", help="YAML config, or the name of a shipped one (det_demo, det_paper)")
+    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt, exactly")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a config field, type-checked (repeatable), e.g. --set model.num_z=8",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def resolve(args: argparse.Namespace):
+    """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
+    if args.config:
+        return load_config(args.config, args.set)
+    if args.resume:
+        ckpt = Path(args.out) / "last.pt"
+        return apply_overrides(from_dict(load_checkpoint(ckpt)["config"], str(ckpt)), args.set)
+    raise InputError("--config is required (a YAML file or det_demo / det_paper) unless --resume is given")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = resolve(args)
+    reader = open_reader(args.shards)
+    evaluator = m3d2_evaluator(args.shards, cfg.data.val_split)
+    try:
+        summary = train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator, progress=not args.no_progress)
+    except NonFiniteLoss as e:
+        print(f"bsg train-det: {e}", file=sys.stderr)
+        return 1
+    print(f"done: step {summary['step']}, best {summary['best']}, run {summary['out']}")
+    return 0

@@ -1,0 +1,66 @@
+"""Detector config: paper defaults, shipped YAML files, unknown keys and wrong types are errors."""
+
+import pytest
+
+from bsg.det.config import DetConfig, apply_overrides, from_dict, load_config, to_dict
+from m3d2.errors import FormatError, InputError
+
+
+def test_paper_defaults():
+    c = DetConfig()
+    assert (c.model.bev_h, c.model.bev_w, c.model.x_range, c.model.y_range) == (11, 11, (-5.0, 5.0), (-5.0, 5.0))
+    assert (c.model.num_z, c.model.z_range) == (4, (-1.0, 2.0))
+    assert (c.loss.focal_alpha, c.loss.focal_gamma, c.loss.cls_weight, c.loss.bbox_weight) == (0.25, 2.0, 2.0, 0.25)
+    assert (c.loss.match_cls_cost, c.loss.match_bbox_cost, c.loss.aux_loss) == (2.0, 0.25, True)
+    assert (c.optim.lr, c.optim.weight_decay) == (1e-4, 0.01)
+
+
+@pytest.mark.parametrize("name", ["det_tiny", "det_demo", "det_paper.yaml"])
+def test_shipped_configs_load_and_round_trip(name):
+    cfg = load_config(name)
+    assert from_dict(to_dict(cfg)) == cfg
+
+
+def test_paper_yaml_equals_defaults_where_it_states_paper_values():
+    paper, default = load_config("det_paper"), DetConfig()
+    assert paper.model == default.model and paper.loss == default.loss and paper.optim == default.optim
+
+
+def test_unknown_key_is_an_error(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("model:\n  num_zz: 8\n")
+    with pytest.raises(FormatError, match=r"model\.num_zz"):
+        load_config(p)
+    p.write_text("modle:\n  num_z: 8\n")
+    with pytest.raises(FormatError, match="modle"):
+        load_config(p)
+
+
+def test_wrong_type_in_yaml_names_the_field(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("model:\n  num_z: 2.5\n")
+    with pytest.raises(FormatError, match=r"model\.num_z.*integer"):
+        load_config(p)
+
+
+def test_overrides_are_type_checked():
+    cfg = apply_overrides(DetConfig(), ["model.num_z=8", "optim.lr=1e-3", "data.image_size=[64, 80]"])
+    assert (cfg.model.num_z, cfg.optim.lr, cfg.data.image_size) == (8, 1e-3, (64, 80))
+    for bad, match in [
+        ("model.num_z=abc", "integer"),
+        ("model.num_zed=3", "unknown"),
+        ("num_z=3", "section.key"),
+        ("model.aux=1", "unknown"),
+        ("loss.aux_loss=3", "true or false"),
+        ("data.image_size=[1, 2, 3]", "list of 2"),
+        ("model.box_mode=obbb", "obb or aabb"),
+    ]:
+        with pytest.raises(InputError, match=match):
+            apply_overrides(DetConfig(), [bad])
+
+
+def test_validation_of_values():
+    with pytest.raises(InputError, match="multiple of model.num_heads"):
+        apply_overrides(DetConfig(), ["model.embed_dim=100", "model.num_heads=8"])
+    with pytest.raises(InputError, match="z_range"):
+        apply_overrides(DetConfig(), ["model.z_range=[2, -1]"])

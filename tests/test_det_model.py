@@ -1,0 +1,80 @@
+"""Model-level contracts: camera masking, permutation invariance, precomputed features, AABB mode, timm lazily."""
+
+import importlib.util
+
+import pytest
+import torch
+
+from bsg.det.backbone import build_backbone
+from bsg.det.config import load_config
+from bsg.det.model import build_model
+from bsg.det.toy import horizontal_rig
+
+
+def rig(B=2, hw=(48, 64)):
+    K, cam2ego = horizontal_rig(hw[1], hw[0])
+    K = torch.from_numpy(K).float()[None].repeat(B, 1, 1, 1)
+    cam2ego = torch.from_numpy(cam2ego).float()[None].repeat(B, 1, 1, 1)
+    images = torch.randint(0, 256, (B, 6, 3, *hw), generator=torch.Generator().manual_seed(0), dtype=torch.uint8)
+    return K, cam2ego, images
+
+
+def test_cells_a_camera_does_not_see_ignore_its_image():
+    torch.manual_seed(0)
+    model = build_model(load_config("det_tiny", ["model.encoder_layers=1"])).eval()
+    K, cam2ego, images = rig()
+    changed = images.clone()
+    changed[:, 3] = 255 - changed[:, 3]
+    with torch.no_grad():
+        a = model.encode_bev(K, cam2ego, images=images)
+        b = model.encode_bev(K, cam2ego, images=changed)
+    # camera 3 looks along -x: the cells at x > 0 have no reference point inside its image
+    unseen = model.encoder.cell_centres[:, 0] > 0.5
+    assert torch.equal(a[:, unseen], b[:, unseen])
+    assert not torch.allclose(a[:, ~unseen], b[:, ~unseen])
+
+
+def test_bev_is_invariant_to_the_order_of_the_cameras():
+    torch.manual_seed(0)
+    model = build_model(load_config("det_tiny", ["model.encoder_layers=2"])).eval()
+    K, cam2ego, images = rig()
+    perm = torch.tensor([4, 2, 0, 5, 1, 3])
+    with torch.no_grad():
+        a = model(K, cam2ego, images=images)
+        b = model(K[:, perm], cam2ego[:, perm], images=images[:, perm])
+    torch.testing.assert_close(a["bev"], b["bev"], rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(a["codes"], b["codes"], rtol=1e-4, atol=1e-4)
+
+
+def test_precomputed_features_mode():
+    cfg = load_config("det_tiny", ["model.backbone=precomputed", "model.feature_channels=24"])
+    model = build_model(cfg).eval()
+    K, cam2ego, _ = rig()
+    feats = torch.randn(2, 6, 24, 3, 4)  # e.g. patch tokens of a 48 x 64 image at stride 16
+    out = model(K, cam2ego, features=feats, image_hw=(48, 64))
+    L, Q = cfg.model.decoder_layers, cfg.model.num_queries
+    assert out["logits"].shape == (L, 2, Q, 17) and out["codes"].shape == (L, 2, Q, 8)
+    assert out["bev"].shape == (2, 121, cfg.model.embed_dim)
+    with pytest.raises(ValueError, match="image_hw"):
+        model(K, cam2ego, features=feats)
+
+
+def test_aabb_mode_predicts_yaw_zero():
+    model = build_model(load_config("det_tiny", ["model.box_mode=aabb"])).eval()
+    K, cam2ego, images = rig()
+    codes = model(K, cam2ego, images=images)["codes"]
+    assert torch.all(codes[..., 6] == 0) and torch.all(codes[..., 7] == 1)
+
+
+def test_centres_stay_in_the_configured_range():
+    cfg = load_config("det_tiny", ["model.x_range=[-2, 3]", "model.box_z_range=[-1, 1]"])
+    K, cam2ego, images = rig()
+    codes = build_model(cfg).eval()(K, cam2ego, images=images)["codes"]
+    assert codes[..., 0].min() >= -2 and codes[..., 0].max() <= 3
+    assert codes[..., 2].min() >= -1 and codes[..., 2].max() <= 1
+
+
+@pytest.mark.skipif(importlib.util.find_spec("timm") is not None, reason="timm is installed")
+def test_timm_backbone_needs_the_optional_dependency():
+    with pytest.raises(ImportError, match=r"bsg-m3d2\[timm\]"):
+        build_backbone(load_config("det_tiny", ["model.backbone=timm"]))
