@@ -22,7 +22,7 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 
 demo: $(STAMP)
-	$(VENV)/bin/m3d2 synth --out $(DEMO)/world --houses $(HOUSES) --seed $(SEED) --image-size $(SIZE)
+	VENV=$(VENV) DEMO=$(DEMO) HOUSES=$(HOUSES) SEED=$(SEED) SIZE=$(SIZE) tools/demo.sh
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
