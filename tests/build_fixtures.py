@@ -1,7 +1,5 @@
-"""A tiny procedural world and its build, made once per test session and shared by the build / shards tests.
+"""Helpers of the build / shards tests (the shared world and build fixtures live in conftest.py).
 
-Test modules load it with ``pytest_plugins = ["build_fixtures"]`` (fixtures ``build_world`` and ``built``) and
-may import its helpers. Results are cached in this module, so every test module sees the same folders.
 It holds no asserts, so it is not assertion-rewritten (PYTEST_DONT_REWRITE): helpers may be imported first.
 """
 
@@ -11,15 +9,9 @@ import os
 import shutil
 from pathlib import Path
 
-import pytest
-
 from m3d2.build.config import BuildConfig, RunOptions
 from m3d2.build.runner import run_build
 from m3d2.build.scan import run_scan
-from m3d2.synth.world import SynthConfig, synth_world
-
-WORLD = SynthConfig(houses=3, seed=0, width=64, height=48, r2r_paths_per_house=4, reverie_paths_per_house=2)
-_CACHE: dict[str, Path] = {}
 
 
 def config_for(world: Path, **overrides) -> BuildConfig:
@@ -46,23 +38,3 @@ def run_scan_or_die(task):
     if task.split == "val_unseen":
         os._exit(3)
     return run_scan(task)
-
-
-@pytest.fixture(scope="session")
-def build_world(tmp_path_factory) -> Path:
-    """A 3-house world at 64x48 (train / val_unseen / test: one house each). Do not modify it."""
-    if "world" not in _CACHE:
-        root = tmp_path_factory.mktemp("build_world")
-        synth_world(root, WORLD, workers=1, progress=False)
-        _CACHE["world"] = root
-    return _CACHE["world"]
-
-
-@pytest.fixture(scope="session")
-def built(build_world, tmp_path_factory) -> Path:
-    """The build folder of :func:`build_world` (default config). Do not modify it."""
-    if "built" not in _CACHE:
-        out = tmp_path_factory.mktemp("built") / "out"
-        build(build_world, out)
-        _CACHE["built"] = out
-    return _CACHE["built"]

@@ -1,4 +1,4 @@
-"""Shared fixtures: a tiny procedural world generated once per test session."""
+"""Shared fixtures: a tiny procedural world and its Matterport3D^2 build, made once per test session."""
 
 from __future__ import annotations
 
@@ -15,3 +15,19 @@ def tiny_world(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny_world")
     synth_world(root, TINY, workers=1, progress=False)
     return root
+
+
+@pytest.fixture(scope="session")
+def build_world(tiny_world):
+    """The world the build / shards tests use (the tiny world). Do not modify it."""
+    return tiny_world
+
+
+@pytest.fixture(scope="session")
+def built(tiny_world, tmp_path_factory):
+    """The build folder of the tiny world (default build config). Do not modify it."""
+    from build_fixtures import build
+
+    out = tmp_path_factory.mktemp("built") / "out"
+    build(tiny_world, out)
+    return out

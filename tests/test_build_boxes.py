@@ -15,8 +15,6 @@ from m3d2.io.house import read_house
 from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import read_house_ply
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 # Classes whose generated objects are box-like (one rectangular footprint).
 BOX_LIKE = ("cabinet", "chest_of_drawers", "bed", "sofa", "table", "shelving", "appliances", "tv_monitor",
             "picture", "window", "door")

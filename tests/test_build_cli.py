@@ -24,8 +24,6 @@ from m3d2.io.house import read_house
 from m3d2.io.layout import WorldPaths
 from m3d2.shards.schema import SCHEMAS, TABLES
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def tree_bytes(root: Path) -> dict[str, bytes]:
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}

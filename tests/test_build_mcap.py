@@ -12,8 +12,6 @@ from scipy.spatial.transform import Rotation
 from m3d2.geometry import wrap_half_pi
 from m3d2.shards import ShardReader
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def messages(path):
     with open(path, "rb") as f:

@@ -14,8 +14,6 @@ from m3d2.io.ply import faces_by_segment, read_house_ply
 from m3d2.shards import ShardReader
 from m3d2.synth.rig import camera_rotation
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def cube(centre, half) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (8, 3) and triangles (12, 3) of an axis-aligned cube."""

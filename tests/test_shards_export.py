@@ -12,8 +12,6 @@ from m3d2.geometry import inside_image
 from m3d2.shards import ShardReader
 from m3d2.shards.export import bottom_centre_boxes, lidar2img, mmdet3d_infos
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def test_bottom_centre_conversion_by_hand():
     box = np.array([[1.0, 2.0, 0.5, 3.0, 1.0, 1.2, 0.3]])

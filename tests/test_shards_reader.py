@@ -13,8 +13,6 @@ from m3d2.geometry import inside_image, project_points
 from m3d2.io.images import read_color
 from m3d2.shards import ShardReader, ViewpointSample
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def test_keys_and_splits(built):
     r = ShardReader(built)

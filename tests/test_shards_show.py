@@ -12,8 +12,6 @@ from m3d2.shards import ShardReader
 from m3d2.shards.render import draw_camera_image, project_edges
 from m3d2.shards.show import render_viewpoint
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def test_show_writes_a_readable_picture(built, tmp_path, capsys):
     reader = ShardReader(built)

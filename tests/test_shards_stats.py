@@ -10,8 +10,6 @@ from m3d2.annotations import class_names
 from m3d2.cli import main
 from m3d2.shards.stats import PAPER_STATS, compute_stats, format_table
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 def test_counts_match_a_direct_count(built):
     stats = compute_stats(built)

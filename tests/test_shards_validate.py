@@ -14,8 +14,6 @@ from m3d2.build.tables import parquet_bytes
 from m3d2.cli import main
 from m3d2.shards.validate import validate_build
 
-pytest_plugins = ["build_fixtures"]  # the shared world and build fixtures
-
 
 @pytest.fixture()
 def damaged(built, tmp_path):

@@ -18,7 +18,7 @@ step "1. procedural world: $HOUSES houses, seed $SEED, $SIZE images -> $DEMO/wor
 "$BIN/m3d2" check "$DEMO/world" --quiet
 
 step "2. Matterport3D^2 build -> $DEMO/m3d2"
-"$BIN/m3d2" build --scans "$DEMO/world/v1/scans" --out "$DEMO/m3d2" --workers 2
+"$BIN/m3d2" build --scans "$DEMO/world/v1/scans" --out "$DEMO/m3d2"
 "$BIN/m3d2" validate "$DEMO/m3d2"
 "$BIN/m3d2" stats "$DEMO/m3d2"
 scan=$(head -n 1 "$DEMO/world/splits/val_unseen.txt")
