@@ -17,9 +17,11 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from bsg.det.config import load_config
+from bsg.det.data import build_dataset, collate
 from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
-from bsg.det.toy import horizontal_rig
+from bsg.det.predict import to_device
+from bsg.det.toy import ToyReader, horizontal_rig
 
 
 def sync(device):
@@ -81,19 +83,21 @@ def bench_forward(name, cfg, device, reps, gemm):
 
 
 def bench_train_step(cfg, device, reps, batch):
+    """One optimiser step as the engine does it (autocast when ``train.amp``, every loss term of the config)
+    on toy viewpoints of the config's image size."""
     model = build_model(cfg).to(device).train()
     criterion, weights = build_criterion(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    K, cam2ego, images = inputs(cfg.data.image_size, batch, device)
-    targets = [
-        {"labels": torch.tensor([0, 3, 5], device=device), "codes": torch.randn(3, 8, device=device)}
-        for _ in range(batch)
-    ]
+    reader = ToyReader({"train": batch}, image_size=cfg.data.image_size, max_boxes=8)
+    dataset = build_dataset(cfg, reader, reader.keys("train"), train=True)
+    b = to_device(collate([dataset[i] for i in range(batch)]), device)
     times = []
     for _ in range(reps + 1):
         sync(device)
         t = time.perf_counter()
-        loss = weighted_total(criterion(model(K, cam2ego, images=images), targets), weights)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cfg.train.amp):
+            out = model(b["K"], b["cam2ego"], images=b["images"])
+        loss = weighted_total(criterion({k: v.float() for k, v in out.items()}, b["targets"]), weights)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -101,9 +105,12 @@ def bench_train_step(cfg, device, reps, batch):
         times.append(time.perf_counter() - t)
     best = min(times[1:])
     h, w = cfg.data.image_size
+    amp = "bf16 autocast" if cfg.train.amp else "fp32"
     print(
-        f"train step, det_demo, batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, {1e3 * best / batch:.0f} ms/viewpoint"
+        f"train step, det_demo ({amp}), batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, "
+        f"{1e3 * best / batch:.0f} ms/viewpoint"
     )
+    return best
 
 
 def main() -> None:
@@ -127,7 +134,9 @@ def main() -> None:
         runs.append(("det_paper (CNN, 6+6 layers, D 256)", load_config("det_paper")))
     for name, cfg in runs:
         bench_forward(name, cfg, device, args.reps, gemm)
-    bench_train_step(load_config("det_demo"), device, args.reps, batch=4)
+    fp32 = bench_train_step(load_config("det_demo", ["train.amp=false"]), device, args.reps, batch=4)
+    amp = bench_train_step(load_config("det_demo", ["train.amp=true"]), device, args.reps, batch=4)
+    print(f"bf16 autocast / fp32 train-step time: {amp / fp32:.2f}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,10 @@ from m3d2.errors import FormatError, InputError
 
 def test_paper_defaults():
     c = DetConfig()
+    # the additions of the demo are off by default: DETR3D queries, (sin, cos) yaw, no augmentation, no dense aux
+    assert (c.model.query_init, c.model.query_content, c.model.yaw_code) == ("random", "embed", "sincos")
+    assert (c.model.perspective_aux, c.model.bev_aux, c.data.max_rotation, c.data.mirror_prob) == (False, False, 0, 0)
+    assert not c.train.amp
     assert (c.model.bev_h, c.model.bev_w, c.model.x_range, c.model.y_range) == (11, 11, (-5.0, 5.0), (-5.0, 5.0))
     assert (c.model.num_z, c.model.z_range) == (4, (-1.0, 2.0))
     assert (c.loss.focal_alpha, c.loss.focal_gamma, c.loss.cls_weight, c.loss.bbox_weight) == (0.25, 2.0, 2.0, 0.25)
@@ -54,6 +58,12 @@ def test_overrides_are_type_checked():
         ("loss.aux_loss=3", "true or false"),
         ("data.image_size=[1, 2, 3]", "list of 2"),
         ("model.box_mode=obbb", "obb or aabb"),
+        ("model.yaw_code=sin", "sincos or sincos2"),
+        ("model.query_init=anchors", "random or grid"),
+        ("model.query_content=bev", "embed unless grid"),
+        ("data.max_rotation=200", r"\[0, 180\]"),
+        ("data.mirror_prob=1.5", r"\[0, 1\]"),
+        ("train.amp=1", "true or false"),
     ]:
         with pytest.raises(InputError, match=match):
             apply_overrides(DetConfig(), [bad])

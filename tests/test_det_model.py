@@ -78,3 +78,26 @@ def test_centres_stay_in_the_configured_range():
 def test_timm_backbone_needs_the_optional_dependency():
     with pytest.raises(ImportError, match=r"bsg-m3d2\[timm\]"):
         build_backbone(load_config("det_tiny", ["model.backbone=timm"]))
+
+
+def test_grid_queries_start_at_the_cell_centres_and_heights():
+    cfg = load_config(
+        "det_tiny", ["model.query_init=grid", "model.grid_query_z=[-1.0, 0.0]", "model.query_content=bev"]
+    )
+    model = build_model(cfg).eval()
+    head = model.head
+    assert head.num_queries == 2 * 121
+    ref = head.query_ref.weight.sigmoid() * head.box_span + head.box_lo  # (242, 3) ego metres
+    centres = model.encoder.cell_centres
+    torch.testing.assert_close(ref[0::2, :2], centres, atol=1e-5, rtol=0)
+    torch.testing.assert_close(ref[1::2, :2], centres, atol=1e-5, rtol=0)
+    assert torch.allclose(ref[0::2, 2], torch.tensor(-1.0), atol=1e-5) and torch.allclose(
+        ref[1::2, 2], torch.tensor(0.0), atol=1e-5
+    )
+    K, cam2ego, images = rig()
+    with torch.no_grad():
+        codes = model(K, cam2ego, images=images)["codes"]
+    assert codes.shape == (cfg.model.decoder_layers, 2, 242, 8)
+    torch.testing.assert_close(
+        codes[0, :, :, :3], ref[None].expand(2, -1, -1), atol=1e-4, rtol=0
+    )  # untrained: at the anchors

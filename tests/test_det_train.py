@@ -57,7 +57,9 @@ def test_overfit_recovers_the_boxes(tmp_path):
             np.testing.assert_allclose(size, box[3:6], rtol=0.3)
 
 
-TINY_RUN = ["model.dropout=0.1", "train.max_steps=10", "train.ckpt_every=3", "train.eval_every=4"]
+# dropout and the augmentation draw random numbers: resume must restore both streams
+AUGMENT = ["data.max_rotation=180", "data.mirror_prob=0.5"]
+TINY_RUN = ["model.dropout=0.1", "train.max_steps=10", "train.ckpt_every=3", "train.eval_every=4", *AUGMENT]
 
 
 def test_resume_is_exact(tmp_path):
@@ -82,6 +84,10 @@ def test_resume_is_exact(tmp_path):
     assert load_checkpoint(tmp_path / "a" / "best.pt")["best"]["metric"] == "val/loss"
 
 
+# the dense auxiliary losses normalise by counts over the global batch too
+DENSE = ["model.perspective_aux=true", "model.bev_aux=true", *AUGMENT]
+
+
 def _free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -94,7 +100,7 @@ def _ddp_worker(rank, world, port, out):
     )
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
-    cfg = load_config("det_tiny", ["train.max_steps=6", "train.batch_size=1", "train.device=cpu"])
+    cfg = load_config("det_tiny", ["train.max_steps=6", "train.batch_size=1", "train.device=cpu", *DENSE])
     train(cfg, reader, out, **QUIET)
 
 
@@ -104,7 +110,8 @@ def test_ddp_two_processes_equal_one_process_with_the_global_batch(tmp_path):
     mp.spawn(_ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp")), nprocs=2, join=True)
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
-    train(load_config("det_tiny", ["train.max_steps=6", "train.batch_size=2"]), reader, tmp_path / "one", **QUIET)
+    cfg = load_config("det_tiny", ["train.max_steps=6", "train.batch_size=2", *DENSE])
+    train(cfg, reader, tmp_path / "one", **QUIET)
     ddp, one = losses(tmp_path / "ddp"), losses(tmp_path / "one")
     assert [s for s, _ in ddp] == [s for s, _ in one] == list(range(1, 7))
     np.testing.assert_allclose([v for _, v in ddp], [v for _, v in one], rtol=1e-4)

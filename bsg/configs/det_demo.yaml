@@ -1,26 +1,39 @@
-# CPU-sized detector for `make demo`: demo images (320x256) halved, 3 + 3 layers, D 128; about 0.4 s per step
-# of 4 viewpoints on 2 cores, so 800 steps take about 6 minutes.
-# Everything not listed keeps the paper's value (bsg/det/config.py): 11x11 BEV over [-5, 5] m, Z = 4 anchors
-# in [-1, 2] m, focal 0.25 / 2 weight 2.0, L1 0.25, matcher costs 2.0 / 0.25, AdamW weight decay 0.01.
+# CPU-sized detector for `make demo` on the 10-house procedural world (114 training viewpoints). Trains in about
+# 8 minutes on 2 cores (about 0.32 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
+# Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with the reason; the
+# measurements behind them are in the README (detector section). Everything not listed keeps the paper's value:
+# 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
 model:
-  cnn_channels: [32, 64, 96, 128]
+  cnn_channels: [32, 64, 128]  # 3 stages, stride 8: 20x16 features per camera (stride 16 gives 10x8)
   embed_dim: 128
   num_heads: 8
   ffn_dim: 256
   dropout: 0.0
   encoder_layers: 3
   decoder_layers: 3
-  num_queries: 50
+  z_range: [-1.5, 1.0]         # ego z of the anchors: floor (~-1.5 m) to ceiling (~+1 m); [-1, 2] misses the floor
+  query_init: grid             # 2 queries per BEV cell (heights -1.0, 0.0) instead of random reference points
+  grid_query_z: [-1.0, 0.0]
+  query_content: bev           # a grid query starts from its cell's BEV feature
+  yaw_code: sincos2            # (sin 2yaw, cos 2yaw): continuous across the canonical +-pi/2 cut
+  perspective_aux: true        # dense image-view class / depth targets for the from-scratch CNN (training only)
+  bev_aux: true                # dense centre-cell class / box targets on the BEV features (training only)
   topk: 50
+loss:
+  match_cls_cost: 1.0          # paper 2.0 / 0.25: the class cost outweighs ~8 m of box cost and matches queries far
+  match_bbox_cost: 2.0         #   from their objects; 1.0 / 2.0 keeps the assignment local to the query's cell
 data:
-  image_size: [128, 160]
-  num_workers: 2
+  image_size: [128, 160]       # the demo's 320x256 images halved
+  max_rotation: 180            # exact augmentation of the train split: turn the ego frame by U(-180, 180) degrees
+  mirror_prob: 0.5             #   and mirror y -> -y with the images flipped
+  num_workers: 1
 optim:
-  lr: 5.0e-4        # the paper's 1e-4 is for 500 epochs on GPUs; a short CPU run needs more
+  lr: 5.0e-4                   # the paper's 1e-4 is for 500 epochs on GPUs; a short CPU run needs more
   warmup_steps: 50
 train:
-  max_steps: 800
+  max_steps: 1400
   batch_size: 4
   log_every: 20
   eval_every: 200
-  ckpt_every: 100
+  ckpt_every: 200
+  amp: true                    # bfloat16 autocast: 1.25x faster steps on this CPU (bench/bench_det.py)

@@ -2,8 +2,13 @@
 
 Boxes are the project's 7-DoF ``(cx, cy, cz, dx, dy, dz, yaw)`` (m3d2.geometry: gravity centre, full extents,
 yaw about +z, metres, ego frame). The head predicts the 8-vector
-``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` (DETR3D's "normalised" box), on which the L1 loss
-and the matcher's box cost are computed.
+``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` (DETR3D's "normalised" box, ``yaw_code`` ``sincos``),
+on which the L1 loss and the matcher's box cost are computed.
+
+``yaw_code`` ``sincos2`` stores ``(sin 2 yaw, cos 2 yaw)`` instead: a box is the same box after a half turn, and
+canonical yaws live in ``[-pi/2, pi/2)``, so ``(sin yaw, cos yaw)`` jumps from ``(-1, 0)`` to ``(1, 0)`` between
+two almost identical boxes at ``yaw = -pi/2`` and ``pi/2 - e``, while the doubled angle is continuous there.
+Decoding gives ``yaw = atan2(sin 2yaw, cos 2yaw) / 2`` in ``(-pi/2, pi/2]``, the same box.
 """
 
 from __future__ import annotations
@@ -15,18 +20,22 @@ from m3d2.geometry import canonical_boxes
 
 CODE_SIZE = 8
 MIN_SIZE = 1e-3  # metres; sizes are clamped before the log
+YAW_CODES = {"sincos": 1.0, "sincos2": 2.0}  # name -> angle multiplier
 
 
-def encode_boxes(boxes: torch.Tensor) -> torch.Tensor:
-    """(..., 7) boxes -> (..., 8) encodings ``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)``."""
+def encode_boxes(boxes: torch.Tensor, yaw_code: str = "sincos") -> torch.Tensor:
+    """(..., 7) boxes -> (..., 8) encodings ``(cx, cy, cz, log dx, log dy, log dz, sin k yaw, cos k yaw)``
+    with ``k`` = 1 (``sincos``) or 2 (``sincos2``)."""
+    k = YAW_CODES[yaw_code]
     centre, size, yaw = boxes[..., 0:3], boxes[..., 3:6], boxes[..., 6:7]
-    return torch.cat([centre, size.clamp_min(MIN_SIZE).log(), yaw.sin(), yaw.cos()], dim=-1)
+    return torch.cat([centre, size.clamp_min(MIN_SIZE).log(), (k * yaw).sin(), (k * yaw).cos()], dim=-1)
 
 
-def decode_boxes(codes: torch.Tensor) -> torch.Tensor:
-    """(..., 8) encodings -> (..., 7) boxes; yaw = atan2(sin, cos) (the pair need not be unit length)."""
+def decode_boxes(codes: torch.Tensor, yaw_code: str = "sincos") -> torch.Tensor:
+    """(..., 8) encodings -> (..., 7) boxes; yaw = atan2(sin, cos) / k (the pair need not be unit length)."""
+    k = YAW_CODES[yaw_code]
     centre, log_size, sin, cos = codes[..., 0:3], codes[..., 3:6], codes[..., 6:7], codes[..., 7:8]
-    return torch.cat([centre, log_size.exp(), torch.atan2(sin, cos)], dim=-1)
+    return torch.cat([centre, log_size.exp(), torch.atan2(sin, cos) / k], dim=-1)
 
 
 def axis_aligned(boxes: np.ndarray) -> np.ndarray:

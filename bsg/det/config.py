@@ -45,15 +45,26 @@ class ModelConfig:
     depth_eps: float = 1e-5  # a reference point with camera depth <= eps is masked
     encoder_layers: int = 6
     decoder_layers: int = 6
-    num_queries: int = 100
+    num_queries: int = 100  # query_init random; grid places bev_h * bev_w * len(grid_query_z) queries instead
+    query_init: str = "random"  # random (DETR3D: learned, uniform at start) | grid (one query per cell and height)
+    grid_query_z: tuple[float, ...] = (-1.0, 0.0)  # heights (ego z, metres) of the grid queries of a cell
+    query_content: str = "embed"  # embed (learned per query) | bev (grid only: the cell's BEV feature + embed)
     num_classes: int = 17
     box_z_range: tuple[float, float] = (-2.0, 2.5)  # range of predicted box centre heights
     box_mode: str = "obb"  # obb (oriented targets) | aabb (axis-aligned targets, yaw 0: the official release)
+    yaw_code: str = "sincos"  # sincos (sin yaw, cos yaw: the paper) | sincos2 (sin 2yaw, cos 2yaw: no jump at +-pi/2)
     topk: int = 50  # detections kept per viewpoint by post-processing
+    perspective_aux: bool = False  # image-view head: dense class / depth targets in training (bsg.det.perspective)
+    bev_aux: bool = False  # BEV-cell head: dense centre-cell class / offset targets in training (bsg.det.bev_aux)
 
     def __post_init__(self):
         _check(self.backbone in ("cnn", "timm", "precomputed"), "model.backbone", "cnn, timm or precomputed")
         _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
+        _check(self.yaw_code in ("sincos", "sincos2"), "model.yaw_code", "sincos or sincos2")
+        _check(self.query_init in ("random", "grid"), "model.query_init", "random or grid")
+        _check(self.query_content in ("embed", "bev"), "model.query_content", "embed or bev")
+        _check(self.query_content == "embed" or self.query_init == "grid", "model.query_content", "embed unless grid")
+        _check(len(self.grid_query_z) >= 1, "model.grid_query_z", "at least one height")
         _check(self.embed_dim % self.num_heads == 0, "model.embed_dim", "a multiple of model.num_heads")
         _check(self.embed_dim % 2 == 0, "model.embed_dim", "an even number")
         for name in ("bev_h", "bev_w", "num_z", "num_offsets", "encoder_layers", "decoder_layers", "num_queries"):
@@ -76,6 +87,10 @@ class LossConfig:
     match_cls_cost: float = 2.0
     match_bbox_cost: float = 0.25
     aux_loss: bool = True  # losses on every decoder layer, not only the last
+    persp_cls_weight: float = 1.0  # perspective head (model.perspective_aux): focal loss on the feature cells
+    persp_depth_weight: float = 0.25  # perspective head: L1 on the centre depth, metres
+    bev_cls_weight: float = 1.0  # BEV-cell head (model.bev_aux): focal loss on the cells holding a box centre
+    bev_box_weight: float = 0.25  # BEV-cell head: L1 on the box code (centre relative to the cell), as bbox_weight
 
 
 @dataclass(frozen=True)
@@ -86,10 +101,14 @@ class DataConfig:
     train_split: str = "train"
     val_split: str = "val_unseen"
     filter_to_range: bool = True  # drop training boxes whose centre lies outside the BEV range
+    max_rotation: float = 0.0  # degrees; train split: turn the ego frame by U(-max, max) about +z (0: off)
+    mirror_prob: float = 0.0  # train split: mirror y -> -y (images flipped) with this probability
     num_workers: int = 2
 
     def __post_init__(self):
         _check(min(self.image_size) >= 8, "data.image_size", "[H, W] of at least 8 pixels")
+        _check(0.0 <= self.max_rotation <= 180.0, "data.max_rotation", "degrees in [0, 180]")
+        _check(0.0 <= self.mirror_prob <= 1.0, "data.mirror_prob", "a probability in [0, 1]")
         _check(self.num_workers >= 0, "data.num_workers", ">= 0")
 
 
@@ -121,6 +140,7 @@ class TrainConfig:
     ckpt_every: int = 1000
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
+    amp: bool = False  # bfloat16 autocast of the training forward (matmuls, convolutions); losses stay float32
     select_metric: str = "mAP@0.25"  # best.pt maximises this val metric (val loss when m3d2 eval is missing)
 
     def __post_init__(self):

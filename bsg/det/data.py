@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler
 
+from bsg.det.augment import GeometricAugment
 from bsg.det.boxes import axis_aligned, encode_boxes
 from m3d2.errors import FormatError, InputError
 
@@ -44,51 +45,101 @@ def resize_views(images: np.ndarray, K: np.ndarray, size_hw: tuple[int, int]) ->
 
 class DetectionDataset(Dataset):
     """Item ``i`` of ``keys``: a dict with ``images`` (6, 3, H, W) uint8, ``K`` (6, 3, 3) and ``cam2ego``
-    (6, 4, 4) float32, ``boxes`` (n, 7) float32 ego-frame targets, ``labels`` (n,) int64, ``key`` (scan, vp).
+    (6, 4, 4) float32, ``boxes`` (n, 7) float32 ego-frame targets, their ``codes`` (n, 8) float32
+    (:func:`bsg.det.boxes.encode_boxes` with ``yaw_code``), ``labels`` (n,) int64, ``key`` (scan, vp).
 
     ``box_mode`` ``aabb`` turns the targets into their enclosing axis-aligned boxes (yaw 0); ``bev_range``
-    ``(x_lo, x_hi, y_lo, y_hi)``, when given, drops targets whose centre lies outside the BEV grid.
+    ``(x_lo, x_hi, y_lo, y_hi)``, when given, drops targets whose centre lies outside the BEV grid (after the
+    augmentation, which moves boxes). ``augment`` (training only) draws from ``(its seed, epoch, i)``; the
+    engine calls :meth:`set_epoch` before each epoch's loader iterator (worker processes copy the dataset then).
     """
 
-    def __init__(self, reader, keys, image_size: tuple[int, int], box_mode: str = "obb", bev_range=None):
+    def __init__(
+        self,
+        reader,
+        keys,
+        image_size: tuple[int, int],
+        box_mode: str = "obb",
+        bev_range=None,
+        yaw_code: str = "sincos",
+        augment: GeometricAugment | None = None,
+    ):
         self.reader, self.keys = reader, list(keys)
         self.image_size, self.box_mode, self.bev_range = tuple(image_size), box_mode, bev_range
+        self.yaw_code, self.augment, self.epoch = yaw_code, augment, 0
 
     def __len__(self) -> int:
         return len(self.keys)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
 
     def __getitem__(self, i: int) -> dict:
         scan, vp = self.keys[i]
         s = self.reader.sample(scan, vp, images=True)
         images, K = resize_views(np.asarray(s.images), s.K, self.image_size)
+        cam2ego = np.asarray(s.cam2ego, dtype=np.float64)
         boxes = np.asarray(s.boxes, dtype=np.float64).reshape(-1, 7)
         labels = np.asarray(s.class_ids, dtype=np.int64).reshape(-1)
         if not np.isfinite(boxes).all() or len(labels) != len(boxes):
             raise FormatError(f"{scan}/{vp}", None, "boxes", "finite (N, 7) boxes with N class ids")
+        if self.augment is not None and self.augment.active:
+            images, K, cam2ego, boxes = self.augment(images, K, cam2ego, boxes, self.epoch, i)
         if self.box_mode == "aabb":
             boxes = axis_aligned(boxes)
         if self.bev_range is not None:
             x_lo, x_hi, y_lo, y_hi = self.bev_range
             keep = (boxes[:, 0] >= x_lo) & (boxes[:, 0] < x_hi) & (boxes[:, 1] >= y_lo) & (boxes[:, 1] < y_hi)
             boxes, labels = boxes[keep], labels[keep]
+        boxes_t = torch.from_numpy(boxes).float()
         return {
             "images": torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2))),  # (6, 3, H, W)
             "K": torch.from_numpy(K).float(),
-            "cam2ego": torch.from_numpy(np.asarray(s.cam2ego, dtype=np.float64)).float(),
-            "boxes": torch.from_numpy(boxes).float(),
+            "cam2ego": torch.from_numpy(cam2ego).float(),
+            "boxes": boxes_t,
+            "codes": encode_boxes(boxes_t, self.yaw_code),
             "labels": torch.from_numpy(labels),
             "key": (scan, vp),
         }
 
 
+def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool | None = None) -> DetectionDataset:
+    """The dataset of ``keys`` as ``cfg`` describes it; ``train`` turns on the augmentation (train split only).
+    ``filter_to_range`` defaults to ``cfg.data.filter_to_range`` (prediction keeps every box: it has none)."""
+    d, m = cfg.data, cfg.model
+    keep_in_range = d.filter_to_range if filter_to_range is None else filter_to_range
+    augment = GeometricAugment(d.max_rotation, d.mirror_prob, cfg.train.seed) if train else None
+    return DetectionDataset(
+        reader,
+        keys,
+        d.image_size,
+        m.box_mode,
+        (*m.x_range, *m.y_range) if keep_in_range else None,
+        m.yaw_code,
+        augment,
+    )
+
+
 def collate(items: list[dict]) -> dict:
-    """Stack the camera tensors to (B, 6, ...); targets stay a list of dicts with ``labels``, ``boxes`` and
-    their 8-vector ``codes``."""
+    """Stack the camera tensors to (B, 6, ...); targets stay a list of dicts with ``labels``, ``boxes``, their
+    8-vector ``codes`` and the viewpoint's cameras ``K``, ``cam2ego`` and ``image_hw`` (2,) (for the
+    perspective targets)."""
+    targets = [
+        {
+            "labels": it["labels"],
+            "boxes": it["boxes"],
+            "codes": it["codes"],
+            "K": it["K"],
+            "cam2ego": it["cam2ego"],
+            "image_hw": torch.tensor(it["images"].shape[-2:]),
+        }
+        for it in items
+    ]
     return {
         "images": torch.stack([it["images"] for it in items]),
         "K": torch.stack([it["K"] for it in items]),
         "cam2ego": torch.stack([it["cam2ego"] for it in items]),
-        "targets": [{"labels": it["labels"], "boxes": it["boxes"], "codes": encode_boxes(it["boxes"])} for it in items],
+        "targets": targets,
         "keys": [it["key"] for it in items],
     }
 

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from bsg.det.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from bsg.det.config import DetConfig, to_dict, to_yaml
-from bsg.det.data import DetectionDataset, ResumableSampler, collate
+from bsg.det.data import ResumableSampler, build_dataset, collate
 from bsg.det.distributed import barrier, init_distributed, mean_over_ranks, resolve_device, shutdown
 from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
@@ -77,7 +77,7 @@ def build_scheduler(cfg: DetConfig, optimizer) -> torch.optim.lr_scheduler.Lambd
 
 
 @torch.no_grad()
-def evaluate(model, criterion, weights, loader, device, topk: int) -> tuple[dict[str, float], list]:
+def evaluate(model, criterion, weights, loader, device, topk: int, yaw_code: str) -> tuple[dict[str, float], list]:
     """Mean validation loss terms (``val/loss`` is the weighted total) and [(key, Detections)]."""
     model.eval()
     sums: dict[str, float] = {}
@@ -89,7 +89,7 @@ def evaluate(model, criterion, weights, loader, device, topk: int) -> tuple[dict
         terms["loss"] = weighted_total(terms, weights)
         for k, v in terms.items():
             sums[f"val/{k}"] = sums.get(f"val/{k}", 0.0) + float(v)
-        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk)))
+        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)))
         batches += 1
     model.train()
     return {k: v / max(batches, 1) for k, v in sums.items()}, results
@@ -180,8 +180,7 @@ def train(
     d, m = cfg.data, cfg.model
     train_keys = reader.keys(split=d.train_split)
     val_keys = reader.keys(split=d.val_split)
-    bev_range = (*m.x_range, *m.y_range) if d.filter_to_range else None
-    train_ds = DetectionDataset(reader, train_keys, d.image_size, m.box_mode, bev_range)
+    train_ds = build_dataset(cfg, reader, train_keys, train=True)
     sampler = ResumableSampler(len(train_ds), t.seed, info.rank, info.world)
     steps_per_epoch = sampler.per_rank // t.batch_size
     if steps_per_epoch == 0:
@@ -199,7 +198,7 @@ def train(
     )
     val_loader = None
     if val_keys and info.is_main:
-        val_ds = DetectionDataset(reader, val_keys, d.image_size, m.box_mode, bev_range)
+        val_ds = build_dataset(cfg, reader, val_keys)
         val_loader = DataLoader(
             val_ds,
             t.batch_size,
@@ -254,7 +253,7 @@ def train(
         nonlocal best
         improved = False
         if info.is_main and val_loader is not None:
-            record, results = evaluate(model, criterion, weights, val_loader, device, m.topk)
+            record, results = evaluate(model, criterion, weights, val_loader, device, m.topk, m.yaw_code)
             if evaluator is not None:
                 record.update({f"val/{k}": v for k, v in evaluator(predictions_table(results)).items()})
             key = f"val/{t.select_metric}" if evaluator is not None else "val/loss"
@@ -278,10 +277,12 @@ def train(
     while step < end:
         epoch, offset = divmod(step, steps_per_epoch)
         sampler.set_epoch(epoch, offset * t.batch_size)
+        train_ds.set_epoch(epoch)  # before the iterator: worker processes copy the dataset when it is created
         for batch in loader:
             b = to_device(batch, device)
-            outputs = net(b["K"], b["cam2ego"], images=b["images"])
-            terms = criterion(outputs, b["targets"])
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=t.amp):
+                outputs = net(b["K"], b["cam2ego"], images=b["images"])
+            terms = criterion({k: v.float() for k, v in outputs.items()}, b["targets"])  # losses in float32
             loss = weighted_total(terms, weights)
             values = mean_over_ranks({"loss": loss.item(), **{k: v.item() for k, v in terms.items()}}, info)
             if not math.isfinite(values["loss"]):
@@ -318,4 +319,4 @@ def train(
     bar.close()
     log.close()
     shutdown(info)
-    return {"step": step, "best": best, "out": str(out)}
+    return {"step": step, "best": best, "out": str(out), "is_main": info.is_main}

@@ -16,7 +16,7 @@ from tqdm import tqdm
 
 from bsg.det.checkpoint import load_model
 from bsg.det.config import to_dict
-from bsg.det.data import DetectionDataset, collate, open_reader
+from bsg.det.data import build_dataset, collate, open_reader
 from bsg.det.distributed import resolve_device
 from bsg.det.engine import git_revision
 from bsg.det.predict import to_device
@@ -48,7 +48,7 @@ def extract(
     ckpt: str,
     progress: bool = True,
 ) -> None:
-    ds = DetectionDataset(reader, keys, cfg.data.image_size, cfg.model.box_mode)
+    ds = build_dataset(cfg, reader, keys, filter_to_range=False)
     loader = DataLoader(ds, batch_size, shuffle=False, num_workers=workers, collate_fn=collate)
     m = cfg.model
     meta = {

@@ -4,6 +4,11 @@ Object queries carry a reference point in the normalised box range; each decoder
 cross-attention to the BEV cells, FFN) predicts 17 class logits and a box encoding
 ``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` whose centre refines the reference point
 (DETR3D's iterative refinement). Outputs of every layer are returned for the auxiliary losses.
+
+Queries start either as DETR3D's (learned embeddings, reference points uniform at random) or on the BEV grid
+(``grid_z``): one query per cell and height, its reference point at the cell centre and that height, and
+optionally (``bev_content``) the cell's BEV feature as its content, so the first layer already looks where
+its query sits. Hungarian matching is the same in both cases.
 """
 
 from __future__ import annotations
@@ -74,19 +79,34 @@ class DetectionHead(nn.Module):
         box_z_range: tuple[float, float],
         cell_centres: torch.Tensor,
         axis_aligned: bool = False,
+        grid_z: tuple[float, ...] | None = None,
+        bev_content: bool = False,
     ):
         super().__init__()
-        self.axis_aligned = axis_aligned
+        self.axis_aligned, self.bev_content = axis_aligned, bev_content
+        lo = torch.tensor([x_range[0], y_range[0], box_z_range[0]])
+        span = torch.tensor([x_range[1], y_range[1], box_z_range[1]]) - lo
+        if grid_z is not None:  # cell-major: query q sits in cell q // len(grid_z) at height grid_z[q % len(grid_z)]
+            Z = len(grid_z)
+            xy = cell_centres.repeat_interleave(Z, dim=0)  # (cells * Z, 2)
+            z = torch.tensor(grid_z, dtype=xy.dtype).repeat(len(cell_centres))[:, None]
+            num_queries = len(xy)
+            self.register_buffer("query_cell", torch.arange(len(cell_centres)).repeat_interleave(Z), persistent=False)
+        if bev_content and grid_z is None:
+            raise ValueError("DetectionHead: bev_content needs grid queries (grid_z)")
+        self.num_queries = num_queries
         self.query_embed = nn.Embedding(num_queries, dim)
         self.query_ref = nn.Embedding(num_queries, 3)  # initial reference points, pre-sigmoid
-        nn.init.uniform_(self.query_ref.weight, -2.0, 2.0)
+        if grid_z is None:
+            nn.init.uniform_(self.query_ref.weight, -2.0, 2.0)
+        else:
+            with torch.no_grad():
+                self.query_ref.weight.copy_(inverse_sigmoid((torch.cat([xy, z], dim=1) - lo) / span))
         self.ref_pos = MLP(3, dim, dim)  # reference point -> query positional encoding
         self.bev_pos = MLP(2, dim, dim)  # BEV cell centre -> key positional encoding
         self.layers = nn.ModuleList([DecoderLayer(dim, num_heads, ffn_dim, dropout) for _ in range(num_layers)])
         self.cls_branches = nn.ModuleList([nn.Linear(dim, num_classes) for _ in range(num_layers)])
         self.reg_branches = nn.ModuleList([MLP(dim, dim, 8) for _ in range(num_layers)])
-        lo = torch.tensor([x_range[0], y_range[0], box_z_range[0]])
-        span = torch.tensor([x_range[1], y_range[1], box_z_range[1]]) - lo
         self.register_buffer("box_lo", lo, persistent=False)
         self.register_buffer("box_span", span, persistent=False)
         self.register_buffer("bev_xy", (cell_centres - lo[:2]) / span[:2], persistent=False)  # (Q_bev, 2) in [0, 1]
@@ -104,6 +124,8 @@ class DetectionHead(nn.Module):
     def forward(self, bev: torch.Tensor) -> dict[str, torch.Tensor]:
         B = bev.shape[0]
         x = self.query_embed.weight[None].expand(B, -1, -1)  # (B, Q, D)
+        if self.bev_content:
+            x = x + bev[:, self.query_cell]  # (B, Q, D): the BEV feature of each query's cell
         ref = self.query_ref.weight.sigmoid()[None].expand(B, -1, -1)  # (B, Q, 3) in [0, 1]
         bev_pos = self.bev_pos(self.bev_xy)[None]  # (1, Q_bev, D)
         all_logits, all_codes = [], []

@@ -26,15 +26,21 @@ def sigmoid_focal_loss(logits: torch.Tensor, targets: torch.Tensor, alpha: float
 
 
 class SetCriterion(torch.nn.Module):
-    def __init__(self, matcher: HungarianMatcher, num_classes: int, alpha: float, gamma: float, aux_loss: bool = True):
+    """The set loss, plus the terms of each ``dense`` auxiliary criterion (``bsg.det.perspective``,
+    ``bsg.det.bev_aux``) whose ``output_keys`` the outputs carry (training mode)."""
+
+    def __init__(
+        self,
+        matcher: HungarianMatcher,
+        num_classes: int,
+        alpha: float,
+        gamma: float,
+        aux_loss: bool = True,
+        dense: tuple = (),
+    ):
         super().__init__()
-        self.matcher, self.num_classes, self.alpha, self.gamma, self.aux_loss = (
-            matcher,
-            num_classes,
-            alpha,
-            gamma,
-            aux_loss,
-        )
+        self.matcher, self.num_classes, self.alpha, self.gamma = matcher, num_classes, alpha, gamma
+        self.aux_loss, self.dense = aux_loss, tuple(dense)
 
     @staticmethod
     def _matched(indices, targets, device):
@@ -77,12 +83,16 @@ class SetCriterion(torch.nn.Module):
             for layer in range(logits.shape[0] - 1):
                 aux = self.layer_losses(logits[layer], codes[layer], targets, num_boxes)
                 terms.update({f"{k}_{layer}": v for k, v in aux.items()})
+        for criterion in self.dense:
+            if all(k in outputs for k in criterion.output_keys):
+                terms.update(criterion(outputs, targets, across_ranks))
         return terms
 
 
-def loss_weights(cls_weight: float, bbox_weight: float) -> dict[str, float]:
-    """Weight of a term by its name's stem (``loss_cls_3`` has the weight of ``loss_cls``)."""
-    return {"loss_cls": cls_weight, "loss_bbox": bbox_weight}
+def loss_weights(cls_weight: float, bbox_weight: float, **dense_weights: float) -> dict[str, float]:
+    """Weight of a term by its name's stem (``loss_cls_3`` has the weight of ``loss_cls``); ``dense_weights``
+    name the auxiliary terms without the ``loss_`` prefix (``persp_cls=1.0``)."""
+    return {"loss_cls": cls_weight, "loss_bbox": bbox_weight, **{f"loss_{k}": v for k, v in dense_weights.items()}}
 
 
 def weighted_total(terms: dict[str, torch.Tensor], weights: dict[str, float]) -> torch.Tensor:
@@ -95,6 +105,25 @@ def weighted_total(terms: dict[str, torch.Tensor], weights: dict[str, float]) ->
 
 
 def build_criterion(cfg) -> tuple[SetCriterion, dict[str, float]]:
-    c = cfg.loss
-    criterion = SetCriterion(build_matcher(cfg), cfg.model.num_classes, c.focal_alpha, c.focal_gamma, c.aux_loss)
-    return criterion, loss_weights(c.cls_weight, c.bbox_weight)
+    from bsg.det.bev_aux import BevAuxCriterion  # these import this module
+    from bsg.det.perspective import PerspectiveCriterion
+
+    c, m = cfg.loss, cfg.model
+    dense = []
+    if m.perspective_aux:
+        dense.append(PerspectiveCriterion(m.num_classes, c.focal_alpha, c.focal_gamma))
+    if m.bev_aux:
+        grid = (m.bev_h, m.bev_w)
+        dense.append(
+            BevAuxCriterion(grid, m.x_range, m.y_range, m.num_classes, c.focal_alpha, c.focal_gamma, m.yaw_code)
+        )
+    criterion = SetCriterion(build_matcher(cfg), m.num_classes, c.focal_alpha, c.focal_gamma, c.aux_loss, dense)
+    weights = loss_weights(
+        c.cls_weight,
+        c.bbox_weight,
+        persp_cls=c.persp_cls_weight,
+        persp_depth=c.persp_depth_weight,
+        bev_cls=c.bev_cls_weight,
+        bev_box=c.bev_box_weight,
+    )
+    return criterion, weights

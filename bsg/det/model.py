@@ -10,14 +10,24 @@ import torch
 from torch import nn
 
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD, build_backbone
+from bsg.det.bev_aux import BevAuxHead
 from bsg.det.encoder import BEVEncoder
 from bsg.det.head import DetectionHead
+from bsg.det.perspective import PerspectiveHead
 
 
 class BEVDetector(nn.Module):
-    def __init__(self, backbone: nn.Module, encoder: BEVEncoder, head: DetectionHead):
+    def __init__(
+        self,
+        backbone: nn.Module,
+        encoder: BEVEncoder,
+        head: DetectionHead,
+        perspective: PerspectiveHead | None = None,
+        bev_aux: BevAuxHead | None = None,
+    ):
         super().__init__()
         self.backbone, self.encoder, self.head = backbone, encoder, head
+        self.perspective, self.bev_aux = perspective, bev_aux
         self.register_buffer("pixel_mean", torch.tensor(PIXEL_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
         self.register_buffer("pixel_std", torch.tensor(PIXEL_STD).view(1, 3, 1, 1) * 255, persistent=False)
 
@@ -27,10 +37,18 @@ class BEVDetector(nn.Module):
         images K refers to.
 
         Returns ``logits`` (L, B, Q, 17) and ``codes`` (L, B, Q, 8) for the L decoder layers (the last is
-        the prediction), and ``bev`` (B, bev_h * bev_w, D).
+        the prediction), and ``bev`` (B, bev_h * bev_w, D); in training mode with a perspective head also
+        ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth`` (B, N, Hf, Wf) on the camera feature maps, with
+        a BEV-cell head ``bev_logits`` (B, bev_h * bev_w, 17) and ``bev_codes`` (B, bev_h * bev_w, 8).
         """
-        bev = self.encode_bev(K, cam2ego, images=images, features=features, image_hw=image_hw)
-        return {**self.head(bev), "bev": bev}
+        feats, image_hw = self.camera_features(images, features, image_hw)
+        bev = self.encoder(feats, K.float(), cam2ego.float(), image_hw)
+        out = {**self.head(bev), "bev": bev}
+        if self.perspective is not None and self.training:
+            out["persp_logits"], out["persp_depth"] = self.perspective(feats)
+        if self.bev_aux is not None and self.training:
+            out["bev_logits"], out["bev_codes"] = self.bev_aux(bev)
+        return out
 
     def encode_bev(self, K, cam2ego, images=None, features=None, image_hw=None) -> torch.Tensor:
         """BEV features (B, bev_h * bev_w, D) alone (what ``bsg extract-bev`` stores)."""
@@ -84,5 +102,9 @@ def build_model(cfg) -> BEVDetector:
         box_z_range=m.box_z_range,
         cell_centres=encoder.cell_centres,
         axis_aligned=m.box_mode == "aabb",
+        grid_z=m.grid_query_z if m.query_init == "grid" else None,
+        bev_content=m.query_content == "bev",
     )
-    return BEVDetector(build_backbone(cfg), encoder, head)
+    perspective = PerspectiveHead(m.embed_dim, m.num_classes) if m.perspective_aux else None
+    bev_aux = BevAuxHead(m.embed_dim, m.num_classes) if m.bev_aux else None
+    return BEVDetector(build_backbone(cfg), encoder, head, perspective, bev_aux)

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from bsg.det.baseline import prior_from_reader
 from bsg.det.checkpoint import load_model
-from bsg.det.data import DetectionDataset, collate, open_reader
+from bsg.det.data import build_dataset, collate, open_reader
 from bsg.det.distributed import resolve_device
 from bsg.det.postprocess import Detections, postprocess
 from m3d2.annotations import SPLITS, class_names
@@ -67,14 +67,15 @@ def to_device(batch: dict, device: torch.device) -> dict:
 
 
 @torch.no_grad()
-def predict(model, loader, device: torch.device, topk: int, progress: bool = True) -> list:
-    """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode)."""
+def predict(model, loader, device: torch.device, topk: int, progress: bool = True, yaw_code: str = "sincos") -> list:
+    """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode; ``yaw_code`` the model's
+    ``model.yaw_code``)."""
     model.eval()
     results = []
     for batch in tqdm(loader, desc="predict", disable=not progress, leave=False):
         b = to_device(batch, device)
         out = model(b["K"], b["cam2ego"], images=b["images"])
-        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk)))
+        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)))
     return results
 
 
@@ -105,9 +106,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         device = resolve_device(args.device)
         model, cfg = load_model(args.ckpt, device)
-        ds = DetectionDataset(reader, keys, cfg.data.image_size, cfg.model.box_mode)
+        ds = build_dataset(cfg, reader, keys, filter_to_range=False)
         loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)
-        results = predict(model, loader, device, args.topk or cfg.model.topk)
+        results = predict(model, loader, device, args.topk or cfg.model.topk, yaw_code=cfg.model.yaw_code)
     table = predictions_table(results, args.min_score)
     write_predictions(table, args.out)
     print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split} to {args.out}")

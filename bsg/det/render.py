@@ -100,14 +100,14 @@ def predictions_from_checkpoint(path, reader, scan: str, viewpoint: str, min_sco
     import torch
 
     from bsg.det.checkpoint import load_model
-    from bsg.det.data import DetectionDataset, collate
+    from bsg.det.data import build_dataset, collate
     from bsg.det.postprocess import postprocess
 
     model, cfg = load_model(path)
-    batch = collate([DetectionDataset(reader, [(scan, viewpoint)], cfg.data.image_size, cfg.model.box_mode)[0]])
+    batch = collate([build_dataset(cfg, reader, [(scan, viewpoint)], filter_to_range=False)[0]])
     with torch.no_grad():
         out = model(batch["K"], batch["cam2ego"], images=batch["images"])
-    det = postprocess(out["logits"][-1], out["codes"][-1], cfg.model.topk)[0]
+    det = postprocess(out["logits"][-1], out["codes"][-1], cfg.model.topk, cfg.model.yaw_code)[0]
     keep = det.scores >= min_score
     return det.boxes[keep], det.labels[keep], det.scores[keep]
 

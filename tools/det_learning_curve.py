@@ -1,0 +1,32 @@
+#!/usr/bin/env python
+"""Draw the learning curve of a detector run (train loss, val mAP / mAR at 0.25 and 0.50) from its log.jsonl.
+
+    tools/det_learning_curve.py RUN [-o RUN/learning_curve.png]
+
+``bsg train-det`` writes RUN/learning_curve.png at the end of a run; this redraws it at any time (mid-run too).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bsg.det.curve import plot_learning_curve
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="run folder written by 'bsg train-det' (holds log.jsonl)")
+    parser.add_argument("-o", "--out", type=Path, help="output PNG (default RUN/learning_curve.png)")
+    args = parser.parse_args()
+    log = args.run / "log.jsonl"
+    if not log.is_file():
+        parser.error(f"{log}: not found (expected a run folder written by 'bsg train-det')")
+    out = args.out or args.run / "learning_curve.png"
+    plot_learning_curve(log, out)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
