@@ -20,6 +20,7 @@ from bsg.det.toy import ToyReader
 from m3d2.annotations import class_names
 from m3d2.errors import InputError
 from m3d2.geometry import project_points
+from m3d2.shards.render import project_edges
 
 
 @pytest.fixture(scope="module")
@@ -89,16 +90,16 @@ def test_bev_store_round_trip(trained, tmp_path, float16):
         BevStore(tmp_path / "missing")
 
 
-def test_projected_edges_match_project_points():
+def test_box_edges_match_project_points():
     reader = ToyReader({"train": 1}, image_size=(48, 64))
     box = np.array([[3.0, 0.2, -0.3, 1.0, 0.6, 0.8, 0.4]])
-    segments = render.projected_edges(box, reader.K[0], reader.cam2ego[0])[0]
+    segments = project_edges(reader.K[0], reader.cam2ego[0], box)[0]
     assert len(segments) == 12
     from m3d2.geometry import box_corners
 
     uv, _ = project_points(reader.K[0], reader.cam2ego[0], box_corners(box)[0])
     np.testing.assert_allclose(segments[0], uv[[0, 1]], atol=1e-9)
-    assert render.projected_edges(box, reader.K[3], reader.cam2ego[3]) == [[]]  # behind camera 3
+    assert len(project_edges(reader.K[3], reader.cam2ego[3], box)[0]) == 0  # behind camera 3
 
 
 def test_show_det_from_predictions_and_checkpoint(trained, tmp_path):

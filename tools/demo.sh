@@ -21,8 +21,7 @@ step "2. Matterport3D^2 build -> $DEMO/m3d2"
 "$BIN/m3d2" build --scans "$DEMO/world/v1/scans" --out "$DEMO/m3d2"
 "$BIN/m3d2" validate "$DEMO/m3d2"
 "$BIN/m3d2" stats "$DEMO/m3d2"
-scan=$(head -n 1 "$DEMO/world/splits/val_unseen.txt")
-vp=$("$BIN/python" -c "from m3d2.shards import ShardReader; print(ShardReader('$DEMO/m3d2').keys('val_unseen')[0][1])")
+read -r scan vp < <("$BIN/python" -c "from m3d2.shards import ShardReader; print(*ShardReader('$DEMO/m3d2').keys('val_unseen', min_boxes=3)[0])")
 "$BIN/m3d2" show "$DEMO/m3d2" --scan "$scan" --viewpoint "$vp" -o "$DEMO/show_${scan}.png"
 "$BIN/m3d2" export "$DEMO/m3d2" --format mmdet3d -o "$DEMO/mmdet3d_infos.pkl"
 

@@ -19,31 +19,9 @@ import pyarrow.parquet as pq  # noqa: E402
 
 from m3d2.annotations import class_by_name, load_classes  # noqa: E402
 from m3d2.errors import InputError  # noqa: E402
-from m3d2.geometry import box_corners, invert_rigid  # noqa: E402
+from m3d2.geometry import box_corners  # noqa: E402
 from m3d2.io.atomic import write_bytes_atomic  # noqa: E402
-
-EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7))
-NEAR = 0.05  # metres: edges are clipped to the camera's near plane before projection
-
-
-def projected_edges(boxes: np.ndarray, K: np.ndarray, cam2ego: np.ndarray) -> list[list[np.ndarray]]:
-    """For each (N, 7) ego box, its visible edges in one camera as (2, 2) pixel segments (clipped at NEAR)."""
-    ego2cam = invert_rigid(cam2ego)
-    out = []
-    for corners in box_corners(boxes):
-        cam = corners @ ego2cam[:3, :3].T + ego2cam[:3, 3]  # (8, 3) camera frame
-        segments = []
-        for i, j in EDGES:
-            p, q = cam[i], cam[j]
-            if p[2] < NEAR and q[2] < NEAR:
-                continue
-            if p[2] < NEAR or q[2] < NEAR:  # move the point behind the near plane onto it
-                t = (NEAR - p[2]) / (q[2] - p[2])
-                p, q = (p + t * (q - p), q) if p[2] < NEAR else (p, p + t * (q - p))
-            seg = np.stack([p, q]) @ K.T
-            segments.append(seg[:, :2] / seg[:, 2:3])
-        out.append(segments)
-    return out
+from m3d2.shards.render import project_edges  # noqa: E402
 
 
 def draw(sample, pred_boxes, pred_labels, pred_scores, bev_range: float = 5.0):
@@ -75,7 +53,7 @@ def draw(sample, pred_boxes, pred_labels, pred_scores, bev_range: float = 5.0):
         image = sample.images[k]
         ax.imshow(image, extent=(0, image.shape[1], image.shape[0], 0))  # pixel edges: centre of column c is c + 0.5
         for boxes, labels, style in ((sample.boxes, sample.class_ids, "--"), (pred_boxes, pred_labels, "-")):
-            for segments, label in zip(projected_edges(boxes, sample.K[k], sample.cam2ego[k]), labels):
+            for segments, label in zip(project_edges(sample.K[k], sample.cam2ego[k], boxes), labels):
                 for seg in segments:
                     ax.plot(seg[:, 0], seg[:, 1], style, color=colors[label], lw=1.2)
         ax.set_xlim(0, image.shape[1])

@@ -8,33 +8,15 @@ at the ego origin, horizontal field of view about 61.5 degrees (fx = 0.84 W).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
 from m3d2.annotations import SPLITS, load_classes
 from m3d2.geometry import box_corners, canonical_boxes, project_points
+from m3d2.shards.reader import ViewpointSample
 
 FACES = ((0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))  # box_corners order
 SHADE = (0.45, 1.0, 0.85, 0.7, 0.6, 0.75)
-
-
-@dataclass(frozen=True)
-class ToySample:
-    """The fields of ``m3d2.shards.ViewpointSample`` (see that class for the contract)."""
-
-    scan: str
-    viewpoint: str
-    split: str
-    position: np.ndarray
-    images: np.ndarray | None
-    K: np.ndarray
-    cam2ego: np.ndarray
-    boxes: np.ndarray
-    class_ids: np.ndarray
-    object_ids: np.ndarray
-    visible_cams: np.ndarray
 
 
 def horizontal_rig(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -77,7 +59,7 @@ class ToyReader:
         splits = [split] if split is not None else list(self.counts)
         return sorted((self.scan_of(s), f"vp{j:05d}") for s in splits for j in range(self.counts.get(s, 0)))
 
-    def sample(self, scan: str, viewpoint: str, images: bool = True) -> ToySample:
+    def sample(self, scan: str, viewpoint: str, images: bool = True) -> ViewpointSample:
         split = next(s for s in self.counts if self.scan_of(s) == scan)
         index = int(viewpoint[2:])
         rng = np.random.default_rng([self.seed, SPLITS.index(split), index])
@@ -87,7 +69,7 @@ class ToyReader:
         for k, (p, z) in enumerate(uv):
             inside = (z > 0) & (p[:, 0] >= 0) & (p[:, 0] < self.width) & (p[:, 1] >= 0) & (p[:, 1] < self.height)
             visible |= (inside.astype(np.uint8) << k).astype(np.uint8)
-        return ToySample(
+        return ViewpointSample(
             scan=scan,
             viewpoint=viewpoint,
             split=split,
