@@ -1,8 +1,8 @@
 # CPU-sized detector for `make demo` on the 10-house procedural world (114 training viewpoints). Trains in about
-# 10 minutes on 2 cores (about 0.4 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
-# Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with the reason; the
-# measurements behind them are in the README (detector section). Everything not listed keeps the paper's value:
-# 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
+# 15 minutes on 2 cores (about 0.45 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
+# Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with its reason; the
+# measured effect of each is in the README (detector section, switches table). Everything not listed keeps the
+# paper's value: 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
 model:
   cnn_channels: [32, 64, 128]  # 3 stages, stride 8: 20x16 features per camera (stride 16 gives 10x8)
   embed_dim: 128
@@ -20,8 +20,8 @@ model:
   bev_aux: true                # dense centre-cell class / box targets on the BEV features (training only)
   topk: 50
 loss:
-  match_cls_cost: 1.0          # paper 2.0 / 0.25: the class cost outweighs ~8 m of box cost and matches queries far
-  match_bbox_cost: 2.0         #   from their objects; 1.0 / 2.0 keeps the assignment local to the query's cell
+  match_cls_cost: 1.0          # paper 2.0 / 0.25, chosen to keep assignments local to a query's cell; in a 600-step
+  match_bbox_cost: 2.0         #   test the paper's costs did at least as well (README, detector switches table)
 data:
   image_size: [128, 160]       # the demo's 320x256 images halved
   max_rotation: 180            # exact augmentation of the train split: turn the ego frame by U(-180, 180) degrees
@@ -31,7 +31,7 @@ optim:
   lr: 5.0e-4                   # the paper's 1e-4 is for 500 epochs on GPUs; a short CPU run needs more
   warmup_steps: 50
 train:
-  max_steps: 1400
+  max_steps: 2000
   batch_size: 4
   log_every: 20
   eval_every: 200
