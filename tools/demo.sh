@@ -31,7 +31,7 @@ step "3. detection evaluation: oracle and jittered ground truth"
     --center-sigma 0.1 --size-sigma 0.1 --yaw-sigma 0.1 --drop 0.1 --false-positives 0.2 --seed 0
 "$BIN/m3d2" eval --gt "$DEMO/m3d2" --split val_unseen --pred "$DEMO/jitter.parquet" --out "$DEMO/eval_jitter"
 
-step "4. BEV detector: train (CPU, about 15 minutes), predict, evaluate against the no-image prior"
+step "4. BEV detector: train (CPU, about 17 minutes), predict, evaluate against the no-image prior"
 "$BIN/bsg" train-det --shards "$DEMO/m3d2" --config det_demo --out "$DEMO/det"
 "$BIN/bsg" predict --ckpt "$DEMO/det/best.pt" --shards "$DEMO/m3d2" --split val_unseen -o "$DEMO/det_val.parquet"
 "$BIN/bsg" predict --prior --shards "$DEMO/m3d2" --split val_unseen -o "$DEMO/prior_val.parquet"

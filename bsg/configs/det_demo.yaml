@@ -1,5 +1,5 @@
 # CPU-sized detector for `make demo` on the 10-house procedural world (114 training viewpoints). Trains in about
-# 15 minutes on 2 cores (about 0.45 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
+# 17 minutes on 2 cores (about 0.5 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
 # Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with its reason; the
 # measured effect of each is in the README (detector section, switches table). Everything not listed keeps the
 # paper's value: 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
