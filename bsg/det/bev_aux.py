@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from bsg.det.boxes import CODE_SIZE, encode_boxes
-from bsg.det.losses import sigmoid_focal_loss
+from bsg.det.losses import normaliser, sigmoid_focal_loss
 
 
 class BevAuxHead(nn.Module):
@@ -91,11 +91,7 @@ class BevAuxCriterion:
             for t in targets
         ]
         cls, target_codes, has = (torch.stack(x).to(logits.device) for x in zip(*made))
-        counts = torch.stack([cls.sum(), has.sum().to(cls.dtype)])
-        if across_ranks and torch.distributed.is_available() and torch.distributed.is_initialized():
-            torch.distributed.all_reduce(counts)
-            counts = counts / torch.distributed.get_world_size()
-        num_pos, num_cells = counts.clamp_min(1.0)
+        num_pos, num_cells = normaliser(torch.stack([cls.sum(), has.sum().to(cls.dtype)]), across_ranks)
         return {
             "loss_bev_cls": sigmoid_focal_loss(logits, cls, self.alpha, self.gamma) / num_pos,
             "loss_bev_box": (codes[has] - target_codes[has]).abs().sum() / num_cells,

@@ -25,6 +25,15 @@ def sigmoid_focal_loss(logits: torch.Tensor, targets: torch.Tensor, alpha: float
     return (alpha_t * ce * (1 - p_t).pow(gamma)).sum()
 
 
+def normaliser(counts: torch.Tensor, across_ranks: bool = True) -> torch.Tensor:
+    """Loss normalisers: ``counts`` (this process's numbers of boxes / positive cells ...) averaged over the DDP
+    processes when ``across_ranks`` and a process group is up (as DETR), then clamped to at least 1."""
+    if across_ranks and dist.is_available() and dist.is_initialized():
+        dist.all_reduce(counts)
+        counts = counts / dist.get_world_size()
+    return counts.clamp_min(1.0)
+
+
 class SetCriterion(torch.nn.Module):
     """The set loss, plus the terms of each ``dense`` auxiliary criterion (``bsg.det.perspective``,
     ``bsg.det.bev_aux``) whose ``output_keys`` the outputs carry (training mode)."""
@@ -74,10 +83,7 @@ class SetCriterion(torch.nn.Module):
         this process's boxes only (evaluation on one process). Returns the dict of unweighted terms."""
         logits, codes = outputs["logits"], outputs["codes"]
         num_boxes = torch.tensor(float(sum(len(t["labels"]) for t in targets)), device=logits.device)
-        if across_ranks and dist.is_available() and dist.is_initialized():
-            dist.all_reduce(num_boxes)
-            num_boxes = num_boxes / dist.get_world_size()
-        num_boxes = num_boxes.clamp_min(1.0)
+        num_boxes = normaliser(num_boxes, across_ranks)
         terms = self.layer_losses(logits[-1], codes[-1], targets, num_boxes)
         if self.aux_loss:
             for layer in range(logits.shape[0] - 1):

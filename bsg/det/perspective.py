@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from bsg.det.losses import sigmoid_focal_loss
+from bsg.det.losses import normaliser, sigmoid_focal_loss
 from m3d2.geometry import box_corners, inside_image, project_points
 
 MIN_DEPTH = 0.1  # metres; corners closer to (or behind) the camera plane do not bound the 2D extent
@@ -118,11 +118,7 @@ class PerspectiveCriterion:
         cls = torch.from_numpy(np.stack([c for c, _ in made])).to(logits.device)
         depth = torch.from_numpy(np.stack([d for _, d in made])).to(logits.device)
         covered = torch.isfinite(depth)
-        counts = torch.stack([cls.sum(), covered.sum().to(cls.dtype)])
-        if across_ranks and torch.distributed.is_available() and torch.distributed.is_initialized():
-            torch.distributed.all_reduce(counts)
-            counts = counts / torch.distributed.get_world_size()
-        num_pos, num_covered = counts.clamp_min(1.0)
+        num_pos, num_covered = normaliser(torch.stack([cls.sum(), covered.sum().to(cls.dtype)]), across_ranks)
         l1 = (pred_depth[covered] - depth[covered]).abs().sum()
         return {
             "loss_persp_cls": sigmoid_focal_loss(logits, cls, self.alpha, self.gamma) / num_pos,
