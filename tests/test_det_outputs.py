@@ -15,8 +15,8 @@ from bsg.det.data import DetectionDataset, collate
 from bsg.det.engine import train
 from bsg.det.extract import extract
 from bsg.det.predict import predict, predictions_table, write_predictions
-from bsg.det.store import BevStore
 from bsg.det.toy import ToyReader
+from bsg.features import BevStore
 from m3d2.annotations import class_names
 from m3d2.errors import InputError
 from m3d2.geometry import project_points

@@ -6,9 +6,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from bsg.features import FeatureStore, InMemoryFeatureStore, gather, gather_padded
 from bsg.nav.data import Episode, load_episodes
 from bsg.nav.env import NavEnv
-from bsg.nav.features import FeatureStore, InMemoryFeatureStore, gather, gather_padded
 from bsg.nav.graph import ScanGraph, heading_elevation, wrap_angle
 from bsg.nav.toy import LINE_SCAN, write_line_world, write_toy_world
 from bsg.nav.world import NavWorld

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bsg.det.curve import plot_learning_curve
+from bsg.runtime.curve import plot_learning_curve
 
 
 def main() -> int:

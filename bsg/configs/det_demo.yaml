@@ -36,4 +36,4 @@ train:
   log_every: 20
   eval_every: 200
   ckpt_every: 200
-  amp: true                    # bfloat16 autocast: 1.25x faster steps on this CPU (bench/bench_det.py)
+  amp: auto                    # bfloat16 autocast where the CPU runs it natively and faster (1.25x on AVX-512 BF16 / AMX), else float32 (bsg.runtime.precision)

@@ -3,23 +3,19 @@
 Every number of the paper (sec. 3.1, 3.3, Implementation Details, supplementary Training Details) is a field
 whose default is the paper's value. A YAML file holds up to five sections (``model``, ``loss``, ``data``,
 ``optim``, ``train``); a key that is not a field is an error, and so is a value of the wrong type.
-Only the ``build_*`` factories read these objects; everything else takes explicit arguments.
+Only the ``build_*`` factories read these objects; everything else takes explicit arguments. Loading, overrides
+and serialisation are :mod:`bsg.runtime.config`'s, shared with the navigator.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
-import types
 import typing
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import yaml
-
-from m3d2.errors import FormatError, InputError
-
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+from bsg.runtime import config as runtime_config
+from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml  # noqa: F401
+from bsg.runtime.config import check as _check
 
 
 @dataclass(frozen=True)
@@ -140,13 +136,17 @@ class TrainConfig:
     ckpt_every: int = 1000
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
-    amp: bool = False  # bfloat16 autocast of the training forward (matmuls, convolutions); losses stay float32
+    amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, or auto
+    #   (bfloat16 only where the device runs it natively and a short probe shows it faster: bsg.runtime.precision)
+    max_minutes: float = 0.0  # wall-clock budget: stop at max_steps or after this many minutes of training (0: off)
     select_metric: str = "mAP@0.25"  # best.pt maximises this val metric (val loss when m3d2 eval is missing)
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
             _check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
         _check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
+        _check(self.amp in (True, False, "auto"), "train.amp", "true, false or auto")
+        _check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
 
 
 @dataclass(frozen=True)
@@ -158,135 +158,11 @@ class DetConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
 
 
-def _check(ok: bool, where: str, expected: str) -> None:
-    if not ok:
-        raise InputError(f"config field '{where}': expected {expected}")
-
-
-def to_dict(cfg) -> dict:
-    """A plain nested dict (lists instead of tuples): what checkpoints and ``config.yaml`` store."""
-
-    def plain(v):
-        if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [plain(x) for x in v]
-        return v
-
-    return plain(dataclasses.asdict(cfg))
-
-
-def to_yaml(cfg: DetConfig) -> str:
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)
-
-
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:
     """Build a :class:`DetConfig` from a nested dict; unknown sections/keys and wrong types are errors."""
-    if not isinstance(data, dict):
-        raise FormatError(source, None, "<root>", "a mapping of sections", type(data).__name__)
-    section_types = typing.get_type_hints(DetConfig)
-    unknown = set(data) - set(section_types)
-    if unknown:
-        raise FormatError(source, None, sorted(unknown)[0], f"one of the sections {', '.join(section_types)}")
-    sections = {name: _build_section(cls, data.get(name) or {}, source, name) for name, cls in section_types.items()}
-    return DetConfig(**sections)
-
-
-def _build_section(cls: type, values: dict, source: str, section: str):
-    if not isinstance(values, dict):
-        raise FormatError(source, None, section, "a mapping of fields", values)
-    hints = typing.get_type_hints(cls)
-    unknown = set(values) - set(hints)
-    if unknown:
-        raise FormatError(source, None, f"{section}.{sorted(unknown)[0]}", f"a field of {section}: {', '.join(hints)}")
-    kwargs = {k: _coerce(v, hints[k], source, f"{section}.{k}") for k, v in values.items()}
-    return cls(**kwargs)
-
-
-def _coerce(value, tp, source: str, where: str):
-    """Check ``value`` (parsed YAML) against the annotation ``tp``; ints are accepted for floats."""
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise FormatError(source, None, where, f"a list ({_type_name(tp)})", value)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], source, where) for v in value)
-        if len(value) != len(args):
-            raise FormatError(source, None, where, f"a list of {len(args)} ({_type_name(tp)})", value)
-        return tuple(_coerce(v, a, source, where) for v, a in zip(value, args))
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise FormatError(source, None, where, "true or false", value)
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise FormatError(source, None, where, "an integer", value)
-        return value
-    if tp is float:
-        if isinstance(value, str):  # PyYAML reads 1e-4 (no dot) as a string
-            try:
-                return float(value)
-            except ValueError:
-                raise FormatError(source, None, where, "a number", value) from None
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise FormatError(source, None, where, "a number", value)
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise FormatError(source, None, where, "a string", value)
-        return value
-    raise TypeError(f"unsupported config annotation {tp!r} for {where}")  # a programming error, not input
-
-
-def _type_name(tp) -> str:
-    return tp.__name__ if isinstance(tp, type) and not isinstance(tp, types.GenericAlias) else str(tp)
-
-
-def resolve_config_path(path: str | os.PathLike) -> Path:
-    """``path`` as given, or a name of a config shipped in ``bsg/configs`` (``det_demo`` or ``det_demo.yaml``)."""
-    p = Path(path)
-    if p.exists():
-        return p
-    for candidate in (CONFIG_DIR / p.name, CONFIG_DIR / f"{p.name}.yaml"):
-        if candidate.exists():
-            return candidate
-    raise InputError(f"config file not found: {path} (nor a shipped config in {CONFIG_DIR})")
+    return runtime_config.from_dict(DetConfig, data, source)
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: typing.Sequence[str] = ()) -> DetConfig:
-    """Read a YAML config (defaults when ``path`` is None) and apply ``section.key=value`` overrides.
-
-    Override values are parsed as YAML (``8``, ``0.5``, ``true``, ``[128, 160]``) and type-checked.
-    """
-    data: dict = {}
-    source = "<defaults>"
-    if path is not None:
-        p = resolve_config_path(path)
-        source = str(p)
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise FormatError(p, None, "<yaml>", "valid YAML", str(e).splitlines()[0]) from e
-    cfg = from_dict(data, source)
-    return apply_overrides(cfg, overrides)
-
-
-def apply_overrides(cfg: DetConfig, overrides: typing.Sequence[str]) -> DetConfig:
-    """Return ``cfg`` with each ``section.key=value`` applied (same checks as a YAML file)."""
-    data = to_dict(cfg)
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        parts = key.strip().split(".")
-        if not sep or len(parts) != 2:
-            raise InputError(f"--set {item!r}: expected section.key=value, e.g. model.num_z=8")
-        section, name = parts
-        if section not in data or name not in data[section]:
-            raise InputError(f"--set {item!r}: unknown config field '{key}'")
-        try:
-            data[section][name] = yaml.safe_load(raw)
-        except yaml.YAMLError as e:
-            raise InputError(f"--set {item!r}: value is not valid YAML") from e
-    try:
-        return from_dict(data, "--set")
-    except FormatError as e:
-        raise InputError(str(e)) from e
+    """Read a YAML detector config (defaults when ``path`` is None) and apply ``section.key=value`` overrides."""
+    return runtime_config.load_config(DetConfig, path, overrides)

@@ -2,8 +2,8 @@
 
     bsg extract-bev --ckpt RUN/best.pt --shards DIR -o bev_store/ [--float16] [--split S]
 
-The store layout, its reader :class:`bsg.det.store.BevStore` and the size per viewpoint are documented in
-:mod:`bsg.det.store`.
+The store layout, its reader :class:`bsg.features.bev.BevStore` and the size per viewpoint are documented in
+:mod:`bsg.features.bev`.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from tqdm import tqdm
 from bsg.det.checkpoint import load_model
 from bsg.det.config import to_dict
 from bsg.det.data import build_dataset, collate, open_reader
-from bsg.det.distributed import resolve_device
-from bsg.det.engine import git_revision
 from bsg.det.predict import to_device
-from bsg.det.store import write_bev_store
+from bsg.features.bev import write_bev_store
+from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import git_revision
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
 

@@ -20,8 +20,8 @@ from tqdm import tqdm
 from bsg.det.baseline import prior_from_reader
 from bsg.det.checkpoint import load_model
 from bsg.det.data import build_dataset, collate, open_reader
-from bsg.det.distributed import resolve_device
 from bsg.det.postprocess import Detections, postprocess
+from bsg.runtime.distributed import resolve_device
 from m3d2.annotations import SPLITS, class_names
 from m3d2.errors import InputError
 from m3d2.io.atomic import atomic_write

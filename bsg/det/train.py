@@ -12,10 +12,10 @@ from pathlib import Path
 
 from bsg.det.checkpoint import load_checkpoint
 from bsg.det.config import apply_overrides, from_dict, load_config
-from bsg.det.curve import plot_learning_curve
 from bsg.det.data import open_reader
 from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.validation import m3d2_evaluator
+from bsg.runtime.curve import plot_learning_curve
 from m3d2.errors import InputError
 
 
@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"bsg train-det: {e}", file=sys.stderr)
         return 1
     if summary["is_main"]:
-        plot_learning_curve(Path(args.out) / "log.jsonl", Path(args.out) / "learning_curve.png")
-    print(f"done: step {summary['step']}, best {summary['best']}, run {summary['out']}")
+        png = Path(args.out) / "learning_curve.png"
+        plot_learning_curve(Path(args.out) / "log.jsonl", png)
+        print(f"learning curve: {png}")
     return 0

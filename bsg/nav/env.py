@@ -8,7 +8,7 @@ walk (backtracking). Each call to :meth:`NavEnv.step` is one action; an episode 
 in the simulator; the start heading is the episode's.
 
 For the BSG map an observation carries the world position of the agent and of every candidate (metres, world
-frame, z up) and ``(scan, viewpoint)`` keys into a :class:`~bsg.nav.features.FeatureStore`.
+frame, z up) and ``(scan, viewpoint)`` keys into a :class:`~bsg.features.FeatureStore`.
 """
 
 from __future__ import annotations

@@ -75,6 +75,11 @@ class InstructionTokenizer:
             raise InputError(f"{path}: no such vocabulary file")
         return cls(_assemble(WordPiece.from_file(str(path), unk_token=UNK), lowercase))
 
+    @classmethod
+    def from_tokens(cls, tokens: Sequence[str], lowercase: bool = True) -> InstructionTokenizer:
+        """The tokenizer of a vocabulary given as its tokens in id order (what a checkpoint stores)."""
+        return cls(_assemble(WordPiece(vocab={t: i for i, t in enumerate(tokens)}, unk_token=UNK), lowercase))
+
     @property
     def vocab_size(self) -> int:
         return self._tok.get_vocab_size()

@@ -1,8 +1,9 @@
 """Per-viewpoint feature stores: the protocol a policy reads panoramic / BEV features through.
 
-A store maps a ``(scan, viewpoint)`` key to one array whose shape is the same for every key (e.g. (36, 768)
-panoramic view features, or (C, 11, 11) BEV features). The BEV store of the detector fills this later;
-:class:`InMemoryFeatureStore` serves tests and small runs.
+A store maps a ``(scan, viewpoint)`` key to one array whose shape is the same for every key: (121, D) BEV cells
+(:class:`~bsg.features.bev.BevStore`, cell i = h * bev_w + w), (V, D) panoramic views
+(:class:`~bsg.features.pano.PanoStore`, V = 18 raw views or 36 DUET views). :class:`InMemoryFeatureStore` serves
+tests and small runs.
 """
 
 from __future__ import annotations

@@ -1,7 +1,9 @@
-"""The learning curve of a run: train loss and validation mAP / mAR at IoU 0.25 and 0.50 against the step.
+"""The learning curve of a run: train loss and validation metrics (in percent) against the step.
 
-Reads the run's ``log.jsonl`` (written by :mod:`bsg.det.engine`: training lines carry ``loss``, validation lines
-``val/mAP@0.25`` ...) and draws one PNG with two panels sharing the step axis.
+Reads the run's ``log.jsonl`` (written by :class:`bsg.runtime.trainer.Trainer`: training lines carry ``loss``,
+validation lines ``val/loss`` and ``val/<metric>``) and draws one PNG with two panels sharing the step axis. The
+detector draws mAP / mAR at IoU 0.25 and 0.50 (:data:`DET_CURVES`), the navigator SR / SPL / OSR
+(:data:`NAV_CURVES`).
 """
 
 from __future__ import annotations
@@ -13,23 +15,26 @@ from pathlib import Path
 
 from m3d2.io.atomic import write_bytes_atomic
 
-VAL_CURVES = (
+DET_CURVES = (
     ("mAP@0.25", "-", "tab:blue"),
     ("mAR@0.25", "--", "tab:blue"),
     ("mAP@0.50", "-", "tab:orange"),
     ("mAR@0.50", "--", "tab:orange"),
 )
+NAV_CURVES = (("sr", "-", "tab:blue"), ("spl", "-", "tab:orange"), ("osr", "--", "tab:blue"),
+              ("ndtw", ":", "tab:green"), ("rgs", "-", "tab:red"))
 
 
 def read_log(path: str | os.PathLike) -> tuple[list[dict], list[dict]]:
     """(training records, validation records) of a ``log.jsonl``, in file order."""
     records = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
-    return [r for r in records if "loss" in r], [r for r in records if "val/loss" in r]
+    return [r for r in records if "loss" in r], [r for r in records if any(k.startswith("val/") for k in r)]
 
 
-def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike, title: str | None = None) -> None:
-    """Write ``out_png``: top, the weighted train loss (and the validation loss); bottom, validation mAP / mAR
-    at 0.25 and 0.50 in percent (the shipped ``m3d2 eval`` config). The x axis is the optimiser step."""
+def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike, title: str | None = None,
+                        curves=DET_CURVES) -> None:
+    """Write ``out_png``: top, the weighted train loss (and the validation loss when logged); bottom, the
+    validation ``curves`` ((metric, line style, colour), fractions drawn in percent). The x axis is the step."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -38,12 +43,13 @@ def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike,
     train, val = read_log(log_path)
     fig, (ax_loss, ax_map) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     ax_loss.plot([r["step"] for r in train], [r["loss"] for r in train], color="tab:gray", label="train loss")
-    if val:
-        ax_loss.plot([r["step"] for r in val], [r["val/loss"] for r in val], "o-", color="tab:red", label="val loss")
+    val_loss = [(r["step"], r["val/loss"]) for r in val if "val/loss" in r]
+    if val_loss:
+        ax_loss.plot(*zip(*val_loss), "o-", color="tab:red", label="val loss")
     ax_loss.set_ylabel("loss (weighted, all layers)")
     ax_loss.legend(loc="upper right")
     ax_loss.grid(alpha=0.3)
-    for name, style, color in VAL_CURVES:
+    for name, style, color in curves:
         points = [(r["step"], 100 * r[f"val/{name}"]) for r in val if f"val/{name}" in r]
         if points:
             ax_map.plot(*zip(*points), style, marker="o", color=color, label=f"val {name}")

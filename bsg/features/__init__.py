@@ -1,0 +1,12 @@
+"""Per-viewpoint feature stores the navigator reads: the protocol, the memory-mapped store and its kinds.
+
+The detector writes them (``bsg extract-bev``, ``bsg extract-pano``, ``bsg extract-objects``); the navigator only
+reads them, through these classes: it never imports the detector.
+"""
+
+from bsg.features.base import FeatureStore, InMemoryFeatureStore, gather, gather_padded
+from bsg.features.bev import BevStore, write_bev_store
+from bsg.features.store import MemmapStore, write_store
+
+__all__ = ["FeatureStore", "InMemoryFeatureStore", "gather", "gather_padded", "BevStore", "write_bev_store",
+           "MemmapStore", "write_store"]

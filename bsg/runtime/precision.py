@@ -1,0 +1,74 @@
+"""Numeric precision of the training forward: bfloat16 autocast only where the device runs it natively and faster.
+
+``train.amp: auto`` resolves here, once per run, to ``True`` (bfloat16 autocast) or ``False`` (float32):
+- CUDA: bfloat16 when ``torch.cuda.is_bf16_supported()``;
+- CPU: bfloat16 only when the CPU has native bfloat16 instructions (``avx512_bf16`` or ``amx_bf16`` in
+  ``/proc/cpuinfo``, or oneDNN reporting bfloat16 support) *and* a short probe (a convolution and a matrix product,
+  forward and backward, about a second) runs faster under autocast than in float32. Without native support
+  bfloat16 is emulated and a training step is 30-40x slower (measured on an AVX2-only AMD EPYC), so the default
+  must never depend on the CPU model.
+The choice and its reason are printed and stored in the run (``config.yaml`` holds the resolved value).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import torch
+
+NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
+
+
+def cpu_has_native_bf16() -> bool:
+    """True when the CPU executes bfloat16 natively (cpuinfo flags, else oneDNN's own check)."""
+    try:
+        flags = set()
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags.update(line.split(":", 1)[1].split())
+                break
+        if flags:
+            return any(f in flags for f in NATIVE_BF16_FLAGS)
+    except OSError:
+        pass
+    check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    return bool(check()) if check is not None else False
+
+
+def probe_speedup(device: torch.device, rounds: int = 6) -> float:
+    """float32 time / bfloat16-autocast time of a small convolution + matrix product, forward and backward.
+
+    The two precisions alternate round by round and the fastest round of each counts, so a load on the machine
+    slows both alike."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(4, 32, 48, 64, generator=g).to(device)
+    conv = torch.nn.Conv2d(32, 64, 3, padding=1).to(device)
+    a = torch.randn(384, 384, generator=g).to(device).requires_grad_()
+    best = {False: float("inf"), True: float("inf")}
+    for r in range(2 * (rounds + 1)):  # the first round of each warms up
+        bf16 = bool(r % 2)
+        start = time.perf_counter()
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+            y = conv(x).float().mean() + (a @ a).float().mean()
+        y.backward()
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        if r >= 2:
+            best[bf16] = min(best[bf16], time.perf_counter() - start)
+    return best[False] / best[True]
+
+
+def resolve_amp(setting, device: torch.device) -> tuple[bool, str]:
+    """(use bfloat16 autocast, why) for ``train.amp`` = True, False or ``"auto"`` on ``device``."""
+    if setting is True or setting is False:
+        return setting, "set in the config"
+    if device.type == "cuda":
+        ok = torch.cuda.is_bf16_supported()
+        return ok, "auto: the GPU " + ("supports bfloat16" if ok else "lacks bfloat16")
+    if not cpu_has_native_bf16():
+        return False, "auto: the CPU has no native bfloat16 (float32)"
+    speedup = probe_speedup(device)
+    if speedup > 1.05:
+        return True, f"auto: native bfloat16, probe {speedup:.2f}x faster than float32"
+    return False, f"auto: native bfloat16 but the probe is not faster ({speedup:.2f}x): float32"

@@ -1,0 +1,68 @@
+"""A run folder: the source revision, ``run.json``, ``log.jsonl`` + TensorBoard (main process only).
+
+A run folder holds ``config.yaml`` (resolved config), ``run.json`` (git revision, world size, device, precision,
+sizes, and at the end how the run stopped), ``log.jsonl`` (one JSON object per logged step and per validation),
+``tb/`` (TensorBoard), ``last.pt`` and ``best.pt``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+from m3d2.io.atomic import write_text_atomic
+
+
+def git_revision() -> str:
+    """``git rev-parse HEAD`` of the source tree (``+dirty`` with local changes), or ``unknown``."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def write_json(path: Path, data: dict) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def update_json(path: Path, **fields) -> None:
+    """Merge ``fields`` into the JSON object at ``path`` (created when missing), atomically."""
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data.update(fields)
+    write_json(path, data)
+
+
+class RunLog:
+    """``log.jsonl`` + TensorBoard, written by the main process only."""
+
+    def __init__(self, out: Path, enabled: bool, resume_step: int | None):
+        self.enabled, self.path = enabled, out / "log.jsonl"
+        self.tb = None
+        if not enabled:
+            return
+        if resume_step is None:
+            write_text_atomic(self.path, "")
+        elif self.path.exists():  # drop what was logged after the checkpoint we resume from
+            lines = [ln for ln in self.path.read_text().splitlines() if ln and json.loads(ln)["step"] <= resume_step]
+            write_text_atomic(self.path, "".join(ln + "\n" for ln in lines))
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.tb = SummaryWriter(str(out / "tb"), purge_step=resume_step)
+
+    def write(self, record: dict) -> None:
+        if not self.enabled:
+            return
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record, sort_keys=True) + "\n")
+        for k, v in record.items():
+            if k != "step" and isinstance(v, float):
+                self.tb.add_scalar(k if "/" in k else f"train/{k}", v, record["step"])
+        self.tb.flush()
+
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.close()
