@@ -5,6 +5,14 @@ from __future__ import annotations
 import os
 
 
+def _short_text(value) -> str:
+    """``str(value)``, or a type name where Python cannot print it (too deeply nested, an int past the digit limit)."""
+    try:
+        return str(value)
+    except (RecursionError, ValueError):
+        return f"a {type(value).__name__} too large to print"
+
+
 class FormatError(ValueError):
     """A malformed input file.
 
@@ -22,7 +30,7 @@ class FormatError(ValueError):
         where = self.path if line is None else f"{self.path}:{line}"
         msg = f"{where}: field '{field}': expected {expected}"
         if got is not None:
-            text = str(got)
+            text = _short_text(got)
             if len(text) > 80:
                 text = text[:77] + "..."
             msg += f", got {text!r}"

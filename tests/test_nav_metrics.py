@@ -106,8 +106,17 @@ def test_official_doctests_dtw_and_cls():
 def test_efficiency_rounding_and_degenerate_cases():
     assert efficiency(0.3, 0.1 + 0.2) == 1.0  # equal up to summation order
     assert efficiency(3.0, 6.0) == 0.5
-    assert efficiency(0.0, 0.0) == 1.0 and efficiency(0.0, 2.0) == 0.0
+    assert efficiency(0.0, 2.0) == 0.0
     assert spl(0.0, 3.0, 3.0) == 0.0
+
+
+def test_spl_follows_the_official_floor_when_the_reference_starts_at_its_goal():
+    # official: success * L / max(TL, L, 0.01); a path that starts at its goal has L = 0, so SPL 0
+    assert spl(1.0, 0.0, 0.0) == 0.0 and spl(1.0, 0.0, 4.0) == 0.0
+    assert efficiency(0.0, 0.0) == 0.0
+    assert efficiency(0.005, 0.005) == pytest.approx(0.5)  # L below 1 cm is divided by 0.01
+    assert efficiency(0.01, 0.01) == 1.0
+    assert grounding(7, 7, 0.0, 0.0) == {"rgs": 1.0, "rgspl": 0.0}
     assert cls(LINE, [2], [2]) == 1.0  # both lengths 0
 
 

@@ -46,7 +46,7 @@ class Episode:
     path: tuple[str, ...]
     heading: float
     instruction: str
-    path_id: int
+    path_id: int | None
     has_goal: bool
     obj_id: int | None = None
     goal_viewpoints: frozenset[str] = frozenset()
@@ -71,7 +71,7 @@ def get_spec(dataset: str) -> TaskSpec:
 
 
 def _validate(world: NavWorld, path, i: int, item: R2RItem) -> None:
-    where = f"[{i}].{{}} (path_id {item.path_id})"
+    where = f"[{i}].{{}} ({item.label})"
     if not world.has_scan(item.scan):
         raise FormatError(path, None, where.format("scan"),
                           f"a scan with {world.paths.connectivity(item.scan).name}", item.scan)
@@ -109,8 +109,8 @@ def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
             obj_id = item.obj_id
             goals = world.object_viewpoints(item.scan, obj_id)
             if not goals:
-                raise FormatError(path, None, f"[{i}].objId (path_id {item.path_id})",
-                                  f"an object visible from some viewpoint in {world.paths.bboxes.name}", obj_id)
+                raise FormatError(path, None, f"[{i}].objId ({item.label})",
+                                  f"an object visible from some viewpoint in {world.bboxes_source.name}", obj_id)
         elif spec.object_goal:
             has_goal = False
         for j, text in enumerate(item.instructions):

@@ -4,16 +4,19 @@
 The margin is 3.0 m. Formulas (the official R2R / DUET REVERIE / R4R evaluators):
 
 - NE = d(last, goal); SR = [NE < margin]; OSR = [min over the path of d(v, goal) < margin]
-- TL = sum of d over consecutive viewpoints; SPL = SR * L / max(TL, L) with L = d(start, goal)
+- TL = sum of d over consecutive viewpoints; SPL = SR * L / max(TL, L, 0.01) with L = d(start, goal)
 - nDTW = exp(-DTW(P, R) / (margin |R|)) with DTW cost d(p_i, r_j); SDTW = SR * nDTW
 - CLS = PC * LS: PC = mean over r in R of exp(-min_p d(r, p) / margin), EPL = PC * L(R),
   LS = EPL / (EPL + |EPL - L(P)|)
 - REVERIE: SR = [last in goal set], OSR = [any path viewpoint in goal set], RGS = [predicted object == target],
-  RGSPL = RGS * L / max(TL, L)
+  RGSPL = RGS * L / max(TL, L, 0.01)
 
-Two degenerate cases the official code leaves undefined are fixed here: an efficiency ratio ``L / max(TL, L)``
-is 1 when ``TL`` equals ``L`` up to float rounding (two equally short paths summed in different orders) and
-when both are 0; LS is 1 when ``EPL`` and ``L(P)`` are both 0.
+The efficiency ratio ``L / max(TL, L, 0.01)`` is the official one: VLN-DUET's ``_eval_item``
+(``map_nav_src/r2r/env.py``, ``map_nav_src/reverie/env.py``, ``map_nav_src/r4r/env.py``) computes
+``success * gt_lengths / max(trajectory_lengths, gt_lengths, 0.01)``, so a reference path that starts at its
+goal (``L = 0``) scores SPL 0 however the agent walks, and any ``L`` below 1 cm is divided by 0.01. One case the
+official code leaves to float rounding is fixed here: the ratio is 1 when ``TL`` equals ``L >= 0.01`` up to
+rounding (two equally short paths summed in different orders). LS is 1 when ``EPL`` and ``L(P)`` are both 0.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from collections.abc import Collection, Sequence
 import numpy as np
 
 MARGIN = 3.0
+SPL_MIN_LENGTH = 0.01  # metres: the floor of the official SPL denominator max(TL, L, 0.01)
 _REL_TOL = 1e-9
 
 
@@ -58,14 +62,17 @@ def success(error: float, margin: float = MARGIN) -> float:
 
 
 def efficiency(shortest: float, length: float) -> float:
-    """``shortest / max(length, shortest)``, 1 when ``length`` only exceeds ``shortest`` by float rounding."""
-    if length <= shortest or math.isclose(length, shortest, rel_tol=_REL_TOL):
+    """``shortest / max(length, shortest, 0.01)`` (the official rule, see the module docstring): 0 when
+    ``shortest`` is 0, 1 when ``length`` only exceeds ``shortest >= 0.01`` by float rounding."""
+    denominator = max(length, shortest, SPL_MIN_LENGTH)
+    if shortest >= SPL_MIN_LENGTH and math.isclose(denominator, shortest, rel_tol=_REL_TOL):
         return 1.0
-    return shortest / length
+    return shortest / denominator
 
 
 def spl(succeeded: float, shortest: float, length: float) -> float:
-    """SPL of one episode: success weighted by ``shortest / max(length, shortest)``."""
+    """SPL of one episode: success weighted by ``shortest / max(length, shortest, 0.01)`` (0 when the reference
+    path starts at its goal, as in the official evaluators)."""
     return float(succeeded) * efficiency(shortest, length)
 
 

@@ -8,12 +8,12 @@ are joined by nav-graph edges (checked by :mod:`bsg.nav.evaluate`, which knows t
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass
 
 from m3d2.errors import FormatError
 from m3d2.io.atomic import write_text_atomic
+from m3d2.io.text import is_finite_number, load_json
 
 
 @dataclass(frozen=True)
@@ -30,8 +30,7 @@ class Prediction:
         return [vp for vp, _, _ in self.trajectory]
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+_is_number = is_finite_number
 
 
 def _parse_step(path, where: str, step) -> tuple[str, float, float]:
@@ -45,7 +44,7 @@ def _parse_obj_id(path, where: str, value) -> int:
     """An object id given as an integer or a decimal string (DUET writes either)."""
     if isinstance(value, int) and not isinstance(value, bool):
         return value
-    if isinstance(value, str) and value.strip().lstrip("-").isdigit():
+    if isinstance(value, str) and len(value) <= 30 and value.strip().lstrip("-").isdigit():
         return int(value)
     raise FormatError(path, None, where, "an integer object id", value)
 
@@ -87,12 +86,7 @@ def parse_submission(data, source: str | os.PathLike = "<submission>", *, object
 
 def read_submission(path: str | os.PathLike, *, objects: bool = False) -> list[Prediction]:
     """Read and validate a submission file (see :func:`parse_submission`)."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except json.JSONDecodeError as e:
-        raise FormatError(path, e.lineno, "json", "valid JSON", e.msg) from e
-    return parse_submission(data, path, objects=objects)
+    return parse_submission(load_json(path, "submission file"), path, objects=objects)
 
 
 def write_submission(path: str | os.PathLike, entries: list[dict]) -> None:

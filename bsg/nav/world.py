@@ -3,7 +3,7 @@
 Layout (what ``m3d2 synth`` writes; real users arrange the official files alike)::
 
     DIR/connectivity/<scan>_connectivity.json, scans.txt
-    DIR/tasks/<R2R|REVERIE|R4R>_<split>.json, BBoxes.json
+    DIR/tasks/<R2R|REVERIE|R4R>_<split>.json, BBoxes.json (or the official BBox/<scan>_<viewpoint>.json folder)
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from bsg.nav.graph import ScanGraph
 from m3d2.errors import InputError
 from m3d2.io.connectivity import read_connectivity, read_scans_txt
 from m3d2.io.layout import WorldPaths
-from m3d2.io.tasks import BBoxEntry, read_bboxes
+from m3d2.io.tasks import BBoxEntry, read_bboxes_any
 
 NAV_SPLITS = ("train", "val_seen", "val_unseen", "test")
 
@@ -52,12 +52,21 @@ class NavWorld:
             graph = self._graphs[scan] = ScanGraph.from_nodes(scan, read_connectivity(path))
         return graph
 
+    @property
+    def bboxes_source(self):
+        """``tasks/BBoxes.json``, else the official ``tasks/BBox/`` folder when only it exists."""
+        if not self.paths.bboxes.exists() and self.paths.bbox_dir.is_dir():
+            return self.paths.bbox_dir
+        return self.paths.bboxes
+
     def bboxes(self) -> dict[tuple[str, str], dict[int, BBoxEntry]]:
-        """``tasks/BBoxes.json`` keyed by (scan, viewpoint), read once."""
+        """The object boxes of :attr:`bboxes_source` keyed by (scan, viewpoint), read once."""
         if self._bboxes is None:
-            if not self.paths.bboxes.exists():
-                raise InputError(f"{self.paths.bboxes}: missing (REVERIE needs the goal viewpoints of each object)")
-            self._bboxes = read_bboxes(self.paths.bboxes)
+            source = self.bboxes_source
+            if not source.exists():
+                raise InputError(f"{source}: missing, and no {self.paths.bbox_dir.name}/ folder either (REVERIE "
+                                 "needs the goal viewpoints of each object)")
+            self._bboxes = read_bboxes_any(source)
         return self._bboxes
 
     def object_viewpoints(self, scan: str, obj_id: int) -> frozenset[str]:
@@ -73,6 +82,6 @@ class NavWorld:
         return self._obj_vps.get((scan, obj_id), frozenset())
 
     def visible_objects(self, scan: str, viewpoint: str) -> list[int]:
-        """Object ids visible from a viewpoint (ascending; [] when BBoxes.json lists none)."""
+        """Object ids visible from a viewpoint (ascending; [] when the boxes list none)."""
         objects = self.bboxes().get((scan, viewpoint), {})
         return sorted(oid for oid, entry in objects.items() if entry.visible_pos)

@@ -24,6 +24,7 @@ def _readers() -> list[tuple[str, Callable]]:
         ("*.house", house.read_house),
         ("*.ply", ply.read_house_ply),
         ("*.conf", conf.read_conf),
+        ("BBox/*.json", tasks.read_bbox_file),
         ("*_connectivity.json", connectivity.read_connectivity),
         ("scans.txt", connectivity.read_scans_txt),
         ("R2R_*.json", tasks.read_r2r),
@@ -38,7 +39,8 @@ def _readers() -> list[tuple[str, Callable]]:
 def reader_for(path: Path, readers=None) -> Callable | None:
     """The strict reader of a file, chosen by its name (None: not a known raw file)."""
     for pattern, read in readers or _readers():
-        if fnmatch.fnmatchcase(path.name, pattern):
+        name = f"{path.parent.name}/{path.name}" if "/" in pattern else path.name
+        if fnmatch.fnmatchcase(name, pattern):
             return read
     return None
 
@@ -54,7 +56,7 @@ def check_paths(paths: list[str | os.PathLike], progress: bool = True) -> tuple[
             files.append(p)
         elif p.exists():
             raise FormatError(p, None, "file name", "a known raw file (.house, .ply, .conf, *_connectivity.json, "
-                              "R2R_*/R4R_*/REVERIE_*.json, BBoxes.json, scans.txt, images)", p.name)
+                              "R2R_*/R4R_*/REVERIE_*.json, BBoxes.json, BBox/*.json, scans.txt, images)", p.name)
         else:
             raise FormatError(p, None, "path", "an existing file or folder")
     errors = []

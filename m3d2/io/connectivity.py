@@ -13,7 +13,6 @@ weighted by the Euclidean distance of the pose translations ``pose[3], pose[7], 
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from m3d2.errors import FormatError
 from m3d2.io.atomic import write_text_atomic
+from m3d2.io.text import is_finite_number, load_json, read_text
 
 _KEYS = ("image_id", "pose", "included", "visible", "unobstructed", "height")
 
@@ -51,8 +51,7 @@ def _is_bool_list(value, n: int) -> bool:
     return isinstance(value, list) and len(value) == n and all(isinstance(v, bool) for v in value)
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+_is_number = is_finite_number
 
 
 def _parse_node(path, i: int, entry, n: int) -> ConnectivityNode:
@@ -91,11 +90,7 @@ def read_connectivity(path: str | os.PathLike) -> list[ConnectivityNode]:
     a non-finite pose, flag lists whose length is not the number of entries, or a repeated image id.
     ``unobstructed`` need not be symmetric (see :func:`unobstructed_is_symmetric`).
     """
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except json.JSONDecodeError as e:
-        raise FormatError(path, e.lineno, "json", "valid JSON", e.msg) from e
+    data = load_json(path, "connectivity file")
     if not isinstance(data, list):
         raise FormatError(path, None, "root", "a JSON array of panoramas", type(data).__name__)
     nodes = [_parse_node(path, i, entry, len(data)) for i, entry in enumerate(data)]
@@ -145,16 +140,17 @@ def unobstructed_is_symmetric(nodes: list[ConnectivityNode]) -> bool:
 def read_scans_txt(path: str | os.PathLike) -> list[str]:
     """Scan ids of ``connectivity/scans.txt``, one per line, in file order (blank lines skipped)."""
     out: list[str] = []
-    with open(path, encoding="utf-8") as f:
-        for lineno, line in enumerate(f, start=1):
-            scan = line.strip()
-            if not scan:
-                continue
-            if any(c.isspace() for c in scan):
-                raise FormatError(path, lineno, "scan", "one scan id per line", scan)
-            if scan in out:
-                raise FormatError(path, lineno, "scan", "each scan id once", scan)
-            out.append(scan)
+    seen: set[str] = set()
+    for lineno, line in enumerate(read_text(path, "utf-8", "scans.txt").splitlines(), start=1):
+        scan = line.strip()
+        if not scan:
+            continue
+        if any(c.isspace() for c in scan):
+            raise FormatError(path, lineno, "scan", "one scan id per line", scan)
+        if scan in seen:
+            raise FormatError(path, lineno, "scan", "each scan id once", scan)
+        seen.add(scan)
+        out.append(scan)
     return out
 
 

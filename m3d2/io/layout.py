@@ -86,5 +86,10 @@ class WorldPaths:
         return self.tasks_dir / "BBoxes.json"
 
     @property
+    def bbox_dir(self) -> Path:
+        """The official REVERIE ``BBox/`` folder of per-viewpoint files (read when ``BBoxes.json`` is absent)."""
+        return self.tasks_dir / "BBox"
+
+    @property
     def splits_dir(self) -> Path:
         return self.root / "splits"

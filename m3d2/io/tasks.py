@@ -2,9 +2,12 @@
 
 R2R entry: ``{"distance", "scan", "path_id", "path": [viewpoint, ...], "heading", "instructions": [str, ...]}``,
 ``instr_id = "<path_id>_<j>"``; the test split has no ``distance`` and only the start viewpoint in ``path``.
-REVERIE adds ``"objId"`` (the ``.house`` object index of the target), ``"id"`` and ``"instructions_l"``;
-``instr_id = "<path_id>_<objId>_<j>"``. ``BBoxes.json`` maps ``"<scan>_<viewpoint>"`` to
-``{"<objId>": {"name", "visible_pos": [int, ...], "bbox2d": [[x, y, w, h], ...]}}``.
+REVERIE adds ``"objId"`` (the ``.house`` object index of the target), ``"id"`` (``"<path_id>_<objId>"``) and
+``"instructions_l"``; ``instr_id = "<id>_<j>"`` (= ``"<path_id>_<objId>_<j>"``). The official test split has
+``id`` but no ``path_id``. ``BBoxes.json`` maps ``"<scan>_<viewpoint>"`` to
+``{"<objId>": {"name", "visible_pos": [int, ...], "bbox2d": [[x, y, w, h], ...]}}``; the official release ships
+the same data as a folder ``BBox/`` of per-viewpoint files ``<scan>_<viewpoint>.json``, each
+``{"<viewpoint>": {"<objId>": {...}}}`` (:func:`read_bbox_dir`; :func:`read_bboxes_any` takes either).
 
 Keys a reader does not know (R4R's ``shortest_path``, REVERIE's ``ix``, ...) are kept in ``extra`` and written
 back, so a file round-trips. Errors name the file, the entry index (and path_id) and the field: JSON line
@@ -14,12 +17,12 @@ numbers are lost after parsing, so the line is None and the index is part of the
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 
 from m3d2.errors import FormatError
 from m3d2.io.atomic import write_text_atomic
+from m3d2.io.text import is_finite_number, load_json
 
 SCAN_ID_LENGTH = 11
 _R2R_KEYS = ("distance", "scan", "path_id", "path", "heading", "instructions")
@@ -31,7 +34,7 @@ class R2RItem:
     """One R2R (or R4R) path with its instructions. ``heading`` in radians (Matterport3DSimulator convention),
     ``distance`` in metres (None on the test split)."""
 
-    path_id: int
+    path_id: int | None
     scan: str
     path: list[str]
     heading: float
@@ -43,22 +46,32 @@ class R2RItem:
         return f"{self.path_id}_{j}"
 
     @property
+    def label(self) -> str:
+        """How error messages name the entry: ``path_id N`` (or ``id X`` where a REVERIE test entry has none)."""
+        return f"path_id {self.path_id}"
+
+    @property
     def instr_ids(self) -> list[str]:
         return [self.instr_id(j) for j in range(len(self.instructions))]
 
 
 @dataclass
 class ReverieItem(R2RItem):
-    """One REVERIE path: an R2R path plus the target object ``obj_id`` (None where a test file omits it)."""
+    """One REVERIE path: an R2R path plus the target object ``obj_id`` (None where a test file omits it);
+    ``path_id`` is None where a test file omits it (then ``id`` names the entry)."""
 
     obj_id: int | None = None
     id: str = ""
     instructions_l: list[str] = field(default_factory=list)
 
     def instr_id(self, j: int) -> str:
-        if self.obj_id is None:
+        if self.obj_id is None or self.path_id is None:
             return f"{self.id}_{j}"
         return f"{self.path_id}_{self.obj_id}_{j}"
+
+    @property
+    def label(self) -> str:
+        return f"id {self.id}" if self.path_id is None else f"path_id {self.path_id}"
 
 
 @dataclass
@@ -71,51 +84,54 @@ class BBoxEntry:
     bbox2d: list[list[float]]
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+_is_number = is_finite_number
 
 
 def _is_str_list(value) -> bool:
     return isinstance(value, list) and all(isinstance(v, str) for v in value)
 
 
-def _load_json(path):
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except json.JSONDecodeError as e:
-        raise FormatError(path, e.lineno, "json", "valid JSON", e.msg) from e
+_load_json = load_json
 
 
-def _where(i: int, key: str, path_id=None) -> str:
-    return f"[{i}].{key}" if path_id is None else f"[{i}].{key} (path_id {path_id})"
+def _where(i: int, key: str, label=None) -> str:
+    return f"[{i}].{key}" if label is None else f"[{i}].{key} ({label})"
 
 
-def _parse_r2r_fields(path, i: int, entry, *, known: tuple[str, ...]) -> dict:
+def _parse_r2r_fields(path, i: int, entry, *, known: tuple[str, ...], id_names_entry: bool = False) -> dict:
+    """The R2R fields of one entry; with ``id_names_entry`` (REVERIE) ``path_id`` may be absent when a non-empty
+    string ``id`` names the entry (the official test split)."""
     if not isinstance(entry, dict):
         raise FormatError(path, None, f"[{i}]", "an object", type(entry).__name__)
     path_id = entry.get("path_id")
-    if not isinstance(path_id, int) or isinstance(path_id, bool):
-        raise FormatError(path, None, _where(i, "path_id"), "an integer", path_id)
+    id_ = entry.get("id")
+    if path_id is None and id_names_entry and isinstance(id_, str) and id_:
+        label = f"id {id_}"
+    elif not isinstance(path_id, int) or isinstance(path_id, bool):
+        expected = "an integer (or, without it, a non-empty string 'id')" if id_names_entry else "an integer"
+        raise FormatError(path, None, _where(i, "path_id"), expected, path_id)
+    else:
+        label = f"path_id {path_id}"
     for key in ("scan", "path", "heading", "instructions"):
         if key not in entry:
-            raise FormatError(path, None, _where(i, key, path_id), "a value (key missing)")
+            raise FormatError(path, None, _where(i, key, label), "a value (key missing)")
     scan = entry["scan"]
     if not isinstance(scan, str) or not scan:
-        raise FormatError(path, None, _where(i, "scan", path_id), "a scan id", scan)
+        raise FormatError(path, None, _where(i, "scan", label), "a scan id", scan)
     vps = entry["path"]
     if not (_is_str_list(vps) and vps and all(vps)):
-        raise FormatError(path, None, _where(i, "path", path_id), "a non-empty list of viewpoint ids", vps)
+        raise FormatError(path, None, _where(i, "path", label), "a non-empty list of viewpoint ids", vps)
     if not _is_number(entry["heading"]):
-        raise FormatError(path, None, _where(i, "heading", path_id), "a finite number (radians)", entry["heading"])
+        raise FormatError(path, None, _where(i, "heading", label), "a finite number (radians)", entry["heading"])
     if not (_is_str_list(entry["instructions"]) and entry["instructions"]):
-        raise FormatError(path, None, _where(i, "instructions", path_id), "a non-empty list of strings",
+        raise FormatError(path, None, _where(i, "instructions", label), "a non-empty list of strings",
                           entry["instructions"])
     distance = entry.get("distance")
-    if distance is not None and not _is_number(distance):
-        raise FormatError(path, None, _where(i, "distance", path_id), "a finite number (metres)", distance)
+    if distance is not None and not (_is_number(distance) and distance >= 0):
+        raise FormatError(path, None, _where(i, "distance", label), "a finite number of metres >= 0", distance)
     return {
         "path_id": path_id,
+        "label": label,
         "scan": scan,
         "path": list(vps),
         "heading": float(entry["heading"]),
@@ -138,26 +154,32 @@ def read_r2r(path: str | os.PathLike) -> list[R2RItem]:
     data = _load_json(path)
     if not isinstance(data, list):
         raise FormatError(path, None, "root", "a JSON array of paths", type(data).__name__)
-    items = [R2RItem(**_parse_r2r_fields(path, i, entry, known=_R2R_KEYS)) for i, entry in enumerate(data)]
+    items = []
+    for i, entry in enumerate(data):
+        fields = _parse_r2r_fields(path, i, entry, known=_R2R_KEYS)
+        del fields["label"]
+        items.append(R2RItem(**fields))
     _check_unique(path, [(i, str(item.path_id)) for i, item in enumerate(items)])
     return items
 
 
 def read_reverie(path: str | os.PathLike) -> list[ReverieItem]:
-    """Read and validate a REVERIE file (``objId`` may be absent or null only where there is no target)."""
+    """Read and validate a REVERIE file (``objId`` may be absent or null only where there is no target, ``path_id``
+    only where ``id`` names the entry: the official test split has neither)."""
     data = _load_json(path)
     if not isinstance(data, list):
         raise FormatError(path, None, "root", "a JSON array of paths", type(data).__name__)
     items = []
     for i, entry in enumerate(data):
-        fields = _parse_r2r_fields(path, i, entry, known=_REVERIE_KEYS)
-        pid = fields["path_id"]
+        fields = _parse_r2r_fields(path, i, entry, known=_REVERIE_KEYS, id_names_entry=True)
+        pid = fields.pop("label")
         obj_id = entry.get("objId")
         if obj_id is not None and (not isinstance(obj_id, int) or isinstance(obj_id, bool)):
             raise FormatError(path, None, _where(i, "objId", pid), "an integer object index", obj_id)
         id_ = entry.get("id", "")
-        if not isinstance(id_, str) or (obj_id is None and not id_):
-            raise FormatError(path, None, _where(i, "id", pid), "a string (required when objId is absent)", id_)
+        if not isinstance(id_, str) or ((obj_id is None or fields["path_id"] is None) and not id_):
+            raise FormatError(path, None, _where(i, "id", pid), "a string (required when objId or path_id is absent)",
+                              id_)
         instructions_l = entry.get("instructions_l", [])
         if not _is_str_list(instructions_l):
             raise FormatError(path, None, _where(i, "instructions_l", pid), "a list of strings", instructions_l)
@@ -167,8 +189,14 @@ def read_reverie(path: str | os.PathLike) -> list[ReverieItem]:
 
 
 def _item_dict(item: R2RItem) -> dict:
-    out = {"distance": item.distance, "scan": item.scan, "path_id": int(item.path_id), "path": list(item.path),
+    out = {"distance": item.distance, "scan": item.scan, "path_id": item.path_id, "path": list(item.path),
            "heading": float(item.heading), "instructions": list(item.instructions)}
+    if item.path_id is None:
+        if not isinstance(item, ReverieItem) or not item.id:
+            raise ValueError("an entry without path_id needs a REVERIE id")
+        del out["path_id"]
+    else:
+        out["path_id"] = int(item.path_id)
     if item.distance is None:
         del out["distance"]
     else:
@@ -180,7 +208,7 @@ def _item_dict(item: R2RItem) -> dict:
         out["instructions_l"] = list(item.instructions_l)
     for key in sorted(item.extra):
         if key in out:
-            raise ValueError(f"path_id {item.path_id}: extra key {key!r} shadows a field")
+            raise ValueError(f"{item.label}: extra key {key!r} shadows a field")
         out[key] = item.extra[key]
     return out
 
@@ -225,6 +253,17 @@ def _parse_bbox(path, key: str, obj: str, value) -> BBoxEntry:
     return BBoxEntry(value["name"], list(vis), [[float(x) for x in b] for b in boxes])
 
 
+def _parse_objects(path, key: str, objects) -> dict[int, BBoxEntry]:
+    if not isinstance(objects, dict):
+        raise FormatError(path, None, key, "an object keyed by objId", type(objects).__name__)
+    entry: dict[int, BBoxEntry] = {}
+    for obj, value in objects.items():
+        if not (obj.lstrip("-").isdigit() and len(obj) <= 18):
+            raise FormatError(path, None, f"{key}.{obj}", "an integer objId", obj)
+        entry[int(obj)] = _parse_bbox(path, key, obj, value)
+    return entry
+
+
 def read_bboxes(path: str | os.PathLike) -> dict[tuple[str, str], dict[int, BBoxEntry]]:
     """Read ``BBoxes.json`` into ``{(scan, viewpoint): {objId: BBoxEntry}}``.
 
@@ -239,17 +278,45 @@ def read_bboxes(path: str | os.PathLike) -> dict[tuple[str, str], dict[int, BBox
         parts = split_scan_viewpoint(key)
         if parts is None:
             raise FormatError(path, None, key, f"a key '<scan>_<viewpoint>' with a {SCAN_ID_LENGTH}-character scan id")
-        if not isinstance(objects, dict):
-            raise FormatError(path, None, key, "an object keyed by objId", type(objects).__name__)
-        entry: dict[int, BBoxEntry] = {}
-        for obj, value in objects.items():
-            try:
-                obj_id = int(obj)
-            except ValueError as e:
-                raise FormatError(path, None, f"{key}.{obj}", "an integer objId", obj) from e
-            entry[obj_id] = _parse_bbox(path, key, obj, value)
-        out[parts] = entry
+        out[parts] = _parse_objects(path, key, objects)
     return out
+
+
+def read_bbox_file(path: str | os.PathLike) -> tuple[tuple[str, str], dict[int, BBoxEntry]]:
+    """Read one official per-viewpoint file ``BBox/<scan>_<viewpoint>.json``: ``{"<viewpoint>": {objId: ...}}``.
+    Returns ``((scan, viewpoint), {objId: BBoxEntry})``; the single key must be the viewpoint of the file name."""
+    name = os.path.basename(os.fspath(path))
+    parts = split_scan_viewpoint(name[:-5]) if name.endswith(".json") else None
+    if parts is None:
+        raise FormatError(path, None, "file name", f"'<scan>_<viewpoint>.json' with a {SCAN_ID_LENGTH}-character "
+                          "scan id", name)
+    data = _load_json(path)
+    if not isinstance(data, dict) or len(data) != 1:
+        raise FormatError(path, None, "root", f"a JSON object with the one key '{parts[1]}' (the viewpoint)",
+                          type(data).__name__ if not isinstance(data, dict) else f"{len(data)} keys")
+    key, objects = next(iter(data.items()))
+    if key not in (parts[1], f"{parts[0]}_{parts[1]}"):
+        raise FormatError(path, None, "root", f"the key '{parts[1]}' (the viewpoint of the file name)", key)
+    return parts, _parse_objects(path, key, objects)
+
+
+def read_bbox_dir(folder: str | os.PathLike) -> dict[tuple[str, str], dict[int, BBoxEntry]]:
+    """Read the official ``BBox/`` folder (one ``<scan>_<viewpoint>.json`` per viewpoint, see
+    :func:`read_bbox_file`) into the same ``{(scan, viewpoint): {objId: BBoxEntry}}`` as :func:`read_bboxes`."""
+    folder = os.fspath(folder)
+    if not os.path.isdir(folder):
+        raise FormatError(folder, None, "folder", "a BBox/ folder of <scan>_<viewpoint>.json files", "missing")
+    out: dict[tuple[str, str], dict[int, BBoxEntry]] = {}
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".json"):
+            key, objects = read_bbox_file(os.path.join(folder, name))
+            out[key] = objects
+    return out
+
+
+def read_bboxes_any(path: str | os.PathLike) -> dict[tuple[str, str], dict[int, BBoxEntry]]:
+    """``BBoxes.json`` (a file) or the official ``BBox/`` folder (a folder), whichever ``path`` is."""
+    return read_bbox_dir(path) if os.path.isdir(path) else read_bboxes(path)
 
 
 def write_bboxes(path: str | os.PathLike, data: dict[tuple[str, str], dict[int, BBoxEntry]]) -> None:

@@ -261,7 +261,7 @@ def sample_reverie(house: HouseTasks, rng, count: int, first_path_id: int, hide_
         vps = [house.names[v] for v in path]
         items.append(
             ReverieItem(
-                pid,
+                None if hide_goal else pid,  # the official test split has id but no path_id
                 house.scan,
                 vps[:1] if hide_goal else vps,
                 float(rng.uniform(0, 2 * np.pi)),
