@@ -55,7 +55,8 @@ class BuildConfig:
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How a build runs (not part of its content): output folder, scan selection, parallelism, progress."""
+    """How a build runs (not part of its content): output folder, scan selection, parallelism, progress, and
+    whether every JPEG is decoded (``verify_images``; otherwise only headers are read)."""
 
     out: str
     scan_ids: tuple[str, ...] | None = None
@@ -63,6 +64,7 @@ class RunOptions:
     executor: str = "local"
     overwrite: bool = False
     progress: bool = True
+    verify_images: bool = False
 
     def __post_init__(self):
         if self.workers < 1:
@@ -98,5 +100,5 @@ def build_config(args) -> tuple[BuildConfig, RunOptions]:
                       min_extent=args.min_extent)
     run = RunOptions(out=str(Path(args.out).resolve()), scan_ids=tuple(args.scan_ids) if args.scan_ids else None,
                      workers=args.workers, executor=args.executor, overwrite=args.overwrite,
-                     progress=not args.quiet)
+                     progress=not args.quiet, verify_images=getattr(args, "verify_images", False))
     return cfg, run

@@ -137,8 +137,8 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     entries = previous_entries(cfg, run)
     Path(run.out).mkdir(parents=True, exist_ok=True)
     in_process = run.executor == "local" and (run.workers == 1 or len(selected) == 1)
-    tasks = [ScanTask(scan, split, run.out, cfg, entries.get(scan), progress=run.progress and in_process)
-             for scan, split in selected]
+    tasks = [ScanTask(scan, split, run.out, cfg, entries.get(scan), progress=run.progress and in_process,
+                      verify_images=run.verify_images) for scan, split in selected]
     done = {"built": [], "reused": [], "failed": []}
     bar = tqdm(total=len(tasks), desc="scans", unit="scan", disable=not run.progress)
     for scan, entry, reused in execute(tasks, run.workers, run.executor):

@@ -8,13 +8,12 @@ matches its inputs, its outputs and the build config is not rebuilt.
 
 from __future__ import annotations
 
-import io
 import traceback
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from m3d2.annotations import load_classes
@@ -30,9 +29,10 @@ from m3d2.errors import FormatError
 from m3d2.io.atomic import atomic_write, write_bytes_atomic
 from m3d2.io.conf import read_conf
 from m3d2.io.connectivity import read_connectivity
-from m3d2.io.house import read_house
+from m3d2.io.house import House, read_house
+from m3d2.io.images import image_header, verify_jpeg
 from m3d2.io.layout import ScanPaths
-from m3d2.io.ply import read_house_ply
+from m3d2.io.ply import HouseMesh, read_house_ply
 from m3d2.shards.schema import scan_outputs
 
 _INPUT_KINDS = {"house": ".house file", "ply": "house mesh .ply", "conf": "camera .conf file",
@@ -45,23 +45,41 @@ def _check_exists(files: dict[str, tuple[Path, Path]]) -> None:
             raise FormatError(path, None, "file", f"an existing {_INPUT_KINDS[name]}", "missing")
 
 
-def read_jpeg(path: Path, size: tuple[int, int]) -> bytes:
+def read_jpeg(path: Path, size: tuple[int, int], verify: bool = False) -> bytes:
     """The bytes of a JPEG whose header says it is ``size`` = (width, height); FormatError otherwise.
-    Only the header is parsed: the bytes are passed through, never decoded."""
+    Only the header is parsed unless ``verify``: then the whole image is decoded (:func:`verify_jpeg`, about
+    5 ms per 1280x1024 image), so a truncated or undecodable JPEG fails the build instead of training."""
     try:
         data = path.read_bytes()
     except FileNotFoundError as e:
         raise FormatError(path, None, "file", "an existing colour image", "missing") from e
-    try:
-        with Image.open(io.BytesIO(data)) as im:
-            fmt, got = im.format, im.size
-    except (UnidentifiedImageError, OSError) as e:
-        raise FormatError(path, None, "colour image", "a JPEG file", "unreadable data") from e
+    if verify:
+        verify_jpeg(path, data, size)
+        return data
+    fmt, got = image_header(path, data)
     if fmt != "JPEG":
         raise FormatError(path, None, "colour image", "a JPEG file", fmt)
     if tuple(got) != tuple(size):
         raise FormatError(path, None, "image size", f"{size[0]}x{size[1]} (the .house I line)", f"{got[0]}x{got[1]}")
     return data
+
+
+def check_mesh_objects(house: House, mesh: HouseMesh, ply_path: Path, house_path: Path) -> None:
+    """Every face ``segment_id`` is -1 or an O index of the house: a face naming no object is the mesh's fault."""
+    seg, n = mesh.segment_id, len(house.objects)
+    bad = (seg < -1) | (seg >= n)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        raise FormatError(ply_path, None, f"face {row} segment_id", f"-1 or an O index of {house_path.name} "
+                          f"(0..{n - 1})", int(seg[row]))
+
+
+def verify_scan_images(task: ScanTask) -> None:
+    """Decode every image of a scan's previous build (what ``--verify-images`` does for a reused scan)."""
+    cameras = pq.read_table(scan_outputs(task.out, task.split, task.scan)["cameras"],
+                            columns=["image", "width", "height"]).to_pydict()
+    for image, w, h in zip(cameras["image"], cameras["width"], cameras["height"]):
+        read_jpeg(Path(task.config.scans) / image, (w, h), verify=True)
 
 
 def annotate(objects: ObjectBoxes, vps: ScanViewpoints, raycaster: MeshRaycaster,
@@ -77,7 +95,8 @@ def annotate(objects: ObjectBoxes, vps: ScanViewpoints, raycaster: MeshRaycaster
 
 
 def write_mcap(path: Path, scans_root: Path, objects: ObjectBoxes, vps: ScanViewpoints, visible: np.ndarray,
-               annotated: np.ndarray, progress: bool = False) -> tuple[dict, list[str], list[int]]:
+               annotated: np.ndarray, progress: bool = False,
+               verify: bool = False) -> tuple[dict, list[str], list[int]]:
     """Stream the scan's MCAP to ``path`` (atomically), reading each viewpoint's six JPEGs once. Returns the
     MCAP's (bytes, sha256) and the sha256 digests and sizes of the images in cameras-table order."""
     digests, sizes = [], []
@@ -86,7 +105,7 @@ def write_mcap(path: Path, scans_root: Path, objects: ObjectBoxes, vps: ScanView
         writer = ScanMcapWriter(stream)
         writer.write_objects(objects.boxes, objects.class_ids, objects.object_ids)
         for v in tqdm(range(len(vps)), desc=f"{path.stem} viewpoints", leave=False, disable=not progress):
-            jpegs = [read_jpeg(scans_root / im, tuple(vps.sizes[v, k])) for k, im in enumerate(vps.images[v])]
+            jpegs = [read_jpeg(scans_root / im, tuple(vps.sizes[v, k]), verify) for k, im in enumerate(vps.images[v])]
             digests += [sha256_bytes(j) for j in jpegs]
             sizes += [len(j) for j in jpegs]
             m = np.flatnonzero(annotated[v])
@@ -108,6 +127,7 @@ def build_scan(task: ScanTask) -> dict:
     conn = connectivity_path(cfg, scan)
     nodes = read_connectivity(conn) if conn is not None else None
     house, mesh, conf = read_house(paths.house), read_house_ply(paths.ply), read_conf(paths.conf)
+    check_mesh_objects(house, mesh, paths.ply, paths.house)
     objects = object_boxes(house, mesh, cfg.box_source, cfg.min_vertices, cfg.min_extent)
     vps = scan_viewpoints(paths, house, conf, nodes, conn)
     raycaster = MeshRaycaster(mesh.vertices, mesh.faces, mesh.segment_id)
@@ -117,7 +137,7 @@ def build_scan(task: ScanTask) -> dict:
 
     outputs = scan_outputs(task.out, task.split, scan)
     mcap, digests, sizes = write_mcap(outputs["mcap"], Path(cfg.scans), objects, vps, visible, annotated,
-                                      task.progress)
+                                      task.progress, task.verify_images)
     records = {"mcap": {"path": outputs["mcap"].relative_to(task.out).as_posix(), **mcap}}
     num_boxes = annotated.sum(axis=1)
     tables = {
@@ -156,6 +176,8 @@ def run_scan(task: ScanTask) -> tuple[str, dict, bool]:
     """``(scan, manifest entry, reused)``; any exception becomes a failed entry with a one-line reason."""
     try:
         if is_up_to_date(task):
+            if task.verify_images:
+                verify_scan_images(task)
             return task.scan, task.previous, True
         return task.scan, build_scan(task), False
     except Exception as e:  # a bad scan must not stop the others; the reason goes to the manifest

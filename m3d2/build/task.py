@@ -12,7 +12,8 @@ from m3d2.io.layout import ScanPaths
 @dataclass(frozen=True)
 class ScanTask:
     """One scan to build into ``out``; ``previous`` is its entry in the existing manifest (or None);
-    ``progress`` shows a bar over the scan's viewpoints (only sensible in the main process)."""
+    ``progress`` shows a bar over the scan's viewpoints (only sensible in the main process); ``verify_images``
+    decodes every JPEG (a check only: the output bytes do not depend on it)."""
 
     scan: str
     split: str
@@ -20,6 +21,7 @@ class ScanTask:
     config: BuildConfig
     previous: dict | None = None
     progress: bool = False
+    verify_images: bool = False
 
 
 def connectivity_path(cfg: BuildConfig, scan: str) -> Path | None:

@@ -65,6 +65,9 @@ def check_paths(paths: list[str | os.PathLike], progress: bool = True) -> tuple[
             reader_for(f, readers)(f)
         except FormatError as e:
             errors.append(str(e))
+        except Exception as e:  # a reader bug must not hide the files after it: report it as this file's line
+            errors.append(f"{f}: field 'file': expected a file the reader handles, got an internal error "
+                          f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); please report it")
     return len(files), errors
 
 

@@ -25,7 +25,10 @@ import numpy as np
 
 from m3d2.errors import FormatError, InputError
 from m3d2.io.atomic import write_text_atomic
+from m3d2.io.text import decode, read_bytes
 
+# A pose whose rotation R has |R^T R - I| or |det R - 1| above this is not a rigid transform.
+RIGID_TOLERANCE = 1e-3
 _HEADER_KEYS = ("dataset", "n_images", "depth_directory", "color_directory")
 
 
@@ -105,15 +108,15 @@ def _numbers(path, lineno: int, field_name: str, tokens: list[str]) -> np.ndarra
     return np.array(values, dtype=np.float64)
 
 
+def is_rigid(pose: np.ndarray, tol: float = RIGID_TOLERANCE) -> bool:
+    """Whether the (4, 4) pose's rotation block is orthonormal with determinant +1 within ``tol``."""
+    R = pose[:3, :3]
+    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tol and abs(np.linalg.det(R) - 1.0) <= tol)
+
+
 def read_conf(path: str | os.PathLike) -> CameraConf:
     """Read a ``.conf`` file; malformed lines raise FormatError naming line and field."""
-    try:
-        with open(path, encoding="ascii") as f:
-            text = f.read()
-    except FileNotFoundError as e:
-        raise FormatError(path, None, "file", "an existing .conf file", "missing") from e
-    except UnicodeDecodeError as e:
-        raise FormatError(path, None, "encoding", "ASCII text", f"byte {e.start}") from e
+    text = decode(path, read_bytes(path, ".conf file"), "ascii").replace("\r\n", "\n").replace("\r", "\n")
     header, header_line, scans, K = {}, {}, [], None
     for lineno, line in enumerate(text.split("\n"), start=1):
         tok = line.split()
@@ -143,6 +146,9 @@ def read_conf(path: str | os.PathLike) -> CameraConf:
             pose = _numbers(path, lineno, "scan cam_to_world", tok[3:]).reshape(4, 4)
             if not np.array_equal(pose[3], [0, 0, 0, 1]):
                 raise FormatError(path, lineno, "scan cam_to_world", "a last row '0 0 0 1'", " ".join(tok[15:]))
+            if not is_rigid(pose):
+                raise FormatError(path, lineno, "scan cam_to_world", f"a rigid pose (rotation orthonormal with det 1 "
+                                  f"within {RIGID_TOLERANCE})", " ".join(tok[3:15]))
             scans.append(ConfScan(tok[1], tok[2], K.copy(), pose))
         else:
             raise FormatError(path, lineno, "keyword", "one of " + ", ".join(_HEADER_KEYS)
@@ -151,7 +157,7 @@ def read_conf(path: str | os.PathLike) -> CameraConf:
         if key not in header:
             raise FormatError(path, None, key, f"a '{key}' line", "none")
     n = header["n_images"]
-    if not n.isdigit() or int(n) != len(scans):
+    if not (n.isdigit() and len(n) <= 18) or int(n) != len(scans):
         raise FormatError(path, header_line["n_images"], "n_images", f"{len(scans)} (the number of scan lines)", n)
     return CameraConf(scans=scans, dataset=header["dataset"], depth_directory=header["depth_directory"],
                       color_directory=header["color_directory"])

@@ -26,8 +26,12 @@ import numpy as np
 from m3d2.errors import FormatError, InputError
 from m3d2.geometry import canonical_boxes, invert_rigid
 from m3d2.io.atomic import write_text_atomic
+from m3d2.io.text import decode, read_bytes
 
 HEADER = "ASCII 1.1"
+NUM_CAMERAS, NUM_YAWS = 3, 6  # I-line camera 0..2 and yaw 0..5 (as the image names)
+MPCAT40_COUNT = 42  # mpcat40 indices 0 (void) .. 40 (misc), 41 (unlabeled)
+_MIN_AXIS = 1e-6  # an O-line axis (or the cross product of the two) shorter than this spans no box
 
 # Field kinds: how many tokens each one takes in a line.
 _WIDTH = {"int": 1, "float": 1, "name": 1, "label": 1, "vec3": 3, "mat33": 9, "mat44": 16, "zero": 1}
@@ -356,7 +360,7 @@ class House:
 # ----------------------------------------------------------------------------------------------------------------
 # Reading
 
-_INT_RE = re.compile(r"[-+]?[0-9]+")
+_INT_RE = re.compile(r"[-+]?[0-9]{1,18}")  # beyond 18 digits no count or index is real (and int() has a limit)
 
 
 def _layout(kind: str) -> tuple:
@@ -398,7 +402,8 @@ def _parse_line(path, lineno: int, kind: str, tokens: list[str]) -> dict:
     for name, fkind, start, width in _LAYOUT[kind]:
         if fkind == "int":
             if not _INT_RE.fullmatch(tokens[start]):
-                raise FormatError(path, lineno, f"{_LETTER.get(kind, kind)} {name}", "an integer", tokens[start])
+                raise FormatError(path, lineno, f"{_LETTER.get(kind, kind)} {name}", "an integer (at most 18 digits)",
+                                  tokens[start])
             out[name] = int(tokens[start])
             continue
         if fkind == "name":
@@ -432,13 +437,7 @@ def _from_parsed(cls, values: dict):
 
 def _records(path) -> list[tuple[int, list[str]]]:
     """(1-based line number, tokens) of every non-blank line."""
-    try:
-        with open(path, encoding="ascii", newline=None) as f:
-            text = f.read()
-    except FileNotFoundError as e:
-        raise FormatError(path, None, "file", "an existing .house file", "missing") from e
-    except UnicodeDecodeError as e:
-        raise FormatError(path, None, "encoding", "ASCII text", f"byte {e.start}") from e
+    text = decode(path, read_bytes(path, ".house file"), "ascii").replace("\r\n", "\n").replace("\r", "\n")
     return [(i, line.split()) for i, line in enumerate(text.split("\n"), start=1) if line.strip()]
 
 
@@ -487,6 +486,7 @@ def read_house(path: str | os.PathLike) -> House:
         raise FormatError(path, records[pos][0], "line kind", "end of file after the E lines counted in H",
                           records[pos][1][0])
     _check_references(path, lists)
+    _check_values(path, lists)
     return House(name=head["name"], label=head["label"], bbox_lo=head["bbox_lo"], bbox_hi=head["bbox_hi"],
                  **{attr: [item for _, item in items] for attr, items in lists.items()})
 
@@ -500,6 +500,35 @@ def _check_references(path, lists: dict) -> None:
                     letter = _LETTER.get(item._kind, item._kind)
                     raise FormatError(path, lineno, f"{letter} {field}", f"-1 or an index into the {n} {target}",
                                       value)
+
+
+def _check_values(path, lists: dict) -> None:
+    """Values the line grammar allows but no real house has: each is an error naming the .house line."""
+    seen: dict[str, int] = {}
+    for lineno, pano in lists["panoramas"]:
+        if pano.name in seen:
+            raise FormatError(path, lineno, "P name", f"a unique panorama name (also line {seen[pano.name]})",
+                              pano.name)
+        seen[pano.name] = lineno
+    for lineno, im in lists["images"]:
+        if not 0 <= im.camera < NUM_CAMERAS:
+            raise FormatError(path, lineno, "I camera", f"a camera index in 0..{NUM_CAMERAS - 1}", im.camera)
+        if not 0 <= im.yaw < NUM_YAWS:
+            raise FormatError(path, lineno, "I yaw", f"a yaw index in 0..{NUM_YAWS - 1}", im.yaw)
+        for name in ("width", "height"):
+            if getattr(im, name) <= 0:
+                raise FormatError(path, lineno, f"I {name}", "a positive number of pixels", getattr(im, name))
+    for lineno, cat in lists["categories"]:
+        if not 0 <= cat.mpcat40_index < MPCAT40_COUNT:
+            raise FormatError(path, lineno, "C mpcat40_index", f"an mpcat40 index in 0..{MPCAT40_COUNT - 1}",
+                              cat.mpcat40_index)
+    for lineno, obj in lists["objects"]:
+        a0, a1 = np.asarray(obj.axis0), np.asarray(obj.axis1)
+        for name, axis in (("axis0", a0), ("axis1", a1)):
+            if not np.linalg.norm(axis) > _MIN_AXIS:
+                raise FormatError(path, lineno, f"O {name}", "a non-zero axis", " ".join(map(repr, obj.__dict__[name])))
+        if not np.linalg.norm(np.cross(a0, a1)) > _MIN_AXIS * np.linalg.norm(a0) * np.linalg.norm(a1):
+            raise FormatError(path, lineno, "O axis1", "an axis not parallel to axis0", " ".join(map(repr, obj.axis1)))
 
 
 # ----------------------------------------------------------------------------------------------------------------

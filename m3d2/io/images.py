@@ -8,12 +8,16 @@ reading. Colour arrays are uint8 (H, W, 3) RGB with the origin at the top-left p
 
 from __future__ import annotations
 
+import io
 import os
 import re
+import struct
+import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image, UnidentifiedImageError  # header parsing and full JPEG verification
 
 from m3d2.errors import FormatError, InputError
 from m3d2.io.atomic import write_bytes_atomic
@@ -68,12 +72,63 @@ def _read_bytes(path) -> np.ndarray:
         raise FormatError(path, None, "file", "an image file", "a directory") from e
 
 
-def read_depth(path: str | os.PathLike) -> np.ndarray:
-    """float32 (H, W) z-depth in metres from a 16-bit PNG; 0 = no reading."""
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# zlib's deflate cannot expand data by more than about 1032:1, so a PNG whose IDAT chunks hold fewer than
+# (raw bytes / 1032) bytes cannot decode to the size its IHDR claims: it is rejected before any allocation.
+_DEFLATE_MAX_RATIO = 1032
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}  # colour type -> samples per pixel
+
+
+def png_size(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None = None) -> tuple[int, int]:
+    """``(width, height)`` of a PNG after checking its chunk structure against the file, without decoding.
+
+    Every chunk length must fit in the file, the first chunk must be a 13-byte IHDR with positive dimensions,
+    the IDAT bytes must be able to inflate to the raw size the IHDR claims, and (when given) the size must equal
+    ``size`` = (width, height), e.g. from the ``.house`` I line. FormatError otherwise.
+    """
+    if data[:8] != PNG_SIGNATURE:
+        raise FormatError(path, None, "depth image", "a PNG file", data[:8])
+    pos, n, header, idat = 8, len(data), None, 0
+    while pos < n:
+        if pos + 8 > n:
+            raise FormatError(path, None, "PNG chunk", f"a chunk header at byte {pos}", "end of file")
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        if length > n - pos - 12:
+            raise FormatError(path, None, f"PNG chunk {kind.decode('latin-1')!r} length",
+                              f"at most the {max(n - pos - 12, 0)} bytes left in the file", length)
+        body = data[pos + 8:pos + 8 + length]
+        if header is None:
+            if kind != b"IHDR" or length != 13:
+                raise FormatError(path, None, "PNG IHDR", "a 13-byte IHDR chunk first", kind.decode("latin-1"))
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat += length
+        elif kind == b"IEND":
+            break
+        pos += 12 + length
+    if header is None:
+        raise FormatError(path, None, "PNG IHDR", "a 13-byte IHDR chunk first", "none")
+    width, height, depth, colour = header[:4]
+    if not (0 < width < 1 << 31 and 0 < height < 1 << 31):
+        raise FormatError(path, None, "PNG IHDR size", "a positive width and height", f"{width}x{height}")
+    row = (width * _PNG_CHANNELS.get(colour, 4) * max(depth, 1) + 7) // 8 + 1
+    if height * row > _DEFLATE_MAX_RATIO * idat + 1024:
+        raise FormatError(path, None, "PNG IDAT", f"enough compressed data for {width}x{height} pixels",
+                          f"{idat} bytes")
+    if size is not None and (width, height) != tuple(size):
+        raise FormatError(path, None, "image size", f"{size[0]}x{size[1]} (the .house I line)", f"{width}x{height}")
+    return width, height
+
+
+def read_depth(path: str | os.PathLike, size: tuple[int, int] | None = None) -> np.ndarray:
+    """float32 (H, W) z-depth in metres from a 16-bit PNG; 0 = no reading. The chunk structure and the claimed
+    size are checked before decoding (:func:`png_size`; ``size`` = expected (width, height))."""
     data = _read_bytes(path)
-    if data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
-        raise FormatError(path, None, "depth image", "a PNG file", data[:8].tobytes())
-    units = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    png_size(path, data.tobytes(), size)
+    try:
+        units = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        units = None
     if units is None:
         raise FormatError(path, None, "depth image", "a decodable PNG", "corrupt data")
     if units.ndim != 2 or units.dtype != np.uint16:
@@ -101,10 +156,54 @@ def write_depth(path: str | os.PathLike, depth_m) -> None:
     write_bytes_atomic(path, png.tobytes())
 
 
+# No Matterport image is near this; a header claiming more is rejected before decoding (Pillow's own bomb limit).
+MAX_IMAGE_PIXELS = 1 << 27
+
+
+def image_header(path: str | os.PathLike, data: bytes) -> tuple[str, tuple[int, int]]:
+    """``(format, (width, height))`` from the header only (Pillow parses the header lazily; nothing is decoded)."""
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            return im.format, tuple(im.size)
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, struct.error, zlib.error) as e:
+        raise FormatError(path, None, "colour image", "a readable image header", "unreadable data") from e
+    except Image.DecompressionBombError as e:
+        raise FormatError(path, None, "colour image", f"at most {MAX_IMAGE_PIXELS} pixels", "more") from e
+
+
+def verify_jpeg(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None = None) -> tuple[int, int]:
+    """Decode a whole JPEG (about 5 ms for 1280x1024): FormatError when it is not a JPEG, its size is not
+    ``size`` = (width, height), it is truncated (no end-of-image marker, or the entropy data stops early) or it
+    does not decode. Corruption that still decodes to some pixels cannot be told from a real image."""
+    fmt, got = image_header(path, data)
+    if fmt != "JPEG":
+        raise FormatError(path, None, "colour image", "a JPEG file", fmt)
+    if size is not None and got != tuple(size):
+        raise FormatError(path, None, "image size", f"{size[0]}x{size[1]} (the .house I line)", f"{got[0]}x{got[1]}")
+    if got[0] * got[1] > MAX_IMAGE_PIXELS:
+        raise FormatError(path, None, "colour image", f"at most {MAX_IMAGE_PIXELS} pixels", f"{got[0]}x{got[1]}")
+    if data.rstrip(b"\0")[-2:] != b"\xff\xd9":
+        raise FormatError(path, None, "colour image", "a complete JPEG (end-of-image marker)", "truncated data")
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+    except Exception as e:  # Pillow raises OSError, SyntaxError, ValueError, ... for corrupt entropy data
+        raise FormatError(path, None, "colour image", "a JPEG that decodes", f"{type(e).__name__}: {e}") from e
+    return got
+
+
 def read_color(path: str | os.PathLike) -> np.ndarray:
-    """uint8 (H, W, 3) RGB of an image file (JPEG or anything OpenCV decodes); EXIF orientation is ignored."""
+    """uint8 (H, W, 3) RGB of an image file (JPEG or anything OpenCV decodes); EXIF orientation is ignored.
+    The header's size is checked against :data:`MAX_IMAGE_PIXELS` before decoding."""
     data = _read_bytes(path)
-    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
+    if data.size:
+        _, (w, h) = image_header(path, data.tobytes())
+        if w * h > MAX_IMAGE_PIXELS:
+            raise FormatError(path, None, "colour image", f"at most {MAX_IMAGE_PIXELS} pixels", f"{w}x{h}")
+    try:
+        bgr = cv2.imdecode(data, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
+    except cv2.error:
+        bgr = None
     if bgr is None:
         raise FormatError(path, None, "colour image", "a decodable image", "corrupt data")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

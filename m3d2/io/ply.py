@@ -156,12 +156,20 @@ def _parse_header(path, head: bytes) -> tuple[str, list[_Element], int, int]:
                                   line)
             fmt = _FORMATS[tok[1]]
         elif tok[0] == "element":
-            if len(tok) != 3 or not tok[2].isdigit():
-                raise FormatError(path, lineno, "element", "'element <name> <count>'", line)
+            if tok[1:2] and any(e.name == tok[1] for e in elements):
+                raise FormatError(path, lineno, "element", "each element once", line)
+            if len(tok) != 3 or not tok[2].isdigit() or len(tok[2]) > 18:
+                raise FormatError(path, lineno, "element", "'element <name> <count>' (count of at most 18 digits)",
+                                  line)
             elements.append(_Element(tok[1], int(tok[2]), lineno, []))
         elif tok[0] == "property":
             if not elements:
                 raise FormatError(path, lineno, "property", "an element line before it", line)
+            taken = {n for name, _, count in elements[-1].properties for n in (name, name + "__count"
+                                                                                  if count else name)}
+            if {tok[-1], tok[-1] + "__count" if tok[1:2] == ["list"] else tok[-1]} & taken:
+                raise FormatError(path, lineno, f"{elements[-1].name} {tok[-1]}", "each property name once in an "
+                                  "element", "a repeat")
             if len(tok) == 3 and tok[1] in _PLY_TYPES:
                 elements[-1].properties.append((tok[2], _PLY_TYPES[tok[1]], None))
             elif len(tok) == 5 and tok[1] == "list" and tok[2] in _PLY_TYPES and tok[3] in _PLY_TYPES:

@@ -6,7 +6,8 @@ references between the tables (cameras 0..5 of every viewpoint, boxes of known v
 class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the manifest counts), finite values,
 canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
 bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint). With
-``--inputs`` the source files are re-hashed against the manifest and the cameras table.
+``--inputs`` the source files are re-hashed against the manifest and the cameras table; with ``--deep`` every
+source JPEG is decoded (about 5 ms per 1280x1024 image).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from mcap.reader import make_reader
 from m3d2.annotations import SPLITS, load_classes
 from m3d2.build.fingerprint import file_record, record_matches
 from m3d2.errors import FormatError
+from m3d2.io.images import verify_jpeg
+from m3d2.io.text import read_bytes
 from m3d2.shards.manifest import read_manifest
 from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, scan_outputs
 
@@ -187,9 +190,22 @@ def check_inputs(problems: Problems, root: Path, scans_root: Path, connectivity:
             problems.add(path, "source image missing or changed since the build")
 
 
-def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: str | os.PathLike | None = None
-                   ) -> list[str]:
-    """Every problem of the build folder ``root``, one line each (empty when the build is valid)."""
+def check_images(problems: Problems, root: Path, scans_root: Path, scan: str, entry: dict) -> None:
+    """Decode every source JPEG of one scan (:func:`m3d2.io.images.verify_jpeg`, about 5 ms per 1280x1024
+    image) at the size its cameras-table row records."""
+    cams = pq.read_table(scan_outputs(root, entry["split"], scan)["cameras"], columns=["image", "width", "height"])
+    for image, w, h in zip(*(_col(cams, c).tolist() for c in ("image", "width", "height"))):
+        path = scans_root / image
+        try:
+            verify_jpeg(path, read_bytes(path, "colour image"), (w, h))
+        except FormatError as e:
+            problems.add(path, str(e).removeprefix(f"{path}: "))
+
+
+def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: str | os.PathLike | None = None,
+                   deep: bool = False) -> list[str]:
+    """Every problem of the build folder ``root``, one line each (empty when the build is valid). ``inputs``
+    re-hashes the source files, ``deep`` decodes every source image."""
     root = Path(root)
     problems = Problems()
     try:
@@ -232,6 +248,8 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
         if inputs:
             connectivity = Path(config["connectivity"]) if config.get("connectivity") else None
             check_inputs(problems, root, scans_root, connectivity, scan, entry)
+        if deep:
+            check_images(problems, root, scans_root, scan, entry)
     on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
     for path in sorted(on_disk - listed):
         problems.add(path, "not listed in the manifest (left over from another build?)")
@@ -242,11 +260,13 @@ def add_arguments(p) -> None:
     p.add_argument("root", metavar="DIR", help="build folder written by 'm3d2 build'")
     p.add_argument("--inputs", action="store_true", help="also re-hash the source files (house, ply, conf, "
                    "connectivity, images) against the manifest")
+    p.add_argument("--deep", action="store_true", help="also decode every source JPEG (truncated or undecodable "
+                   "images; about 5 ms per 1280x1024 image)")
     p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
 
 
 def run(args) -> int:
-    lines = validate_build(args.root, inputs=args.inputs, scans_root=args.scans_root)
+    lines = validate_build(args.root, inputs=args.inputs, scans_root=args.scans_root, deep=args.deep)
     for line in lines:
         print(line)
     if lines:
