@@ -31,9 +31,17 @@ def _readers() -> list[tuple[str, Callable]]:
         ("R4R_*.json", tasks.read_r2r),
         ("REVERIE_*.json", tasks.read_reverie),
         ("BBoxes.json", tasks.read_bboxes),
-        ("*_i[0-2]_[0-5].jpg", images.read_color),
+        ("*_i[0-2]_[0-5].jpg", _verify_color),
         ("*_d[0-2]_[0-5].png", images.read_depth),
     ]
+
+
+def _verify_color(path: Path) -> None:
+    """Decode a whole colour JPEG (truncated or undecodable images are errors)."""
+    from m3d2.io.images import verify_jpeg
+    from m3d2.io.text import read_bytes
+
+    verify_jpeg(path, read_bytes(path, "colour image"))
 
 
 def reader_for(path: Path, readers=None) -> Callable | None:
