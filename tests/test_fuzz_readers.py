@@ -31,7 +31,8 @@ def _valid_inputs() -> dict[str, tuple[str, bytes]]:
 
     with tempfile.TemporaryDirectory() as tmp:
         mesh = HouseMesh(vertices=np.eye(3), normals=np.eye(3), uv=np.zeros((3, 2)),
-                         colors=np.zeros((3, 3), dtype=np.uint8), faces=[[0, 1, 2]], material_id=[7], segment_id=[0], category_id=[1])
+                         colors=np.zeros((3, 3), dtype=np.uint8), faces=[[0, 1, 2]], material_id=[7],
+                         segment_id=[0], category_id=[1])
         write_house_ply(Path(tmp) / "a.ply", mesh, binary=True)
         write_house_ply(Path(tmp) / "b.ply", mesh, binary=False)
         ply_bin, ply_ascii = (Path(tmp) / "a.ply").read_bytes(), (Path(tmp) / "b.ply").read_bytes()
