@@ -29,7 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument("--min-extent", type=float, default=0.01, help="objects with an extent below this (metres) "
                    "get no box")
     p.add_argument("--verify-images", action="store_true", help="decode every JPEG (also of scans already built) "
-                   "instead of reading only its header: catches truncated or undecodable images; about 5 ms per "
+                   "instead of reading only its header: catches truncated or undecodable images; about 20 ms per "
                    "1280x1024 image, so off by default")
     p.add_argument("--overwrite", action="store_true", help="delete an existing build in --out and rebuild")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -48,7 +48,7 @@ def _check_exists(files: dict[str, tuple[Path, Path]]) -> None:
 def read_jpeg(path: Path, size: tuple[int, int], verify: bool = False) -> bytes:
     """The bytes of a JPEG whose header says it is ``size`` = (width, height); FormatError otherwise.
     Only the header is parsed unless ``verify``: then the whole image is decoded (:func:`verify_jpeg`, about
-    5 ms per 1280x1024 image), so a truncated or undecodable JPEG fails the build instead of training."""
+    20 ms per 1280x1024 image), so a truncated or undecodable JPEG fails the build instead of training."""
     try:
         data = path.read_bytes()
     except FileNotFoundError as e:

@@ -172,7 +172,7 @@ def image_header(path: str | os.PathLike, data: bytes) -> tuple[str, tuple[int, 
 
 
 def verify_jpeg(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None = None) -> tuple[int, int]:
-    """Decode a whole JPEG (about 5 ms for 1280x1024): FormatError when it is not a JPEG, its size is not
+    """Decode a whole JPEG (about 20 ms for 1280x1024): FormatError when it is not a JPEG, its size is not
     ``size`` = (width, height), it is truncated (no end-of-image marker, or the entropy data stops early) or it
     does not decode. Corruption that still decodes to some pixels cannot be told from a real image."""
     fmt, got = image_header(path, data)

@@ -7,7 +7,7 @@ class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the mani
 canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
 bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint). With
 ``--inputs`` the source files are re-hashed against the manifest and the cameras table; with ``--deep`` every
-source JPEG is decoded (about 5 ms per 1280x1024 image).
+source JPEG is decoded (about 20 ms per 1280x1024 image).
 """
 
 from __future__ import annotations
@@ -191,7 +191,7 @@ def check_inputs(problems: Problems, root: Path, scans_root: Path, connectivity:
 
 
 def check_images(problems: Problems, root: Path, scans_root: Path, scan: str, entry: dict) -> None:
-    """Decode every source JPEG of one scan (:func:`m3d2.io.images.verify_jpeg`, about 5 ms per 1280x1024
+    """Decode every source JPEG of one scan (:func:`m3d2.io.images.verify_jpeg`, about 20 ms per 1280x1024
     image) at the size its cameras-table row records."""
     cams = pq.read_table(scan_outputs(root, entry["split"], scan)["cameras"], columns=["image", "width", "height"])
     for image, w, h in zip(*(_col(cams, c).tolist() for c in ("image", "width", "height"))):
@@ -261,7 +261,7 @@ def add_arguments(p) -> None:
     p.add_argument("--inputs", action="store_true", help="also re-hash the source files (house, ply, conf, "
                    "connectivity, images) against the manifest")
     p.add_argument("--deep", action="store_true", help="also decode every source JPEG (truncated or undecodable "
-                   "images; about 5 ms per 1280x1024 image)")
+                   "images; about 20 ms per 1280x1024 image)")
     p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
 
 
