@@ -24,21 +24,31 @@ def _readers() -> list[tuple[str, Callable]]:
         ("*.house", house.read_house),
         ("*.ply", ply.read_house_ply),
         ("*.conf", conf.read_conf),
+        ("BBox/*.json", tasks.read_bbox_file),
         ("*_connectivity.json", connectivity.read_connectivity),
         ("scans.txt", connectivity.read_scans_txt),
         ("R2R_*.json", tasks.read_r2r),
         ("R4R_*.json", tasks.read_r2r),
         ("REVERIE_*.json", tasks.read_reverie),
         ("BBoxes.json", tasks.read_bboxes),
-        ("*_i[0-2]_[0-5].jpg", images.read_color),
+        ("*_i[0-2]_[0-5].jpg", _verify_color),
         ("*_d[0-2]_[0-5].png", images.read_depth),
     ]
+
+
+def _verify_color(path: Path) -> None:
+    """Decode a whole colour JPEG (truncated or undecodable images are errors)."""
+    from m3d2.io.images import verify_jpeg
+    from m3d2.io.text import read_bytes
+
+    verify_jpeg(path, read_bytes(path, "colour image"))
 
 
 def reader_for(path: Path, readers=None) -> Callable | None:
     """The strict reader of a file, chosen by its name (None: not a known raw file)."""
     for pattern, read in readers or _readers():
-        if fnmatch.fnmatchcase(path.name, pattern):
+        name = f"{path.parent.name}/{path.name}" if "/" in pattern else path.name
+        if fnmatch.fnmatchcase(name, pattern):
             return read
     return None
 
@@ -54,7 +64,7 @@ def check_paths(paths: list[str | os.PathLike], progress: bool = True) -> tuple[
             files.append(p)
         elif p.exists():
             raise FormatError(p, None, "file name", "a known raw file (.house, .ply, .conf, *_connectivity.json, "
-                              "R2R_*/R4R_*/REVERIE_*.json, BBoxes.json, scans.txt, images)", p.name)
+                              "R2R_*/R4R_*/REVERIE_*.json, BBoxes.json, BBox/*.json, scans.txt, images)", p.name)
         else:
             raise FormatError(p, None, "path", "an existing file or folder")
     errors = []
@@ -63,6 +73,9 @@ def check_paths(paths: list[str | os.PathLike], progress: bool = True) -> tuple[
             reader_for(f, readers)(f)
         except FormatError as e:
             errors.append(str(e))
+        except Exception as e:  # a reader bug must not hide the files after it: report it as this file's line
+            errors.append(f"{f}: field 'file': expected a file the reader handles, got an internal error "
+                          f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); please report it")
     return len(files), errors
 
 
