@@ -12,7 +12,11 @@ COMMANDS = {
     "train-det": ("bsg.det.train", "train the BEV detector on Matterport3D^2 shards"),
     "predict": ("bsg.det.predict", "write detections for a split in the m3d2 predictions table format"),
     "extract-bev": ("bsg.det.extract", "write the BEV feature store of a trained detector"),
+    "extract-pano": ("bsg.det.extract_pano", "write the panoramic store: 18 raw views per viewpoint, pooled backbone"),
+    "extract-objects": ("bsg.det.extract_objects", "write the object store: box-pooled features of visible objects"),
     "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),
+    "train-nav": ("bsg.navigator.train", "finetune the BSG navigator (teacher + student forcing) from feature stores"),
+    "navigate": ("bsg.navigator.navigate", "run a trained navigator on a split and write the official submission"),
 }
 
 

@@ -1,0 +1,168 @@
+"""The object store (REVERIE): per viewpoint its candidate objects, each a pooled feature plus id, direction, class.
+
+A viewpoint has any number of objects (0 included), so the layout is ragged: the objects of every viewpoint are
+concatenated in the order of the index, and ``offsets`` delimits each viewpoint's slice::
+
+    features.npy     (M, D) float16 or float32, one row per object (np.load(mmap_mode="r"))
+    offsets.npy      (N + 1,) int64: the objects of index row r are rows offsets[r]:offsets[r + 1]
+    object_ids.npy   (M,) int64 the .house object index (REVERIE's objId, the BBoxes.json key)
+    angles.npy       (M, 2) float32 [heading, elevation] of the box centre seen from the viewpoint, radians, world
+                     frame, simulator convention (:mod:`bsg.features.pano`)
+    class_ids.npy    (M,) int64 annotations/classes.csv ids
+    index.parquet    scan, viewpoint, row (as :mod:`bsg.features.store`)
+    meta.json        kind "objects", shape [M, D], dtype, objects, bytes_per_object, and what wrote it (written last)
+
+``bsg extract-objects`` writes it (:mod:`bsg.det.extract_pano`). Size: (D * itemsize + 28) bytes per object
+plus 8 per viewpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from m3d2.errors import FormatError, InputError
+from m3d2.io.atomic import atomic_write, write_text_atomic
+
+KIND = "objects"
+_ARRAYS = ("offsets", "object_ids", "angles", "class_ids")
+
+
+@dataclass(frozen=True)
+class ViewpointObjects:
+    """The objects of one viewpoint: ``features`` (n, D), ``object_ids`` (n,) int64, ``angles`` (n, 2) float32,
+    ``class_ids`` (n,) int64; n may be 0."""
+
+    features: np.ndarray
+    object_ids: np.ndarray
+    angles: np.ndarray
+    class_ids: np.ndarray
+
+
+def write_object_store(
+    root: str | os.PathLike,
+    keys: list[tuple[str, str]],
+    items: Iterable[ViewpointObjects],
+    dtype: str,
+    meta: dict,
+) -> dict:
+    """Stream one :class:`ViewpointObjects` per key (in the order of ``keys``) into an object store at ``root``.
+
+    The features stream to a temporary file next to the store (their count is known only at the end), then
+    ``features.npy`` is written from it; every file is atomic and ``meta.json`` comes last. Returns meta.
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    counts, ids, angles, classes, width = [], [], [], [], None
+    with tempfile.TemporaryFile(dir=root, prefix=".features.", suffix=".raw") as raw:
+        for item in items:
+            f = np.ascontiguousarray(item.features, dtype=dtype)
+            n = len(f)
+            if f.ndim != 2 or (width is not None and f.shape[1] != width):
+                raise ValueError(f"object features of shape {f.shape}, expected (n, {width or 'D'})")
+            width = f.shape[1] if width is None else width
+            for name, a, shape in (("object_ids", item.object_ids, (n,)), ("angles", item.angles, (n, 2)),
+                                   ("class_ids", item.class_ids, (n,))):
+                if np.shape(a) != shape:
+                    raise ValueError(f"object {name} of shape {np.shape(a)}, expected {shape}")
+            raw.write(f.tobytes())
+            counts.append(n)
+            ids.append(np.asarray(item.object_ids, dtype=np.int64))
+            angles.append(np.asarray(item.angles, dtype=np.float32))
+            classes.append(np.asarray(item.class_ids, dtype=np.int64))
+        if len(counts) != len(keys):
+            raise ValueError(f"{len(counts)} viewpoints of objects written for {len(keys)} keys")
+        if width is None:
+            raise ValueError("no viewpoints to write")
+        m = int(sum(counts))
+        raw.seek(0)
+        with atomic_write(root / "features.npy", "wb") as out:
+            header = {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
+                      "shape": (m, width)}
+            np.lib.format.write_array_header_1_0(out, header)
+            while chunk := raw.read(1 << 24):
+                out.write(chunk)
+    arrays = {
+        "offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        "object_ids": np.concatenate(ids),
+        "angles": np.concatenate(angles).reshape(-1, 2),
+        "class_ids": np.concatenate(classes),
+    }
+    for name, array in arrays.items():
+        with atomic_write(root / f"{name}.npy", "wb") as f:
+            np.save(f, array)
+    index = pa.table({"scan": [k[0] for k in keys], "viewpoint": [k[1] for k in keys],
+                      "row": pa.array(np.arange(len(keys), dtype=np.int64))})
+    with atomic_write(root / "index.parquet", "wb") as f:
+        pq.write_table(index, f)
+    info = {"kind": KIND, "shape": [m, width], "dtype": np.dtype(dtype).name, "objects": m,
+            "bytes_per_object": width * np.dtype(dtype).itemsize + 28, **meta}
+    write_text_atomic(root / "meta.json", json.dumps(info, indent=2, sort_keys=True) + "\n")
+    return info
+
+
+class ObjectStore:
+    """Read an object store: ``get(scan, vp)`` -> read-only (n, D) features (n may be 0);
+    ``objects(scan, vp)`` -> (object_ids (n,) int64, angles (n, 2) float32, class_ids (n,) int64)."""
+
+    label, writer = "object", "bsg extract-objects"
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+        for name in ("features.npy", "index.parquet", "meta.json", *(f"{a}.npy" for a in _ARRAYS)):
+            if not (self.root / name).is_file():
+                raise InputError(f"{self.root}: not an {self.label} store (missing {name}; write one "
+                                 f"with '{self.writer}')")
+        self.meta = json.loads((self.root / "meta.json").read_text())
+        if self.meta.get("kind") != KIND:
+            raise InputError(f"{self.root}: a {self.meta.get('kind')} store, expected an {KIND} store "
+                             f"(written by '{self.writer}')")
+        self.features = np.load(self.root / "features.npy", mmap_mode="r")
+        a = {name: np.load(self.root / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
+        self.offsets, self.object_ids, self.object_angles, self.class_ids = (a[n] for n in _ARRAYS)
+        index = pq.read_table(self.root / "index.parquet").to_pydict()
+        self._rows = {(s, v): r for s, v, r in zip(index["scan"], index["viewpoint"], index["row"])}
+        m = self.features.shape[0]
+        if (self.features.ndim != 2 or len(self.offsets) != len(self._rows) + 1 or self.offsets[-1] != m
+                or len(self.object_ids) != m or self.object_angles.shape != (m, 2) or len(self.class_ids) != m):
+            raise FormatError(self.root, None, "arrays", f"offsets ({len(self._rows) + 1},) ending at the "
+                              f"{m} feature rows, and object_ids / angles / class_ids of {m} rows")
+
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        """(D,): the width of one object's feature."""
+        return tuple(self.features.shape[1:])
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __contains__(self, key) -> bool:
+        return tuple(key) in self._rows
+
+    def keys(self) -> list[tuple[str, str]]:
+        return list(self._rows)
+
+    def _slice(self, scan: str, viewpoint: str) -> slice:
+        try:
+            r = self._rows[(scan, viewpoint)]
+        except KeyError:
+            raise InputError(f"{self.root}: no {self.label} features for scan/viewpoint {scan}/{viewpoint}") from None
+        return slice(int(self.offsets[r]), int(self.offsets[r + 1]))
+
+    def get(self, scan: str, viewpoint: str) -> np.ndarray:
+        return self.features[self._slice(scan, viewpoint)]
+
+    def __getitem__(self, key: tuple[str, str]) -> np.ndarray:
+        return self.get(*key)
+
+    def objects(self, scan: str, viewpoint: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sl = self._slice(scan, viewpoint)
+        return np.asarray(self.object_ids[sl]), np.asarray(self.object_angles[sl]), np.asarray(self.class_ids[sl])
