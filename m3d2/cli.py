@@ -11,7 +11,7 @@ COMMANDS = {
     "validate": ("m3d2.shards.validate", "check a build: schemas, checksums, references, finite values"),
     "stats": ("m3d2.shards.stats", "print the statistics table of a build"),
     "show": ("m3d2.shards.show", "draw one viewpoint: BEV boxes and frusta beside the six images"),
-    "export": ("m3d2.shards.export", "export a build to other toolkits' formats (mmdet3d infos)"),
+    "export": ("m3d2.shards.export", "export a build to other toolkits' formats (mmdetection3d v2 / legacy infos)"),
     "eval": ("m3d2.eval.cli", "score 3D detections against a build (AP/AR at IoU 0.25 and 0.50)"),
 }
 

@@ -24,6 +24,7 @@ step "2. Matterport3D^2 build -> $DEMO/m3d2"
 read -r scan vp < <("$BIN/python" -c "from m3d2.shards import ShardReader; print(*ShardReader('$DEMO/m3d2').keys('val_unseen', min_boxes=3)[0])")
 "$BIN/m3d2" show "$DEMO/m3d2" --scan "$scan" --viewpoint "$vp" -o "$DEMO/show_${scan}.png"
 "$BIN/m3d2" export "$DEMO/m3d2" --format mmdet3d -o "$DEMO/mmdet3d_infos.pkl"
+"$BIN/m3d2" export "$DEMO/m3d2" --format mmdet3d-legacy --box-convention mmdet3d-v0 -o "$DEMO/bevformer_infos.pkl"
 
 step "3. detection evaluation: oracle and jittered ground truth"
 "$BIN/m3d2" eval --gt "$DEMO/m3d2" --split val_unseen --oracle --out "$DEMO/eval_oracle" --no-plots
