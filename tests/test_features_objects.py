@@ -121,7 +121,7 @@ def test_ragged_round_trip_and_errors(tmp_path):
         store.get("s", "b")
     with pytest.raises(InputError, match="s/b"):
         store.objects("s", "b")
-    with pytest.raises(InputError, match="objects store, expected a pano store"):
+    with pytest.raises(InputError, match="kind objects, expected kind pano"):
         PanoStore(tmp_path / "o")
     write_pano_store(tmp_path / "p", keys[:1], [np.ones((1, 18, 3))], np.zeros((1, 18, 2)), "float32", {})
     with pytest.raises(InputError, match="missing offsets.npy"):

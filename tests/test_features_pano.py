@@ -156,7 +156,7 @@ def test_store_errors(tmp_path):
     from bsg.features import write_bev_store
 
     write_bev_store(tmp_path / "b", keys, [np.ones((2, 4, 3))], np.zeros((4, 2)), "float32", {})
-    with pytest.raises(InputError, match="a bev store, expected a pano store"):
+    with pytest.raises(InputError, match="kind bev, expected kind pano"):
         PanoStore(tmp_path / "b")
     (tmp_path / "p" / "angles.npy").unlink()
     with pytest.raises(InputError, match="missing angles.npy"):

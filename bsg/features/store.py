@@ -93,7 +93,7 @@ class MemmapStore:
         self.meta = json.loads((self.root / "meta.json").read_text())
         found = self.meta.get("kind", "bev")  # stores written before kinds existed are BEV stores
         if self.kind is not None and found != self.kind:
-            raise InputError(f"{self.root}: a {found} store, expected a {self.kind} store (written by '{self.writer}')")
+            raise InputError(f"{self.root}: a store of kind {found}, expected kind {self.kind} (written by '{self.writer}')")
         self.features = np.load(self.root / "features.npy", mmap_mode="r")
         self.shared = {n: np.load(self.root / f"{n}.npy") for n in self.shared_names}
         index = pq.read_table(self.root / "index.parquet").to_pydict()

@@ -63,7 +63,10 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu", kind: str | Non
     path = Path(path)
     if not path.is_file():
         raise InputError(f"checkpoint not found: {path}")
-    ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # torch raises UnpicklingError, RuntimeError, EOFError ... for what it cannot read
+        raise InputError(f"{path}: not a bsg checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:80]})") from e
     if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION or "config" not in ckpt:
         raise InputError(f"{path}: not a bsg checkpoint (format_version {FORMAT_VERSION})")
     if kind is not None and ckpt.get("kind", "det") != kind:

@@ -1,0 +1,315 @@
+"""Rollouts of the navigator through :class:`~bsg.nav.env.NavEnv`: teacher forcing, student forcing, inference.
+
+Each step, for the episodes still running: the map takes the current viewpoint (visited) and its candidates; the
+stores give the panorama's views, the BEV and the objects of the viewpoint; the model scores the map's nodes
+(stop first); the action is the demonstrator's (teacher forcing), a sample of the policy (student forcing, supervised
+by the demonstrator: DAgger's pseudo-interactive demonstrator as DUET uses it) or the best node (inference). A chosen
+map node that is not a neighbour is reached by the environment's global move along known edges.
+
+The demonstrator (R2R, REVERIE) picks the unvisited map node minimising d(here, node) + d(node, goal) over the scan's
+graph, or stop at the goal; for R4R it follows the reference path (the next reference viewpoint after the furthest
+one reached, through the map node nearest to it), since the goal alone loses path fidelity.
+At the step limit an inference rollout goes back to the visited node with the highest stop probability (DUET).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from bsg.nav.data import Episode
+from bsg.nav.env import NavEnv
+from bsg.nav.graph import heading_elevation, wrap_angle
+from bsg.navigator.bsg_ops import node_embeddings, overlap_masks, pooling_weights
+from bsg.navigator.topomap import TopoMap
+
+DIST_SCALE = 10.0  # metres -> position features of order 1
+
+
+@dataclass
+class Stores:
+    """What the navigator reads per viewpoint: ``bev`` (``get`` -> (Q, D), ``cell_centres`` (Q, 2)), ``pano``
+    (``get`` -> (V, D), ``angles`` -> (V, 2) world heading / elevation), ``objects`` (``get`` -> (M, D),
+    ``objects`` -> (ids, angles, classes)); any may be None when the branch or the dataset does not use it."""
+
+    bev: object = None
+    pano: object = None
+    objects: object = None
+
+
+def angle_features(heading, elevation) -> np.ndarray:
+    h, e = np.asarray(heading, dtype=np.float64), np.asarray(elevation, dtype=np.float64)
+    return np.stack([np.sin(h), np.cos(h), np.sin(e), np.cos(e)], axis=-1).astype(np.float32)
+
+
+def nearest_direction(angles: np.ndarray, heading: np.ndarray, elevation: np.ndarray) -> np.ndarray:
+    """(K,) index of the (V, 2) view direction nearest each (heading, elevation) direction (angle between them)."""
+
+    def unit(h, e):
+        return np.stack([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)], axis=-1)
+
+    v = unit(angles[:, 0], angles[:, 1])
+    c = unit(np.asarray(heading), np.asarray(elevation))
+    return np.argmax(c @ v.T, axis=1) if len(c) else np.zeros(0, dtype=np.int64)
+
+
+def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool) -> int:
+    """Map-space target (0 = stop, else 1 + node index) of the pseudo-interactive demonstrator."""
+    cur = graph.index[tmap.ids[here]]
+    if r4r:
+        ref = graph.indices(ep.path)
+        reached = [k for k, r in enumerate(ref) if r == cur]
+        if reached and reached[-1] == len(ref) - 1:
+            return 0
+        if reached:
+            goal = ref[reached[-1] + 1]
+        else:  # off the path: head for the reference viewpoint nearest to here
+            goal = ref[int(np.argmin(graph.dist[cur, ref]))]
+    else:
+        goal = graph.index[ep.goal]
+        if cur == goal:
+            return 0
+    best, best_d = 0, np.inf
+    for j, vp in enumerate(tmap.ids):
+        if tmap.visited[j]:
+            continue
+        g = graph.index[vp]
+        d = graph.dist[cur, g] + graph.dist[g, goal]
+        if d < best_d:
+            best, best_d = j + 1, d
+    return best
+
+
+class Agent:
+    """Runs ``model`` on batches of episodes; see the module docstring."""
+
+    def __init__(self, model, cfg, env: NavEnv, tokenizer, stores: Stores, device, r4r: bool = False,
+                 budget: int = 15):
+        self.model, self.cfg, self.env, self.tok, self.stores = model, cfg, env, tokenizer, stores
+        self.device, self.r4r, self.budget = device, r4r, budget
+        if model.use_bsg:
+            self.cells = np.asarray(stores.bev.cell_centres, dtype=np.float64)
+
+    def _t(self, x, dtype=torch.float32):
+        return torch.as_tensor(np.asarray(x), dtype=dtype, device=self.device)
+
+    def rollout(self, episodes: list[Episode], mode: str, autocast=None) -> dict:
+        """``mode``: teacher | sample | argmax. Returns ``loss`` (sum over steps of the cross-entropy with the
+        demonstrator, / batch; 0 for argmax), ``og_loss``, ``steps``, the submission ``entries``, ``pred_objects``."""
+        model, p, dev = self.model, self.cfg.policy, self.device
+        train = mode != "argmax"
+        env = self.env
+        obs = env.reset(episodes)
+        B = len(episodes)
+        ids, mask = self.tok.encode([ep.instruction for ep in episodes], self.cfg.model.max_text_len)
+        ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
+        with ctx:
+            text_all = model.encode_text(self._t(ids, torch.long), self._t(mask, torch.bool))
+        text_mask_all = self._t(mask, torch.bool)
+        maps = [TopoMap() for _ in range(B)]
+        prev_bev: list = [None] * B
+        prev_pos: list = [None] * B
+        obj_pred: list[dict[int, int]] = [{} for _ in range(B)]
+        nav_loss = torch.zeros((), device=dev)
+        og_loss = torch.zeros((), device=dev)
+        branch_loss = torch.zeros((), device=dev)
+        n_steps = 0
+        for t in range(self.budget + 2):
+            active = [b for b in range(B) if not obs.done[b]]
+            if not active:
+                break
+            if t >= self.budget:  # the step limit: return to the best stop node (inference), else stop
+                actions: list = [None] * B
+                if not train and p.return_to_best:
+                    for b in active:
+                        here = maps[b].index[obs.viewpoints[b]]
+                        best = max(maps[b].stop_scores, key=maps[b].stop_scores.get)
+                        if best != maps[b].ids[here] and t == self.budget:
+                            actions[b] = best
+                obs = env.step(actions)
+                continue
+            s, info = self._inputs(obs, active, maps, prev_bev, prev_pos, t, text_all, autocast)
+            text, text_mask = text_all[active], text_mask_all[active]
+            ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
+            with ctx:
+                out = model.step(text, text_mask, s)
+            logits = out["logits"].float()
+            targets = None
+            if train:
+                targets = [demonstrator_target(episodes[b], env.world.graph(episodes[b].scan), maps[b],
+                                               info["here"][i], self.r4r) for i, b in enumerate(active)]
+                tgt = torch.as_tensor(targets, device=dev)
+                nav_loss = nav_loss + F.cross_entropy(logits, tgt, reduction="sum")
+                if self.cfg.loss.branch_weight > 0 and "pano" in out and "bsg" in out:
+                    branch_loss = branch_loss + F.cross_entropy(out["pano"].float(), tgt, reduction="sum") + \
+                        F.cross_entropy(out["bsg"].float(), tgt, reduction="sum")
+                if "objects" in out:
+                    og_t = torch.as_tensor(info["obj_target"], device=dev)
+                    if (og_t >= 0).any():
+                        og_loss = og_loss + F.cross_entropy(out["objects"].float()[og_t >= 0], og_t[og_t >= 0],
+                                                            reduction="sum")
+            n_steps += len(active)
+            probs = torch.softmax(logits.detach(), dim=-1)
+            if mode == "teacher":
+                choice = targets
+            elif mode == "sample":
+                choice = torch.distributions.Categorical(probs=probs).sample().tolist()
+            else:
+                choice = probs.argmax(dim=-1).tolist()
+            actions = [None] * B
+            for i, b in enumerate(active):
+                tmap = maps[b]
+                here = info["here"][i]
+                tmap.stop_scores[tmap.ids[here]] = float(probs[i, 0])
+                if "objects" in out and info["obj_ids"][i]:
+                    obj_pred[b][here] = info["obj_ids"][i][int(out["objects"][i, : len(info["obj_ids"][i])].argmax())]
+                c = int(choice[i])
+                actions[b] = None if c == 0 else tmap.ids[c - 1]
+            obs = env.step(actions)
+        pred = []
+        for b in range(B):
+            final = maps[b].index.get(env.trajectories()[b][-1][0])
+            pred.append(obj_pred[b].get(final) if final is not None else None)
+        scale = 1.0 / B
+        return {"loss": nav_loss * scale, "branch_loss": branch_loss * scale, "og_loss": og_loss * scale,
+                "steps": n_steps, "entries": env.submission(pred if self.stores.objects is not None else None),
+                "pred_objects": pred}
+
+    # -- inputs of one step -----------------------------------------------------------------------------------------
+    def _inputs(self, obs, active, maps, prev_bev, prev_pos, t, text_all, autocast):
+        model, p, dev = self.model, self.cfg.policy, self.device
+        A = len(active)
+        here, cand_nodes = [], []
+        for b in active:
+            cands = obs.cand_viewpoints[b]
+            k = len(cands)
+            i, cn = maps[b].visit(obs.viewpoints[b], obs.position[b], t + 1, cands, obs.cand_position[b, :k])
+            here.append(i)
+            cand_nodes.append(cn)
+        K = max(1, max(len(c) for c in cand_nodes))
+        N = max(len(maps[b]) for b in active)
+        cand_mask = np.zeros((A, K), dtype=bool)
+        cand_node = np.zeros((A, K), dtype=np.int64)
+        cand_visited = np.zeros((A, K), dtype=bool)
+        cand_angles = np.zeros((A, K, 4), dtype=np.float32)
+        for i, b in enumerate(active):
+            k = len(cand_nodes[i])
+            cand_mask[i, :k] = True
+            cand_node[i, :k] = np.asarray(cand_nodes[i]) + 1
+            cand_visited[i, :k] = [maps[b].visited[j] for j in cand_nodes[i]]
+            cand_angles[i, :k] = angle_features(obs.cand_heading[b, :k], obs.cand_elevation[b, :k])
+        s = {"cand_mask": self._t(cand_mask, torch.bool), "cand_node": self._t(cand_node, torch.long),
+             "cand_visited": self._t(cand_visited, torch.bool), "cand_angles": self._t(cand_angles)}
+        keys = [(obs.scans[b], obs.viewpoints[b]) for b in active]
+        info = {"here": here, "obj_ids": [[] for _ in active], "obj_target": [-100] * A}
+        ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
+        # panoramic views -> encoded views, node features of the panoramic branch
+        if model.use_pano:
+            feats = [np.asarray(self.stores.pano.get(*k), dtype=np.float32) for k in keys]
+            angles = [np.asarray(self.stores.pano.angles(*k), dtype=np.float64) for k in keys]
+            V = max(len(f) for f in feats)
+            vf = np.zeros((A, V, feats[0].shape[1]), dtype=np.float32)
+            va = np.zeros((A, V, 4), dtype=np.float32)
+            vmask = np.zeros((A, V), dtype=bool)
+            cview = np.zeros((A, K), dtype=np.int64)
+            for i, b in enumerate(active):
+                v = len(feats[i])
+                vf[i, :v], vmask[i, :v] = feats[i], True
+                va[i, :v] = angle_features(wrap_angle(angles[i][:, 0] - obs.heading[b]), angles[i][:, 1])
+                k = len(cand_nodes[i])
+                cview[i, :k] = nearest_direction(angles[i], obs.cand_heading[b, :k] + obs.heading[b],
+                                                 obs.cand_elevation[b, :k] + obs.elevation[b])
+            with ctx:
+                views = model.encode_views(self._t(vf), self._t(va))
+            s.update(views=views, view_mask=self._t(vmask, torch.bool), cand_view=self._t(cview, torch.long))
+            for i, b in enumerate(active):
+                maps[b].add_feature("pano", here[i], views[i, vmask[i]].mean(0))
+                for j, node in enumerate(cand_nodes[i]):
+                    if not maps[b].visited[node]:
+                        maps[b].add_feature("pano", node, views[i, cview[i, j]])
+        # BEV -> updated BEV, node embeddings of the BSG branch, pooling weights
+        if model.use_bsg:
+            bev = self._t(np.stack([np.asarray(self.stores.bev.get(*k), dtype=np.float32) for k in keys]))
+            Q = bev.shape[1]
+            has_prev = [prev_bev[b] is not None for b in active]
+            prev, overlap = None, None
+            if any(has_prev) and p.bev_update:
+                d = self.model.cfg.model.hidden
+                prev = torch.stack([prev_bev[b] if prev_bev[b] is not None else bev.new_zeros(Q, d) for b in active])
+                ov = np.zeros((A, Q, Q), dtype=bool)
+                for i, b in enumerate(active):
+                    if has_prev[i]:
+                        new_in_old, old_in_new = overlap_masks(self.cells, obs.position[b, :2] - prev_pos[b][:2])
+                        ov[i] = new_in_old[:, None] & old_in_new[None, :]
+                overlap = self._t(ov, torch.bool)
+            with ctx:
+                cells = model.encode_bev(bev, prev, overlap)
+            pool_idx = np.zeros((A, K, p.node_cells), dtype=np.int64)
+            pool_w = np.zeros((A, K, p.node_cells), dtype=np.float32)
+            for i, b in enumerate(active):
+                prev_bev[b], prev_pos[b] = cells[i], obs.position[b]
+                k = len(cand_nodes[i])
+                offsets = np.concatenate([np.zeros((1, 2)), obs.cand_position[b, :k, :2] - obs.position[b, :2]])
+                emb = node_embeddings(cells[i], self.cells, offsets, p.node_cells)
+                for j, node in enumerate([here[i]] + cand_nodes[i]):
+                    if node == here[i] or not maps[b].visited[node]:
+                        maps[b].add_feature("bsg", node, emb[j])
+                if k:
+                    idx, w = pooling_weights(self.cells, offsets[1:], p.node_cells, p.pooling, p.gaussian_var,
+                                             p.gaussian_unit)
+                    pool_idx[i, :k], pool_w[i, :k] = idx, w
+            s.update(bev=cells, pool_idx=self._t(pool_idx, torch.long), pool_w=self._t(pool_w))
+        # the map: node features, position features, visited flags, pairwise distances
+        node_mask = np.zeros((A, N), dtype=bool)
+        visited = np.zeros((A, N), dtype=bool)
+        node_pos = np.zeros((A, N, 7), dtype=np.float32)
+        pair = np.zeros((A, N + 1, N + 1), dtype=np.float32)
+        for i, b in enumerate(active):
+            tmap = maps[b]
+            n = len(tmap)
+            node_mask[i, :n] = True
+            visited[i, :n] = tmap.visited
+            dist = tmap.distances()
+            dist = np.where(np.isfinite(dist), dist, 3 * DIST_SCALE) / DIST_SCALE
+            pair[i, 1 : n + 1, 1 : n + 1] = dist
+            delta = np.stack(tmap.positions) - obs.position[b]
+            h, e = heading_elevation(delta)
+            node_pos[i, :n, :4] = angle_features(wrap_angle(h - obs.heading[b]), e)
+            node_pos[i, :n, 4] = np.linalg.norm(delta, axis=1) / DIST_SCALE
+            node_pos[i, :n, 5] = dist[here[i]]
+            node_pos[i, :n, 6] = [(t + 1 - st) / DIST_SCALE if v else 0.0 for st, v in zip(tmap.last_step,
+                                                                                            tmap.visited)]
+        s.update(node_mask=self._t(node_mask, torch.bool), node_visited=self._t(visited, torch.bool),
+                 node_pos=self._t(node_pos), pair_dist=self._t(pair))
+        for branch, key in (("pano", "pano_nodes"), ("bsg", "bsg_nodes")):
+            if (branch == "pano" and model.use_pano) or (branch == "bsg" and model.use_bsg):
+                rows = [maps[b].features(branch) for b in active]
+                s[key] = torch.stack([F.pad(r, (0, 0, 0, N - len(r))) for r in rows])
+        # objects (REVERIE)
+        if self.stores.objects is not None and hasattr(model, "obj_proj"):
+            objs = [self.stores.objects.get(*k) for k in keys]
+            meta = [self.stores.objects.objects(*k) for k in keys]
+            M = max(1, max(len(o) for o in objs))
+            of = np.zeros((A, M, objs[0].shape[1] if len(objs[0].shape) == 2 else 1), dtype=np.float32)
+            oa = np.zeros((A, M, 4), dtype=np.float32)
+            om = np.zeros((A, M), dtype=bool)
+            for i, b in enumerate(active):
+                m = len(objs[i])
+                if m == 0:
+                    continue
+                obj_ids, ang = meta[i][0], meta[i][1]
+                of[i, :m], om[i, :m] = objs[i], True
+                oa[i, :m] = angle_features(wrap_angle(ang[:, 0] - obs.heading[b]), ang[:, 1])
+                info["obj_ids"][i] = [int(x) for x in obj_ids]
+                target = obs_episode_obj(self.env, b)
+                if target is not None and target in info["obj_ids"][i]:
+                    info["obj_target"][i] = info["obj_ids"][i].index(target)
+            s.update(obj_feats=self._t(of), obj_angles=self._t(oa), obj_mask=self._t(om, torch.bool))
+        return s, info
+
+
+def obs_episode_obj(env: NavEnv, b: int):
+    return env.episodes[b].obj_id

@@ -1,0 +1,255 @@
+"""Finetuning and evaluation of the navigator on the shared loop (:mod:`bsg.runtime.trainer`).
+
+One optimiser step = one batch of training episodes run twice through the environment: teacher forcing (the
+demonstrator's actions) and student forcing (actions sampled from the policy, each step supervised by the
+demonstrator), ``L = tf_weight * L_TF + sf_weight * L_SF (+ og_weight * L_OG on REVERIE)`` (supplementary Eq. 15-16;
+``branch_weight`` adds the branches' own scores' losses). Validation runs the greedy policy on the validation split
+and scores it with the official metrics; ``best.pt`` maximises SR + SPL (R2R, R4R) or SPL (REVERIE), as the paper
+selects.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bsg.nav.data import Episode, get_spec, load_episodes
+from bsg.nav.env import NavEnv
+from bsg.nav.evaluate import evaluate
+from bsg.nav.submission import parse_submission
+from bsg.nav.tokenizer import InstructionTokenizer, build_tokenizer
+from bsg.nav.world import NavWorld
+from bsg.navigator.agent import Agent, Stores
+from bsg.navigator.config import NavConfig, from_dict, to_dict, to_yaml
+from bsg.navigator.model import Navigator
+from bsg.runtime.checkpoint import load_checkpoint
+from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
+from bsg.runtime.precision import resolve_amp
+from bsg.runtime.run import git_revision, write_json
+from bsg.runtime.sampler import ResumableSampler
+from bsg.runtime.schedule import warmup_cosine_scheduler
+from bsg.runtime.trainer import Schedule, Trainer, Validation
+from m3d2.errors import InputError
+from m3d2.io.atomic import write_text_atomic
+
+METRIC_LABELS = {"sr": "SR", "spl": "SPL", "osr": "OSR", "ne": "NE", "tl": "TL", "ndtw": "nDTW", "sdtw": "SDTW",
+                 "cls": "CLS", "rgs": "RGS", "rgspl": "RGSPL"}
+
+
+def select_key(cfg: NavConfig, dataset: str) -> str:
+    if cfg.train.select_metric != "auto":
+        return cfg.train.select_metric
+    return "spl" if get_spec(dataset).object_goal else "sr+spl"
+
+
+def budget_of(cfg: NavConfig, dataset: str) -> int:
+    """Actions per episode: policy.max_actions, doubled for R4R (its paths are about twice as long)."""
+    return cfg.policy.max_actions * (2 if dataset == "r4r" else 1)
+
+
+def training_episodes(world: NavWorld, dataset: str, cfg: NavConfig) -> list[Episode]:
+    episodes = load_episodes(world, dataset, cfg.data.train_split)
+    aug = world.paths.task(get_spec(dataset).file_prefix, "train_aug")
+    if cfg.data.use_aug and aug.exists():
+        episodes += load_episodes(world, dataset, "train_aug")
+    return episodes
+
+
+def build_navigator(cfg: NavConfig, vocab_size: int, dims: dict) -> Navigator:
+    return Navigator(cfg, vocab_size, dims.get("bev", 0), dims.get("pano", 0), dims.get("objects", 0),
+                     dims.get("cells", 121))
+
+
+def store_dims(stores: Stores) -> dict:
+    dims = {}
+    if stores.bev is not None:
+        dims["bev"] = int(stores.bev.get(*next(iter(stores.bev.keys()))).shape[-1])
+        dims["cells"] = int(np.asarray(stores.bev.cell_centres).shape[0])
+    if stores.pano is not None:
+        dims["pano"] = int(stores.pano.get(*next(iter(stores.pano.keys()))).shape[-1])
+    if stores.objects is not None:
+        dims["objects"] = int(stores.objects.feature_shape[-1])
+    return dims
+
+
+def check_stores(cfg: NavConfig, dataset: str, stores: Stores) -> None:
+    branch = cfg.policy.branch
+    if branch in ("full", "bsg") and stores.bev is None:
+        raise InputError(f"policy.branch {branch} needs a BEV store (--bev, written by 'bsg extract-bev')")
+    if branch in ("full", "pano") and stores.pano is None:
+        raise InputError(f"policy.branch {branch} needs a panoramic store (--pano, written by 'bsg extract-pano')")
+
+
+def score(world, dataset, episodes, entries) -> dict[str, float]:
+    spec = get_spec(dataset)
+    preds = parse_submission(entries, objects=spec.object_goal)
+    summary, _ = evaluate(world, episodes, preds, objects=spec.object_goal)
+    summary["sr+spl"] = summary["sr"] + summary["spl"]
+    return summary
+
+
+def run_policy(agent: Agent, episodes: list[Episode], batch_size: int = 16) -> list[dict]:
+    """Greedy rollouts of every episode; submission entries in episode order."""
+    entries = []
+    was_training = agent.model.training
+    agent.model.eval()
+    with torch.no_grad():
+        for i in range(0, len(episodes), batch_size):
+            entries += agent.rollout(episodes[i : i + batch_size], "argmax")["entries"]
+    agent.model.train(was_training)
+    return entries
+
+
+class NavTask:
+    """One step of finetuning (teacher + student forcing) and greedy validation; see the module docstring."""
+
+    def __init__(self, cfg, dataset, agent: Agent, val_agent: Agent | None, episodes, val_episodes, sampler,
+                 world):
+        self.cfg, self.dataset, self.agent, self.val_agent = cfg, dataset, agent, val_agent
+        self.episodes, self.val_episodes, self.sampler, self.world = episodes, val_episodes, sampler, world
+        self.per_epoch = max(1, sampler.per_rank // cfg.train.batch_size)
+        self._order, self.epoch = None, 0
+
+    def _batch(self, step: int) -> list[Episode]:
+        while True:
+            if self._order is None:
+                self.epoch, offset = divmod(step, self.per_epoch)
+                self.sampler.set_epoch(self.epoch, offset * self.cfg.train.batch_size)
+                self._order = iter(list(self.sampler))
+            idx = [i for _, i in zip(range(self.cfg.train.batch_size), self._order)]
+            if len(idx) == self.cfg.train.batch_size:
+                return [self.episodes[i] for i in idx]
+            self._order = None
+
+    def train_step(self, step: int, autocast):
+        lw = self.cfg.loss
+        batch = self._batch(step)
+        tf = self.agent.rollout(batch, "teacher", autocast)
+        sf = self.agent.rollout(batch, "sample", autocast)
+        loss = (lw.tf_weight * (tf["loss"] + lw.branch_weight * tf["branch_loss"])
+                + lw.sf_weight * (sf["loss"] + lw.branch_weight * sf["branch_loss"])
+                + lw.og_weight * (tf["og_loss"] + sf["og_loss"]))
+        values = {"loss": float(loss), "loss_tf": float(tf["loss"]), "loss_sf": float(sf["loss"]),
+                  "steps_sf": sf["steps"] / len(batch)}
+        if get_spec(self.dataset).object_goal:
+            values["loss_og"] = float(tf["og_loss"] + sf["og_loss"])
+        return loss, values
+
+    def log_fields(self) -> dict:
+        return {"epoch": self.epoch}
+
+    def validate(self, step: int) -> Validation | None:
+        if self.val_agent is None or not self.val_episodes:
+            return None
+        entries = run_policy(self.val_agent, self.val_episodes)
+        summary = score(self.world, self.dataset, self.val_episodes, entries)
+        return Validation({f"val/{k}": v for k, v in summary.items()}, f"val/{select_key(self.cfg, self.dataset)}",
+                          higher_is_better=True)
+
+    def format_validation(self, record: dict[str, float]) -> str:
+        parts = []
+        for k, v in record.items():
+            name = k.removeprefix("val/")
+            if name in ("tl", "ne"):
+                parts.append(f"{METRIC_LABELS[name]} {v:.2f} m")
+            elif name in METRIC_LABELS:
+                parts.append(f"{METRIC_LABELS[name]} {100 * v:.2f} %")
+            elif name == "sr+spl":
+                parts.append(f"SR+SPL {100 * v:.2f}")
+        return "  ".join(parts)
+
+
+def make_tokenizer(cfg: NavConfig, episodes: list[Episode]) -> InstructionTokenizer:
+    return build_tokenizer(cfg.model.vocab_file or None, [ep.instruction for ep in episodes], cfg.model.vocab_size)
+
+
+def train(cfg: NavConfig, data: str | os.PathLike, dataset: str, stores: Stores, out_dir, *, resume: bool = False,
+          init: str | None = None, stop_after: int | None = None, progress: bool = True, echo=print,
+          store_paths: dict | None = None) -> dict:
+    """Finetune a navigator on ``dataset`` of the world ``data`` into ``out_dir``; returns the trainer's summary."""
+    device = resolve_device(cfg.train.device)
+    info = init_distributed(device)
+    out = Path(out_dir)
+    if not resume and (out / "last.pt").exists():
+        raise InputError(f"--out {out}: already holds a run (last.pt); pass --resume or choose another folder")
+    check_stores(cfg, dataset, stores)
+    if info.world > 1:
+        raise InputError("bsg train-nav runs in one process (DDP of the navigator is not supported yet)")
+    amp_setting = cfg.train.amp
+    if resume and amp_setting == "auto":
+        amp_setting = load_checkpoint(out / "last.pt", kind="nav")["config"]["train"]["amp"]
+    amp, amp_reason = resolve_amp(amp_setting, device)
+    cfg = replace(cfg, train=replace(cfg.train, amp=amp))
+    t = cfg.train
+    spec = get_spec(dataset)
+    world = NavWorld(data)
+    episodes = training_episodes(world, dataset, cfg)
+    if len(episodes) < t.batch_size * info.world:
+        raise InputError(f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch")
+    val_episodes = load_episodes(world, dataset, cfg.data.val_split)
+    if cfg.data.val_episodes:
+        val_episodes = val_episodes[: cfg.data.val_episodes]
+    tokenizer = make_tokenizer(cfg, episodes)
+    if spec.object_goal and stores.objects is None:
+        echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
+
+    random.seed(t.seed)
+    np.random.seed(t.seed)  # noqa: NPY002 (seed the legacy global for third-party code)
+    torch.manual_seed(t.seed)
+    dims = store_dims(stores)
+    model = build_navigator(cfg, tokenizer.vocab_size, dims).to(device)
+    if init:
+        ckpt = load_checkpoint(init, kind="nav")
+        missing, unexpected = model.load_state_dict(ckpt["model"], strict=False)
+        echo(f"init from {init}: {len(missing)} missing, {len(unexpected)} unexpected parameters")
+    o = cfg.optim
+    optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
+    scheduler = warmup_cosine_scheduler(optimizer, o.warmup_steps, t.max_steps, o.min_lr_ratio)
+    torch.manual_seed(t.seed + info.rank)
+    revision = git_revision()
+    extra = {"dataset": dataset, "vocab": tokenizer.vocab(), "dims": dims}
+    trainer = Trainer(kind="nav", model=model, net=model, optimizer=optimizer, scheduler=scheduler, task=None,
+                      schedule=Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes),
+                      out=out, info=info, config=to_dict(cfg), revision=revision, grad_clip=o.grad_clip, amp=amp,
+                      device=device, desc="train-nav", progress=progress, echo=echo, extra=extra)
+    if resume:
+        trainer.resume(out / "last.pt")
+    budget = budget_of(cfg, dataset)
+    agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
+                  budget)
+    val_agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device,
+                      dataset == "r4r", budget) if info.is_main else None
+    sampler = ResumableSampler(len(episodes), t.seed, info.rank, info.world)
+    trainer.task = NavTask(cfg, dataset, agent, val_agent, episodes, val_episodes, sampler, world)
+    if info.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "config.yaml", to_yaml(cfg))
+        tokenizer.save(out)
+        write_json(out / "run.json", {
+            "git": revision, "device": str(device), "torch": torch.__version__, "dataset": dataset,
+            "precision": "bfloat16 autocast" if amp else "float32", "precision_reason": amp_reason,
+            "max_steps": t.max_steps, "max_minutes": t.max_minutes, "train_instructions": len(episodes),
+            "val_instructions": len(val_episodes), "stores": store_paths or {}, "init": init,
+            "parameters": sum(p.numel() for p in model.parameters()),
+        })
+        echo(f"git {revision}  device {device}  {dataset}: train {len(episodes)}  val {len(val_episodes)} "
+             f"instructions  parameters {sum(p.numel() for p in model.parameters()):,}")
+        echo(f"precision: {'bfloat16 autocast' if amp else 'float32'} ({amp_reason}); config: {out / 'config.yaml'}")
+    summary = trainer.fit(stop_after)
+    shutdown(info)
+    return summary
+
+
+def load_navigator(path: str | os.PathLike, device="cpu") -> tuple[Navigator, NavConfig, InstructionTokenizer, dict]:
+    """(model in eval mode, config, tokenizer, checkpoint) of a ``bsg train-nav`` checkpoint."""
+    ckpt = load_checkpoint(path, kind="nav")
+    cfg = from_dict(ckpt["config"], f"{path}:config")
+    tokenizer = InstructionTokenizer.from_tokens(ckpt["vocab"])
+    model = build_navigator(cfg, tokenizer.vocab_size, ckpt["dims"])
+    model.load_state_dict(ckpt["model"])
+    return model.to(device).eval(), cfg, tokenizer, ckpt

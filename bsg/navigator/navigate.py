@@ -1,0 +1,53 @@
+"""``bsg navigate``: run a trained navigator on a split and write the official submission (``predObjId`` on REVERIE).
+
+bsg navigate --ckpt RUN/best.pt --data WORLD --dataset r2r --split val_unseen --bev BEV --pano PANO -o sub.json
+bsg eval-nav --data WORLD --dataset r2r --split val_unseen --preds sub.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from bsg.nav.data import add_task_arguments, load_episodes
+from bsg.nav.env import NavEnv
+from bsg.nav.submission import write_submission
+from bsg.nav.world import NavWorld
+from bsg.navigator.agent import Agent
+from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy
+from bsg.navigator.stores import open_stores
+from bsg.navigator.train import add_store_arguments
+from bsg.runtime.distributed import resolve_device
+from m3d2.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--ckpt", required=True, help="checkpoint written by 'bsg train-nav'")
+    add_task_arguments(parser)
+    add_store_arguments(parser)
+    parser.add_argument("-o", "--out", required=True, help="submission JSON to write")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+
+
+def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu") -> list[dict]:
+    model, cfg, tokenizer, meta = load_navigator(ckpt, device)
+    if meta["dataset"] != dataset:
+        raise InputError(f"--ckpt {ckpt}: trained on {meta['dataset']}, not {dataset}")
+    check_stores(cfg, dataset, stores)
+    world = NavWorld(data)
+    episodes = load_episodes(world, dataset, split)
+    budget = budget_of(cfg, dataset)
+    agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
+                  budget)
+    return run_policy(agent, episodes, batch_size)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.batch_size < 1:
+        raise InputError("--batch-size must be >= 1")
+    stores = open_stores(args.bev, args.pano, args.objects)
+    entries = navigate(args.ckpt, args.data, args.dataset, args.split, stores, args.batch_size,
+                       resolve_device(args.device))
+    write_submission(args.out, entries)
+    print(f"navigator on {args.dataset} {args.split}: {len(entries)} trajectories -> {args.out}")
+    return 0

@@ -1,0 +1,67 @@
+"""``bsg train-nav``: finetune the BSG navigator on R2R / REVERIE / R4R from the feature stores.
+
+bsg train-nav --dataset r2r --data WORLD --bev BEV_STORE --pano PANO_STORE --config nav_demo --out RUN
+bsg train-nav ... --objects OBJECT_STORE          (REVERIE object grounding)
+bsg train-nav ... --resume                         (continue RUN exactly)
+bsg train-nav ... --init PRETRAINED.pt             (start from other weights, e.g. pretraining)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bsg.nav.data import DATASETS
+from bsg.navigator.config import apply_overrides, from_dict, load_config
+from bsg.navigator.engine import train
+from bsg.navigator.stores import open_stores
+from bsg.runtime.checkpoint import load_checkpoint
+from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
+from bsg.runtime.trainer import NonFiniteLoss
+from m3d2.errors import InputError
+
+
+def add_store_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bev", help="BEV store folder ('bsg extract-bev'); needed by the BSG branch")
+    parser.add_argument("--pano", help="panoramic store folder ('bsg extract-pano') or a DUET .hdf5 file")
+    parser.add_argument("--objects", help="object store folder ('bsg extract-objects'; REVERIE grounding)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS))
+    parser.add_argument("--data", required=True, help="folder holding connectivity/ and tasks/ (m3d2 synth --out)")
+    add_store_arguments(parser)
+    parser.add_argument("--config", help="YAML config, or the name of a shipped one (nav_demo, nav_paper)")
+    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt, exactly")
+    parser.add_argument("--init", help="start from the weights of this checkpoint (e.g. 'bsg pretrain')")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override a config field, type-checked (repeatable), e.g. --set policy.branch=pano")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def resolve(args: argparse.Namespace):
+    if args.config:
+        return load_config(args.config, args.set)
+    if args.resume:
+        ckpt = Path(args.out) / "last.pt"
+        return apply_overrides(from_dict(load_checkpoint(ckpt, kind="nav")["config"], str(ckpt)), args.set)
+    raise InputError("--config is required (a YAML file or nav_demo / nav_paper) unless --resume is given")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = resolve(args)
+    stores = open_stores(args.bev, args.pano, args.objects)
+    paths = {k: v for k, v in (("bev", args.bev), ("pano", args.pano), ("objects", args.objects)) if v}
+    try:
+        summary = train(cfg, args.data, args.dataset, stores, args.out, resume=args.resume, init=args.init,
+                        progress=not args.no_progress, store_paths=paths)
+    except NonFiniteLoss as e:
+        print(f"bsg train-nav: {e}", file=sys.stderr)
+        return 1
+    if summary["is_main"]:
+        png = Path(args.out) / "learning_curve.png"
+        plot_learning_curve(Path(args.out) / "log.jsonl", png, curves=NAV_CURVES)
+        print(f"learning curve: {png}")
+    return 0

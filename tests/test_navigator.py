@@ -1,0 +1,221 @@
+"""The BSG navigator: BEV Scene Graph operations by hand, masks, batching, learning, resume, navigate -> eval-nav."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from nav_fixtures import FakeBev, FakePano, cell_grid
+
+from bsg.nav.data import load_episodes
+from bsg.nav.env import NavEnv
+from bsg.nav.evaluate import evaluate_file
+from bsg.nav.world import NavWorld
+from bsg.navigator.agent import Agent, Stores, demonstrator_target, nearest_direction
+from bsg.navigator.bsg_ops import backtrack, node_embeddings, overlap_masks, pooling_weights
+from bsg.navigator.config import load_config
+from bsg.navigator.engine import build_navigator, make_tokenizer, run_policy, score, store_dims, train
+from bsg.navigator.navigate import navigate
+from bsg.navigator.topomap import TopoMap
+from bsg.nav.submission import write_submission
+from m3d2.errors import InputError
+
+SMALL = ["model.hidden=32", "model.num_heads=4", "model.ffn_dim=64", "model.text_layers=1", "model.pano_layers=1",
+         "model.bsg_layers=1", "model.dropout=0.0", "train.device=cpu", "optim.lr=1e-3", "train.log_every=1"]
+QUIET = {"progress": False, "echo": lambda s: None}
+
+
+@pytest.fixture(scope="module")
+def nav(tiny_world):
+    world = NavWorld(tiny_world)
+    return world, Stores(bev=FakeBev(world), pano=FakePano(world))
+
+
+# -- the BSG operations, by hand ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("n", [4, 9, 16])
+def test_node_embedding_is_the_mean_of_the_nearest_cells(n):
+    cells = cell_grid()  # 11 x 11 over [-5, 5] m: cell size 10/11 m
+    bev = torch.as_tensor(cells, dtype=torch.float64)  # features = the cell coordinates
+    size = 10 / 11
+    # a point at a cell centre: its n nearest cells are centred on it for n = 9 (3 x 3); for 4 and 16 the
+    # neighbourhood is offset by half a cell, so use a point at a cell corner where 4 and 16 are symmetric
+    point = np.array([[0.0, 0.0]]) if n == 9 else np.array([[size / 2, size / 2]])
+    emb = node_embeddings(bev, cells, point, n).numpy()
+    centre = point[0] if n == 9 else np.array([size / 2, size / 2])
+    np.testing.assert_allclose(emb[0], centre, atol=1e-6)
+    # and the hand-picked cells: 3 x 3 around the centre for n = 9
+    if n == 9:
+        picked = cells[(np.abs(cells[:, 0]) < 1.0) & (np.abs(cells[:, 1]) < 1.0)]
+        assert len(picked) == 9
+        np.testing.assert_allclose(emb[0], picked.mean(0), atol=1e-6)
+
+
+def test_gaussian_weights_normalised_peaked_and_uniform_switch():
+    cells = cell_grid()
+    offsets = np.array([[1.3, -0.4], [-2.0, 2.2]])
+    idx, w = pooling_weights(cells, offsets, 9, "gaussian", 2.0, "m")
+    np.testing.assert_allclose(w.sum(1), 1.0)
+    nearest = np.argmin(np.linalg.norm(cells[None] - offsets[:, None], axis=-1), axis=1)
+    assert (idx[np.arange(2), w.argmax(1)] == nearest).all()
+    d2 = ((cells[idx] - offsets[:, None]) ** 2).sum(-1)
+    expected = np.exp(-d2 / 4.0)
+    np.testing.assert_allclose(w, expected / expected.sum(1, keepdims=True))
+    _, wc = pooling_weights(cells, offsets, 9, "gaussian", 2.0, "cell")
+    assert wc.max() > w.max()  # in cell units the same variance is narrower (cells are 0.91 m)
+    _, wu = pooling_weights(cells, offsets, 9, "uniform")
+    np.testing.assert_allclose(wu, 1 / 9)
+
+
+def test_backtracking_merge_hand_made_map():
+    # map nodes 1..5 (0 = stop); candidates of the current node: nodes 2 (visited), 3, 4 (visited); node 5 is
+    # a frontier node elsewhere in the map, node 1 the visited start
+    local = torch.tensor([[0.5, 1.0, 2.0, 4.0, 9.0]])  # stop, cand 2, cand 3, cand 4, padding
+    cand_node = torch.tensor([[2, 3, 4, 0]])
+    cand_mask = torch.tensor([[True, True, True, False]])
+    cand_visited = torch.tensor([[True, False, True, False]])
+    out = backtrack(local, cand_node, cand_mask, cand_visited, num_nodes=5)
+    back = 1.0 + 4.0  # the visited candidates' scores
+    np.testing.assert_allclose(out.numpy(), [[0.5, back, back, 2.0, back, back]])
+
+
+def test_overlap_masks_are_the_shifted_grid():
+    cells = cell_grid()
+    new_in_old, old_in_new = overlap_masks(cells, np.array([2.0, 0.0]))
+    # moving 2 m towards +x: new cells with x + 2 < 5 lie in the old grid, old cells with x - 2 >= -5 in the new
+    np.testing.assert_array_equal(new_in_old, cells[:, 0] + 2.0 < 5.0)
+    np.testing.assert_array_equal(old_in_new, cells[:, 0] - 2.0 >= -5.0)
+    a, b = overlap_masks(cells, np.array([20.0, 0.0]))
+    assert not a.any() and not b.any()
+
+
+def test_temporal_update_attends_only_to_overlapping_cells(nav):
+    world, stores = nav
+    cfg = load_config(None, SMALL)
+    model = build_navigator(cfg, 50, {"bev": 8, "pano": 8, "cells": 121}).eval()
+    cells = cell_grid()
+    new_in_old, old_in_new = overlap_masks(cells, np.array([3.0, -1.0]))
+    allowed = torch.as_tensor(new_in_old[:, None] & old_in_new[None, :])[None]
+    g = torch.Generator().manual_seed(0)
+    bev, prev = torch.randn(1, 121, 8, generator=g), torch.randn(1, 121, 32, generator=g)
+    with torch.no_grad():
+        plain = model.encode_bev(bev)
+        upd = model.encode_bev(bev, prev, allowed)
+        prev2 = prev.clone()
+        prev2[0, ~torch.as_tensor(old_in_new)] += 100.0  # old cells outside the overlap change
+        upd2 = model.encode_bev(bev, prev2, allowed)
+    outside = ~torch.as_tensor(new_in_old)
+    torch.testing.assert_close(upd[0, outside], plain[0, outside])  # no key: unchanged
+    assert not torch.allclose(upd[0, ~outside], plain[0, ~outside])  # inside: updated
+    torch.testing.assert_close(upd2, upd)  # keys outside the overlap are never attended
+
+
+def test_nearest_direction_and_demonstrator(nav):
+    angles = np.array([[0.0, 0.0], [np.pi / 2, 0.0], [np.pi, 0.0], [-np.pi / 2, 0.3]])
+    got = nearest_direction(angles, np.array([0.1, 3.1, -1.4]), np.array([0.0, 0.0, 0.2]))
+    np.testing.assert_array_equal(got, [0, 2, 3])
+    world, _ = nav
+    ep = load_episodes(world, "r2r", "train")[0]
+    graph = world.graph(ep.scan)
+    tmap = TopoMap()
+    start = graph.index[ep.start]
+    nb = graph.neighbours(start)
+    tmap.visit(ep.start, graph.positions[start], 1, [graph.ids[j] for j in nb], graph.positions[nb])
+    target = demonstrator_target(ep, graph, tmap, 0, r4r=False)
+    assert tmap.ids[target - 1] == ep.path[1]  # R2R paths are shortest paths: the next reference viewpoint
+
+
+# -- the model on batches -----------------------------------------------------------------------------------------
+def _agent(world, stores, cfg, episodes):
+    tok = make_tokenizer(cfg, episodes)
+    torch.manual_seed(0)
+    model = build_navigator(cfg, tok.vocab_size, store_dims(stores)).eval()
+    return Agent(model, cfg, NavEnv(world, max_actions=16), tok, stores, torch.device("cpu"), False, 15)
+
+
+@pytest.mark.parametrize("branch", ["full", "bsg"])
+def test_batched_rollout_equals_single_episodes(nav, branch):
+    world, stores = nav
+    cfg = load_config(None, SMALL + [f"policy.branch={branch}"])
+    episodes = load_episodes(world, "r2r", "val_unseen")[:4]
+    agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
+    with torch.no_grad():
+        batched = agent.rollout(episodes, "argmax")["entries"]
+        single = [agent.rollout([ep], "argmax")["entries"][0] for ep in episodes]
+    assert batched == single
+    with torch.no_grad():
+        tf = agent.rollout(episodes, "teacher")
+        one = sum(float(agent.rollout([ep], "teacher")["loss"]) for ep in episodes) / len(episodes)
+    assert float(tf["loss"]) == pytest.approx(one, rel=1e-4)
+
+
+def test_trajectories_are_edge_walks_and_pass_eval_nav(nav, tiny_world, tmp_path):
+    world, stores = nav
+    cfg = load_config(None, SMALL)
+    episodes = load_episodes(world, "r2r", "val_unseen")
+    agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
+    entries = run_policy(agent, episodes)
+    for ep, entry in zip(episodes, entries):
+        graph = world.graph(ep.scan)
+        path = [graph.index[vp] for vp, _, _ in entry["trajectory"]]
+        assert path[0] == graph.index[ep.start]
+        assert all(graph.has_edge(a, b) for a, b in zip(path[:-1], path[1:]))  # no jump, by construction
+    write_submission(tmp_path / "sub.json", entries)
+    summary, rows = evaluate_file(tiny_world, "r2r", "val_unseen", tmp_path / "sub.json")
+    assert len(rows) == len(episodes) and 0.0 <= summary["sr"] <= 1.0
+
+
+# -- training -----------------------------------------------------------------------------------------------------
+def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
+    world, stores = nav
+    cfg = load_config(None, SMALL + ["train.max_steps=40", "train.batch_size=4", "train.eval_every=1000",
+                                     "train.ckpt_every=1000", "data.train_split=val_unseen", "data.val_episodes=4",
+                                     "data.val_split=val_unseen", "loss.tf_weight=1.0"])
+    # train on the first 4 instructions only (the sampler sees 4 episodes: every batch is the same 4)
+    from bsg.navigator import engine
+
+    real = engine.training_episodes
+    engine.training_episodes = lambda w, d, c: real(w, d, c)[:4]
+    try:
+        summary = train(cfg, tiny_world, "r2r", stores, tmp_path / "run", **QUIET)
+    finally:
+        engine.training_episodes = real
+    assert summary["finished"]
+    log = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    losses = [r["loss"] for r in log if "loss" in r]
+    assert np.mean(losses[-5:]) < 0.2 * np.mean(losses[:5])
+    val = [r for r in log if "val/sr" in r][-1]
+    assert val["val/sr"] == 1.0  # the 4 training instructions are the 4 validated ones
+
+
+def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
+    world, stores = nav
+    cfg = load_config(None, SMALL + ["train.max_steps=6", "train.batch_size=2", "train.eval_every=3",
+                                     "train.ckpt_every=2", "data.val_episodes=2"])
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "a", **QUIET)
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "b", stop_after=3, **QUIET)
+    with pytest.raises(InputError, match="already holds a run"):
+        train(cfg, tiny_world, "r2r", stores, tmp_path / "b", **QUIET)
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "b", resume=True, **QUIET)
+
+    def curve(run):
+        return [(r["step"], r["loss"]) for r in map(json.loads, (run / "log.jsonl").read_text().splitlines())
+                if "loss" in r]
+
+    assert curve(tmp_path / "a") == curve(tmp_path / "b")
+    # the checkpoint navigates, and its submission is what eval-nav scores
+    entries = navigate(str(tmp_path / "b" / "best.pt"), tiny_world, "r2r", "val_unseen", stores)
+    summary = score(world, "r2r", load_episodes(world, "r2r", "val_unseen"), entries)
+    assert set(summary) >= {"sr", "spl", "ndtw"}
+    with pytest.raises(InputError, match="trained on r2r"):
+        navigate(str(tmp_path / "b" / "best.pt"), tiny_world, "reverie", "val_unseen", stores)
+
+
+def test_missing_store_is_a_clear_error(nav, tiny_world, tmp_path):
+    world, stores = nav
+    cfg = load_config(None, SMALL + ["policy.branch=full"])
+    with pytest.raises(InputError, match="needs a panoramic store"):
+        train(cfg, tiny_world, "r2r", Stores(bev=stores.bev), tmp_path / "x", **QUIET)
+    with pytest.raises(InputError, match="policy.branch"):
+        load_config(None, ["policy.branch=both"])
