@@ -20,15 +20,21 @@ from bsg.det.boxes import axis_aligned, encode_boxes
 from m3d2.errors import FormatError, InputError
 
 
-def open_reader(root: str | os.PathLike):
-    """``m3d2.shards.ShardReader(root)``; imported here so the rest of the package works without the builder."""
+def open_reader(root: str | os.PathLike, scans_root: str | os.PathLike | None = None):
+    """``m3d2.shards.ShardReader(root, scans_root)``; imported here so the rest of the package works without the
+    builder. ``scans_root`` (``--scans``) is where the source scans are now (default: the manifest's folder)."""
     try:
         from m3d2.shards import ShardReader
     except ImportError as e:
         raise InputError(f"--shards {root}: m3d2.shards.ShardReader is not available ({e})") from e
     if not os.path.isdir(root):
         raise InputError(f"--shards {root}: not a folder (expected a build folder written by 'm3d2 build')")
-    return ShardReader(root)
+    if scans_root is not None and not os.path.isdir(scans_root):
+        raise InputError(f"--scans {scans_root}: not a folder (expected the v1/scans folder the build was made from)")
+    return ShardReader(root, scans_root=scans_root)
+
+
+SCANS_HELP = "where the source v1/scans folder is now, when it moved (default: the one the build recorded)"
 
 
 def resize_views(images: np.ndarray, K: np.ndarray, size_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

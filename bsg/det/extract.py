@@ -16,7 +16,7 @@ from tqdm import tqdm
 
 from bsg.det.checkpoint import load_model
 from bsg.det.config import to_dict
-from bsg.det.data import build_dataset, collate, open_reader
+from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.distributed import resolve_device
 from bsg.det.engine import git_revision
 from bsg.det.predict import to_device
@@ -66,6 +66,7 @@ def extract(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ckpt", required=True, help="checkpoint written by 'bsg train-det'")
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--scans", metavar="DIR", help=SCANS_HELP)
     parser.add_argument("-o", "--out", required=True, help="output store folder")
     parser.add_argument("--split", choices=SPLITS, default=None, help="only this split (default: every viewpoint)")
     parser.add_argument("--float16", action="store_true", help="store float16 (half the size)")
@@ -77,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     model, cfg = load_model(args.ckpt, device)
-    reader = open_reader(args.shards)
+    reader = open_reader(args.shards, args.scans)
     keys = reader.keys(split=args.split)
     if not keys:
         raise InputError(f"--shards {args.shards}: no viewpoints" + (f" in split {args.split}" if args.split else ""))

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from bsg.det.baseline import prior_from_reader
 from bsg.det.checkpoint import load_model
-from bsg.det.data import build_dataset, collate, open_reader
+from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.distributed import resolve_device
 from bsg.det.postprocess import Detections, postprocess
 from m3d2.annotations import SPLITS, class_names
@@ -86,6 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--prior", action="store_true", help="no-image baseline: class / position frequencies of the train split"
     )
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--scans", metavar="DIR", help=SCANS_HELP)
     parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to predict (default val_unseen)")
     parser.add_argument("-o", "--out", required=True, help="output Parquet file")
     parser.add_argument("--topk", type=int, default=None, help="detections per viewpoint (default: model.topk, 50)")
@@ -96,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    reader = open_reader(args.shards)
+    reader = open_reader(args.shards, args.scans)
     keys = reader.keys(split=args.split)
     if not keys:
         raise InputError(f"--split {args.split}: no viewpoints in {args.shards}")

@@ -103,6 +103,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--ckpt", help="run this checkpoint on the viewpoint")
     src.add_argument("--preds", help="predictions table written by 'bsg predict'")
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--scans", metavar="DIR", help="where the source v1/scans folder is now, when it moved")
     parser.add_argument("--scan", required=True)
     parser.add_argument("--viewpoint", required=True)
     parser.add_argument("--min-score", type=float, default=0.3, help="draw predictions scoring at least this")
@@ -112,7 +113,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace, reader=None) -> int:
     from bsg.det.data import open_reader
 
-    reader = reader if reader is not None else open_reader(args.shards)
+    reader = reader if reader is not None else open_reader(args.shards, args.scans)
     if (args.scan, args.viewpoint) not in set(reader.keys()):
         raise InputError(f"--scan {args.scan} --viewpoint {args.viewpoint}: not in {args.shards}")
     sample = reader.sample(args.scan, args.viewpoint, images=True)

@@ -13,7 +13,7 @@ from pathlib import Path
 from bsg.det.checkpoint import load_checkpoint
 from bsg.det.config import apply_overrides, from_dict, load_config
 from bsg.det.curve import plot_learning_curve
-from bsg.det.data import open_reader
+from bsg.det.data import SCANS_HELP, open_reader
 from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.validation import m3d2_evaluator
 from m3d2.errors import InputError
@@ -21,6 +21,7 @@ from m3d2.errors import InputError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--scans", metavar="DIR", help=SCANS_HELP)
     parser.add_argument("--config", help="YAML config, or the name of a shipped one (det_demo, det_paper)")
     parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt, exactly")
@@ -46,7 +47,7 @@ def resolve(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     cfg = resolve(args)
-    reader = open_reader(args.shards)
+    reader = open_reader(args.shards, args.scans)
     evaluator = m3d2_evaluator(args.shards, cfg.data.val_split)
     try:
         summary = train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator, progress=not args.no_progress)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+import os
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from m3d2.build.boxes import BOX_SOURCES
@@ -16,7 +17,8 @@ EXECUTORS = ("local", "ray")
 class BuildConfig:
     """Everything the output bytes depend on besides the input files.
 
-    ``scans`` is the ``v1/scans`` folder (absolute); ``connectivity`` the folder of ``<scan>_connectivity.json``
+    ``scans`` is the ``v1/scans`` folder (absolute while building; the manifest stores the folders relative to
+    the build folder, see :meth:`relative_to` / :meth:`resolved`, so a build moves with its world); ``connectivity`` the folder of ``<scan>_connectivity.json``
     files or None (viewpoints = all .house panoramas); ``splits`` the folder of ``<split>.txt`` lists or None
     (the official lists shipped in ``annotations/splits``). ``max_distance`` (metres, None = unlimited) drops
     boxes whose centre is farther from the panorama centre. Objects with fewer than ``min_vertices`` distinct
@@ -43,6 +45,21 @@ class BuildConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def relative_to(self, out: str | os.PathLike) -> BuildConfig:
+        """The config as the manifest of the build folder ``out`` stores it: the folders relative to ``out``
+        (POSIX separators), so that moving a world together with its build keeps the paths right."""
+        def rel(folder: str | None) -> str | None:
+            return None if folder is None else Path(os.path.relpath(folder, out)).as_posix()
+        return replace(self, scans=rel(self.scans), connectivity=rel(self.connectivity), splits=rel(self.splits))
+
+    def resolved(self, out: str | os.PathLike) -> BuildConfig:
+        """The inverse of :meth:`relative_to`: folders made absolute against the build folder ``out`` (absolute
+        folders, as older manifests hold, are kept)."""
+        def absolute(folder: str | None) -> str | None:
+            return None if folder is None else os.path.normpath(Path(out).resolve() / folder)
+        return replace(self, scans=absolute(self.scans), connectivity=absolute(self.connectivity),
+                       splits=absolute(self.splits))
 
     @classmethod
     def from_dict(cls, data: dict) -> BuildConfig:

@@ -74,8 +74,10 @@ def previous_entries(cfg: BuildConfig, run: RunOptions) -> dict[str, dict]:
     if data.get("version") != __version__:
         raise InputError(f"{out} was built by m3d2 {data.get('version')}, this is {__version__}; pass --overwrite "
                          "to rebuild it, or choose another --out")
-    if data["config"] != cfg.to_dict():
-        diff = _config_difference(data["config"], cfg.to_dict())
+    # the manifest holds the folders relative to --out: compare them resolved, so a moved world + build resumes
+    stored = BuildConfig.from_dict(data["config"]).resolved(out).to_dict()
+    if stored != cfg.to_dict():
+        diff = _config_difference(stored, cfg.to_dict())
         raise InputError(f"{out} holds a build made with another config ({diff}); pass --overwrite to replace "
                          "it, or choose another --out")
     return dict(data["scans"])
@@ -139,11 +141,12 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     in_process = run.executor == "local" and (run.workers == 1 or len(selected) == 1)
     tasks = [ScanTask(scan, split, run.out, cfg, entries.get(scan), progress=run.progress and in_process)
              for scan, split in selected]
+    stored_config = cfg.relative_to(run.out).to_dict()  # no absolute paths in the outputs
     done = {"built": [], "reused": [], "failed": []}
     bar = tqdm(total=len(tasks), desc="scans", unit="scan", disable=not run.progress)
     for scan, entry, reused in execute(tasks, run.workers, run.executor):
         entries[scan] = entry
-        write_manifest(run.out, cfg.to_dict(), entries)
+        write_manifest(run.out, stored_config, entries)
         kind = "failed" if entry["status"] != "ok" else "reused" if reused else "built"
         done[kind].append(scan)
         if kind == "failed":
@@ -151,5 +154,5 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
         bar.update(1)
         bar.set_postfix(built=len(done["built"]), reused=len(done["reused"]), failed=len(done["failed"]))
     bar.close()
-    manifest = write_manifest(run.out, cfg.to_dict(), entries)
+    manifest = write_manifest(run.out, stored_config, entries)
     return {**manifest, "run": done}

@@ -14,8 +14,10 @@ Layout (keys sorted, no timestamps, so equal builds give equal bytes)::
      "totals": {"scans_ok", "scans_failed", "viewpoints", "viewpoints_with_boxes", "boxes", "objects",
                 "skipped": {...}, "non_target": {...}}}
 
-``complete`` is true when every scan listed is ok. Paths are relative: inputs to the ``--scans`` folder (the
-connectivity file to its folder), outputs to the build folder.
+``complete`` is true when every scan listed is ok. Paths are relative: the config's ``scans``, ``connectivity``
+and ``splits`` folders to the build folder (so a world moved together with its build still resolves; readers
+take the scans folder as an option when only the build moved, see :func:`scans_folder`), inputs to the
+``--scans`` folder (the connectivity file to its folder), outputs to the build folder.
 """
 
 from __future__ import annotations
@@ -67,6 +69,12 @@ def write_manifest(out: str | os.PathLike, config: dict, scans: dict[str, dict])
     data = manifest_dict(config, scans)
     write_text_atomic(Path(out) / MANIFEST, json.dumps(data, indent=1, sort_keys=True) + "\n")
     return data
+
+
+def scans_folder(root: str | os.PathLike, manifest: dict) -> Path:
+    """The source ``--scans`` folder of the build in ``root``: the manifest's ``config.scans`` resolved against
+    the build folder (older manifests hold an absolute path, which is kept)."""
+    return Path(os.path.normpath(Path(root).resolve() / manifest["config"]["scans"]))
 
 
 def read_manifest(root: str | os.PathLike) -> dict:

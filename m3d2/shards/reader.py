@@ -2,7 +2,8 @@
 
 The ``viewpoints``, ``cameras`` and ``boxes`` tables are read once into numpy arrays indexed by
 ``(scan, viewpoint)``; :meth:`ShardReader.sample` is then O(1) plus the decoding of six JPEGs, which are read
-from the source ``--scans`` folder (the ``cameras.image`` paths). A reader holds no open files, so it pickles
+from the source ``--scans`` folder (the ``cameras.image`` paths; ``scans_root=`` when the scans are somewhere
+else than where the manifest says, e.g. after copying a build to another machine). A reader holds no open files, so it pickles
 (DataLoader workers).
 """
 
@@ -19,7 +20,7 @@ import pyarrow.dataset as ds
 
 from m3d2.errors import FormatError, InputError
 from m3d2.io.images import read_color
-from m3d2.shards.manifest import read_manifest
+from m3d2.shards.manifest import read_manifest, scans_folder
 from m3d2.shards.schema import BOX_COLUMNS, NUM_CAMERAS
 
 
@@ -64,12 +65,12 @@ def _strings(table: pa.Table, column: str) -> np.ndarray:
 
 class ShardReader:
     """Read a build folder ``root`` (written by ``m3d2 build``); images come from ``scans_root`` (default: the
-    ``--scans`` folder recorded in the manifest)."""
+    ``--scans`` folder recorded in the manifest, relative to the build folder)."""
 
     def __init__(self, root: str | os.PathLike, scans_root: str | os.PathLike | None = None):
         self.root = Path(root)
         manifest = read_manifest(self.root)
-        self.scans_root = Path(scans_root) if scans_root is not None else Path(manifest["config"]["scans"])
+        self.scans_root = Path(scans_root) if scans_root is not None else scans_folder(self.root, manifest)
 
         vps = _sorted(_read_table(self.root, "viewpoints"), ["scan", "viewpoint"])
         self._scan, self._viewpoint = _strings(vps, "scan"), _strings(vps, "viewpoint")
@@ -135,7 +136,13 @@ class ShardReader:
         sl = slice(self._start[i], self._stop[i])
         pixels = None
         if images:
-            pixels = np.stack([read_color(self.scans_root / p) for p in self._images[i]])
+            paths = [self.scans_root / p for p in self._images[i]]
+            for path in paths:
+                if not path.is_file():
+                    raise InputError(f"{path}: source image of {scan}/{viewpoint} not found; the images are read "
+                                     f"from the scans folder {self.scans_root} (pass the folder where the scans "
+                                     "are now: --scans DIR, or ShardReader(..., scans_root=DIR))")
+            pixels = np.stack([read_color(p) for p in paths])
         return ViewpointSample(
             scan=scan, viewpoint=viewpoint, split=self._split[i], position=self._position[i].copy(), images=pixels,
             K=self._K[i].copy(), cam2ego=self._cam2ego[i].copy(), boxes=self._boxes[sl].copy(),

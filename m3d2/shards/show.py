@@ -37,7 +37,8 @@ def add_arguments(p) -> None:
     p.add_argument("--viewpoint", help="viewpoint name (default: the viewpoint of the scan with the most boxes)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     p.add_argument("--extent", type=float, help="half width of the BEV plot in metres (default: fits the boxes)")
-    p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
+    p.add_argument("--scans-root", "--scans", dest="scans_root", metavar="DIR",
+                   help="where the source scans are now (default: the --scans of the build, relative to DIR)")
 
 
 def run(args) -> int:

@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from m3d2.annotations import SPLITS, load_classes
 from m3d2.build.fingerprint import file_record, record_matches
 from m3d2.errors import FormatError
-from m3d2.shards.manifest import read_manifest
+from m3d2.shards.manifest import read_manifest, scans_folder
 from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, scan_outputs
 
 # Per viewpoint: /tf, six calibrations, six images, /boxes; per scan: /objects.
@@ -197,7 +197,7 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
     except FormatError as e:
         return [str(e)]
     config = manifest["config"]
-    scans_root = Path(scans_root) if scans_root is not None else Path(config.get("scans", ""))
+    scans_root = Path(scans_root) if scans_root is not None else scans_folder(root, manifest)
     classes = load_classes()
     listed: set[Path] = set()
     for scan, entry in manifest["scans"].items():
@@ -230,7 +230,7 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
         if counts and "mcap" in present:
             check_mcap(problems, files["mcap"], counts["viewpoints"])
         if inputs:
-            connectivity = Path(config["connectivity"]) if config.get("connectivity") else None
+            connectivity = root.resolve() / config["connectivity"] if config.get("connectivity") else None
             check_inputs(problems, root, scans_root, connectivity, scan, entry)
     on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
     for path in sorted(on_disk - listed):
@@ -242,7 +242,8 @@ def add_arguments(p) -> None:
     p.add_argument("root", metavar="DIR", help="build folder written by 'm3d2 build'")
     p.add_argument("--inputs", action="store_true", help="also re-hash the source files (house, ply, conf, "
                    "connectivity, images) against the manifest")
-    p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
+    p.add_argument("--scans-root", "--scans", dest="scans_root", metavar="DIR",
+                   help="where the source scans are now (default: the --scans of the build, relative to DIR)")
 
 
 def run(args) -> int:
