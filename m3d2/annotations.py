@@ -6,6 +6,7 @@ import csv
 import functools
 import os
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from m3d2.errors import FormatError
@@ -14,9 +15,16 @@ SPLITS = ("train", "val_unseen", "test")
 
 
 def annotations_dir() -> Path:
-    """The ``annotations/`` folder (override with the environment variable ``M3D2_ANNOTATIONS``)."""
+    """The ``annotations/`` folder: ``M3D2_ANNOTATIONS`` when set, else the copy an installed wheel carries
+    (``m3d2/_annotations``, mapped from the top-level folder at build time, see setup.py), else the top-level
+    ``annotations/`` of a source checkout (editable installs)."""
     env = os.environ.get("M3D2_ANNOTATIONS")
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "annotations"
+    if env:
+        return Path(env)
+    packaged = resources.files("m3d2") / "_annotations"
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[1] / "annotations"
 
 
 @dataclass(frozen=True)

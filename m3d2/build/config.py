@@ -18,11 +18,12 @@ class BuildConfig:
     """Everything the output bytes depend on besides the input files.
 
     ``scans`` is the ``v1/scans`` folder (absolute while building; the manifest stores the folders relative to
-    the build folder, see :meth:`relative_to` / :meth:`resolved`, so a build moves with its world); ``connectivity`` the folder of ``<scan>_connectivity.json``
-    files or None (viewpoints = all .house panoramas); ``splits`` the folder of ``<split>.txt`` lists or None
-    (the official lists shipped in ``annotations/splits``). ``max_distance`` (metres, None = unlimited) drops
-    boxes whose centre is farther from the panorama centre. Objects with fewer than ``min_vertices`` distinct
-    vertices or an extent below ``min_extent`` metres get no box.
+    the build folder, see :meth:`relative_to` / :meth:`resolved`, so a build moves with its world);
+    ``connectivity`` the folder of ``<scan>_connectivity.json`` files or None (viewpoints = all .house
+    panoramas); ``splits`` the folder of ``<split>.txt`` lists or None (the official lists shipped in
+    ``annotations/splits``). ``max_distance`` (metres, None = unlimited) drops boxes whose centre is farther from
+    the panorama centre. Objects with fewer than ``min_vertices`` distinct vertices or an extent below
+    ``min_extent`` metres get no box.
     """
 
     scans: str

@@ -3,8 +3,8 @@
 The ``viewpoints``, ``cameras`` and ``boxes`` tables are read once into numpy arrays indexed by
 ``(scan, viewpoint)``; :meth:`ShardReader.sample` is then O(1) plus the decoding of six JPEGs, which are read
 from the source ``--scans`` folder (the ``cameras.image`` paths; ``scans_root=`` when the scans are somewhere
-else than where the manifest says, e.g. after copying a build to another machine). A reader holds no open files, so it pickles
-(DataLoader workers).
+else than where the manifest says, e.g. after copying a build to another machine). A reader holds no open
+files, so it pickles (DataLoader workers).
 """
 
 from __future__ import annotations
