@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 from pathlib import Path
 
 from m3d2.build.config import BuildConfig, RunOptions
 from m3d2.build.runner import run_build
 from m3d2.build.scan import run_scan
+from m3d2.io.atomic import atomic_write
 
 
 def config_for(world: Path, **overrides) -> BuildConfig:
@@ -37,4 +39,17 @@ def run_scan_or_die(task):
     Importable by reference, so a process pool can run it."""
     if task.split == "val_unseen":
         os._exit(3)
+    return run_scan(task)
+
+
+def run_scan_and_hang(task):
+    """A worker to kill: writes its pid to ``<out>/../pids/<scan>``, then hangs inside an atomic write of the
+    scan's MCAP (so a kill leaves that write's temporary file, as a real kill during the MCAP write does)."""
+    pids = Path(task.out).parent / "pids"
+    pids.mkdir(exist_ok=True)
+    with atomic_write(Path(task.out) / "mcap" / f"{task.scan}.mcap", "wb") as f:
+        f.write(b"partial")
+        f.flush()
+        (pids / task.scan).write_text(str(os.getpid()))
+        time.sleep(120)
     return run_scan(task)

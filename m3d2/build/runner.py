@@ -21,12 +21,13 @@ from tqdm import tqdm
 from m3d2 import __version__
 from m3d2.annotations import annotations_dir, load_scan_splits
 from m3d2.build.config import BuildConfig, RunOptions
+from m3d2.build.lifeline import bind_to_parent, build_lock
 from m3d2.build.resume import remove_outputs
 from m3d2.build.scan import run_scan
 from m3d2.build.task import ScanTask
 from m3d2.errors import InputError
 from m3d2.shards.manifest import read_manifest, write_manifest
-from m3d2.shards.schema import MANIFEST, MCAP_DIR, TABLES
+from m3d2.shards.schema import MANIFEST, MCAP_DIR, TABLES, build_temporaries
 
 RAY_HINT = "--executor ray needs Ray, which is not installed: pip install ray (or pip install 'bsg-m3d2[ray]')"
 
@@ -123,7 +124,9 @@ def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tupl
             ctx.set_forkserver_preload(["m3d2.build.scan"])
         else:
             ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
+        # bind_to_parent: a killed build takes its workers with it (no writer left in --out)
+        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx, initializer=bind_to_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(run_scan, t): t for t in tasks}
             for future in as_completed(futures):
                 try:
@@ -134,16 +137,29 @@ def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tupl
 
 def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     """Build (or resume) ``run.out``. Returns the final manifest dict plus ``run`` counts of this invocation
-    (``built``, ``reused``, ``failed`` scan lists)."""
+    (``built``, ``reused``, ``failed`` scan lists, ``swept``: stale temporaries of a killed build removed).
+    One build at a time writes into a folder (InputError for a second one, see m3d2.build.lifeline)."""
     selected = select_scans(cfg, run.scan_ids)
-    entries = previous_entries(cfg, run)
     Path(run.out).mkdir(parents=True, exist_ok=True)
+    with build_lock(run.out):
+        # no other writer holds the folder, so every temporary in it is a leftover of a killed build
+        swept = build_temporaries(run.out)
+        for path in swept:
+            path.unlink()
+        entries = previous_entries(cfg, run)
+        return _run_tasks(cfg, run, selected, entries, swept=len(swept))
+
+
+def _run_tasks(cfg: BuildConfig, run: RunOptions, selected: list[tuple[str, str]], entries: dict[str, dict],
+               swept: int) -> dict:
     in_process = run.executor == "local" and (run.workers == 1 or len(selected) == 1)
     tasks = [ScanTask(scan, split, run.out, cfg, entries.get(scan), progress=run.progress and in_process)
              for scan, split in selected]
     stored_config = cfg.relative_to(run.out).to_dict()  # no absolute paths in the outputs
     done = {"built": [], "reused": [], "failed": []}
     bar = tqdm(total=len(tasks), desc="scans", unit="scan", disable=not run.progress)
+    if swept:
+        tqdm.write(f"removed {swept} temporary file(s) left in {run.out} by a killed build")
     for scan, entry, reused in execute(tasks, run.workers, run.executor):
         entries[scan] = entry
         write_manifest(run.out, stored_config, entries)
@@ -155,4 +171,4 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
         bar.set_postfix(built=len(done["built"]), reused=len(done["reused"]), failed=len(done["failed"]))
     bar.close()
     manifest = write_manifest(run.out, stored_config, entries)
-    return {**manifest, "run": done}
+    return {**manifest, "run": {**done, "swept": swept}}

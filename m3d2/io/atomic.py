@@ -32,6 +32,12 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs):
         raise
 
 
+def temporaries(folder: str | os.PathLike) -> list[Path]:
+    """The temporary files of :func:`atomic_write` in ``folder`` (``.<name>.<random>.tmp``): only a process killed
+    while writing leaves one behind."""
+    return sorted(p for p in Path(folder).glob(".*.tmp") if p.is_file())
+
+
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     with atomic_write(path, "wb") as f:
         f.write(data)

@@ -91,3 +91,12 @@ def scan_outputs(root: str | Path, split: str, scan: str) -> dict[str, Path]:
     out = {t: table_file(root, t, split, scan) for t in TABLES}
     out["mcap"] = mcap_file(root, scan)
     return out
+
+
+def build_temporaries(root: str | Path) -> list[Path]:
+    """Temporary files of atomic writes left in the build folder by a killed build (manifest, tables, MCAPs)."""
+    from m3d2.io.atomic import temporaries
+
+    root = Path(root)
+    folders = [root, root / MCAP_DIR, *(d for t in TABLES for d in sorted((root / t).glob("split=*")))]
+    return sorted(p for folder in folders for p in temporaries(folder))

@@ -5,7 +5,8 @@ and no table or MCAP file that the manifest does not list; the schema of every P
 references between the tables (cameras 0..5 of every viewpoint, boxes of known viewpoints and objects,
 class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the manifest counts), finite values,
 canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
-bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint). With
+bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint); no temporary
+file of a killed build left in the folder. With
 ``--inputs`` the source files are re-hashed against the manifest and the cameras table.
 """
 
@@ -22,7 +23,7 @@ from m3d2.annotations import SPLITS, load_classes
 from m3d2.build.fingerprint import file_record, record_matches
 from m3d2.errors import FormatError
 from m3d2.shards.manifest import read_manifest, scans_folder
-from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, scan_outputs
+from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, build_temporaries, scan_outputs
 
 # Per viewpoint: /tf, six calibrations, six images, /boxes; per scan: /objects.
 MESSAGES_PER_VIEWPOINT = 2 + 2 * NUM_CAMERAS
@@ -235,6 +236,9 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
     on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
     for path in sorted(on_disk - listed):
         problems.add(path, "not listed in the manifest (left over from another build?)")
+    for path in build_temporaries(root):
+        problems.add(path, f"stale temporary file ({path.stat().st_size} bytes) of a build that was killed while "
+                     "writing; the next 'm3d2 build' into this folder removes it")
     return problems.lines
 
 
