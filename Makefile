@@ -7,7 +7,12 @@ HOUSES ?= 10
 SEED   ?= 0
 SIZE   ?= 320x256
 
-.PHONY: setup demo test lint bench clean
+.PHONY: help setup demo test lint bench clean
+
+help:
+	@echo "make setup | demo | test | lint | bench | clean   (setup runs by itself when needed)"
+	@echo "The commands live in $(VENV)/bin: run 'source $(VENV)/bin/activate' once per shell, then m3d2 / bsg,"
+	@echo "or call them as $(VENV)/bin/m3d2, $(VENV)/bin/bsg, $(VENV)/bin/python (tools/*.py find $(VENV) by themselves)."
 
 $(STAMP): pyproject.toml tools/setup.sh
 	VENV=$(VENV) tools/setup.sh

@@ -83,7 +83,8 @@ def test_demo_rerun_skips_complete_steps_and_resumes_training(tmp_path):
     assert ["m3d2", "synth"] not in log and ["m3d2", "build"] not in log and ["m3d2", "eval"] not in log[:2]
     train = [line for line in calls.read_text().splitlines() if "train-det" in line]
     assert len(train) == 1 and "--resume" in train[0] and "--config" not in train[0]
-    datasets = {line.split("--dataset ")[1].split()[0] for line in calls.read_text().splitlines() if " baseline " in line}
+    lines = calls.read_text().splitlines()
+    datasets = {line.split("--dataset ")[1].split()[0] for line in lines if " baseline " in line}
     assert datasets == {"r2r", "reverie", "r4r"}
 
     third, log = run_demo(tmp_path, calls)

@@ -1,4 +1,4 @@
-#!/usr/bin/env python
+#!/usr/bin/env python3
 """Draw the learning curve of a detector run (train loss, val mAP / mAR at 0.25 and 0.50) from its log.jsonl.
 
     tools/det_learning_curve.py RUN [-o RUN/learning_curve.png]
@@ -8,10 +8,17 @@
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
+try:
+    import bsg  # noqa: F401
+except ModuleNotFoundError:  # run from a shell without the venv: re-run with the repository's .venv
+    from _venv import rerun_with_repo_venv
 
-from bsg.det.curve import plot_learning_curve
+    rerun_with_repo_venv("bsg")
+
+import argparse  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from bsg.det.curve import plot_learning_curve  # noqa: E402
 
 
 def main() -> int:

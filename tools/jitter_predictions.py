@@ -1,4 +1,4 @@
-#!/usr/bin/env python
+#!/usr/bin/env python3
 """Write perturbed ground-truth boxes of a build split as predictions for ``m3d2 eval`` (see m3d2.eval.perturb).
 
     tools/jitter_predictions.py --gt SHARDS --split val_unseen --out preds.parquet \\
@@ -7,13 +7,20 @@
 
 from __future__ import annotations
 
-import argparse
-import sys
+try:
+    import m3d2  # noqa: F401
+except ModuleNotFoundError:  # run from a shell without the venv: re-run with the repository's .venv
+    from _venv import rerun_with_repo_venv
 
-from m3d2.errors import FormatError, InputError
-from m3d2.eval.ground_truth import load_ground_truth
-from m3d2.eval.perturb import jitter_predictions
-from m3d2.eval.predictions import write_predictions
+    rerun_with_repo_venv("m3d2")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+from m3d2.errors import FormatError, InputError  # noqa: E402
+from m3d2.eval.ground_truth import load_ground_truth  # noqa: E402
+from m3d2.eval.perturb import jitter_predictions  # noqa: E402
+from m3d2.eval.predictions import write_predictions  # noqa: E402
 
 
 def main(argv=None) -> int:

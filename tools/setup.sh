@@ -23,4 +23,4 @@ fi
 "$VENV/bin/python" -c "import torch" 2>/dev/null || "$VENV/bin/pip" install -q --disable-pip-version-check torch==2.13.0
 "$VENV/bin/pip" install -q --disable-pip-version-check -e ".[dev]"
 touch "$VENV/.installed"
-echo "[setup] ready: $VENV"
+echo "[setup] ready: $VENV (source $VENV/bin/activate for m3d2 / bsg, or call $VENV/bin/m3d2, $VENV/bin/bsg)"
