@@ -140,3 +140,15 @@ def test_config_with_a_class_subset_reports_the_ignored_boxes(build, tmp_path):
     assert set(s["per_class"]) == {"chair", "table"} and s["mAP@0.50"] == 1.0 and s["excluded_classes"] == []
     details = json.loads((out / "metrics_details.json").read_text())
     assert set(details["ignored"]["ground_truth"]) == {"door", "sofa"}
+
+
+def test_pr_panel_says_why_it_is_empty():
+    from m3d2.eval.data_classes import ClassMetrics, ThresholdMetrics
+    from m3d2.eval.render import panel_note
+
+    none = ThresholdMetrics(0.25, 0.0, 0.0, n_tp=0, n_fp=7)
+    some = ThresholdMetrics(0.25, 0.5, 0.5, n_tp=1, n_fp=1, recall=(0.5,), precision=(0.5,), score=(0.9,))
+    assert panel_note(ClassMetrics("sofa", 2, 7, (none,)), none) == "no true positive\n(7 predictions, 2 ground truth)"
+    assert panel_note(ClassMetrics("sofa", 2, 2, (some,)), some) is None
+    empty = ThresholdMetrics(0.25, None, None, n_tp=0, n_fp=3)
+    assert panel_note(ClassMetrics("bed", 0, 3, (empty,)), empty) == "no ground truth"

@@ -22,3 +22,10 @@ def test_show_episode_png(tmp_path, capsys):
     assert bsg(["show-episode", "--data", str(tmp_path), "--dataset", "r2r", "--split", "val_seen",
                 "--instr-id", "9_9", "-o", str(tmp_path / "d.png")]) == 2
     assert "instruction '9_9' is not in R2R_val_seen.json" in capsys.readouterr().err
+
+
+def test_episode_scores_follow_the_units_rule():
+    from bsg.nav.render import score_line
+
+    line = score_line({"ne": 5.632, "tl": 9.58, "sr": 0.3, "spl": 0.2535, "ndtw": 1.0, "cls": 0.4})
+    assert line == "NE 5.63 m  TL 9.58 m  SR 30.0 %  SPL 25.4 %  nDTW 100.0 %"

@@ -61,8 +61,7 @@ def draw_episode(graph: ScanGraph, episode: Episode, predicted: Sequence[str] | 
     text = "\n".join(lines[:3]) + (" ..." if len(lines) > 3 else "")
     title = f"{episode.scan}  {episode.instr_id}\n{text}"
     if scores:
-        title += "\n" + "  ".join(f"{k.upper()} {v:.2f}" for k, v in scores.items() if k in ("ne", "tl", "sr", "spl",
-                                                                                            "ndtw", "rgs"))
+        title += "\n" + score_line(scores)
     ax.set_title(title, fontsize=8)
     ax.set_xlabel("world x (m)")
     ax.set_ylabel("world y (m)")
@@ -72,6 +71,21 @@ def draw_episode(graph: ScanGraph, episode: Episode, predicted: Sequence[str] | 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
     return buf.getvalue()
+
+
+LENGTHS = ("ne", "tl")  # metres; every other score is a rate
+SHOWN = {"ne": "NE", "tl": "TL", "sr": "SR", "spl": "SPL", "ndtw": "nDTW", "rgs": "RGS"}
+
+
+def score_line(scores: dict[str, float]) -> str:
+    """The scores of one episode as the terminal tables show them (the units rule: tables and pictures in
+    percent, JSON in fractions): lengths in metres, rates in percent, e.g. ``NE 5.63 m  SR 30.0 %``."""
+    cells = []
+    for key, name in SHOWN.items():
+        if key in scores:
+            v = scores[key]
+            cells.append(f"{name} {v:.2f} m" if key in LENGTHS else f"{name} {100 * v:.1f} %")
+    return "  ".join(cells)
 
 
 def show_episode(data: str | os.PathLike, dataset: str, split: str, instr_id: str, out: str | os.PathLike,

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from m3d2.eval.config import threshold_key
-from m3d2.eval.data_classes import EvalResult, ThresholdMetrics
+from m3d2.eval.data_classes import ClassMetrics, EvalResult, ThresholdMetrics
 from m3d2.io.atomic import write_bytes_atomic
 
 
@@ -54,6 +54,16 @@ def _curve(m: ThresholdMetrics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return recall, precision, envelope
 
 
+def panel_note(c: ClassMetrics, m: ThresholdMetrics) -> str | None:
+    """What a class's PR panel says instead of a curve: None when there is a curve to draw, else why it is empty
+    (no ground truth, or no true positive at this threshold with the counts behind it)."""
+    if not c.evaluated:
+        return "no ground truth"
+    if m.n_tp == 0:
+        return f"no true positive\n({c.n_pred} predictions, {c.n_gt} ground truth)"
+    return None
+
+
 def plot_pr_curves(result: EvalResult, out_dir: str | os.PathLike) -> list[Path]:
     """One grid figure per threshold, ``pr_curves_iou<t>.png``: per class the precision at each true positive
     (dots) and the envelope whose area is the AP (steps)."""
@@ -71,6 +81,9 @@ def plot_pr_curves(result: EvalResult, out_dir: str | os.PathLike) -> list[Path]
         fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 2.6 * rows), squeeze=False, sharex=True, sharey=True)
         for ax, c in zip(axes.flat, result.classes):
             m = c.at(t)
+            note = panel_note(c, m)
+            if note is not None:
+                ax.text(0.5, 0.5, note, ha="center", va="center", fontsize=8, transform=ax.transAxes)
             if c.evaluated:
                 recall, precision, envelope = _curve(m)
                 y = np.r_[envelope[:1], envelope] if len(envelope) else [0.0]
@@ -78,7 +91,6 @@ def plot_pr_curves(result: EvalResult, out_dir: str | os.PathLike) -> list[Path]
                 ax.plot(recall, precision, ".", markersize=2, label="precision at each TP")
                 ax.set_title(f"{c.name}  AP {100 * m.ap:.1f}  AR {100 * m.ar:.1f}", fontsize=8)
             else:
-                ax.text(0.5, 0.5, "no ground truth", ha="center", va="center", fontsize=8)
                 ax.set_title(c.name, fontsize=8)
             ax.set_xlim(0, 1)
             ax.set_ylim(0, 1.02)
