@@ -131,3 +131,21 @@ def test_prior_baseline_hand_case():
     assert det.labels.tolist() == [2, 5]
     np.testing.assert_allclose(det.scores, [0.5, 0.25])
     np.testing.assert_allclose(det.boxes[0], [1.5, 0.4, -0.9, 1.5, 0.6, 0.7, 0.0])
+
+
+def test_show_det_figure_fits_every_box_and_has_a_legend():
+    from types import SimpleNamespace
+
+    far = np.array([[6.0, 0.0, 0.0, 2.0, 1.0, 1.0, 0.0]])  # reaches x = 7 m, beyond the 5 m detector range
+    assert render.bev_extent([far, np.zeros((0, 7))], 5.0) == pytest.approx(7.5)
+    assert render.bev_extent([np.zeros((0, 7))], 5.0) == pytest.approx(5.5)
+    cam2ego = np.stack([np.eye(4)] * 6)
+    sample = SimpleNamespace(scan="s", viewpoint="v", boxes=far, class_ids=np.array([0]), cam2ego=cam2ego,
+                             K=np.stack([np.diag([10.0, 10.0, 1.0])] * 6), images=np.zeros((6, 8, 10, 3), np.uint8))
+    fig = render.draw(sample, far + [0, 0.5, 0, 0, 0, 0, 0], np.array([7]), np.array([0.75]))
+    bev = fig.axes[0]
+    assert bev.get_xlim() == pytest.approx((-7.5, 7.5))
+    legend = [t.get_text() for t in bev.get_legend().get_texts()]
+    assert legend[:2] == ["chair", "sofa"] and "ground truth" in legend
+    assert [ax.get_title() for ax in fig.axes[1:]] == [f"i1_{k}" for k in range(6)]  # the names m3d2 show uses
+    render.plt.close(fig)

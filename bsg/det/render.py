@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pyarrow.compute as pc  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from m3d2.annotations import class_by_name, load_classes  # noqa: E402
 from m3d2.errors import InputError  # noqa: E402
@@ -24,28 +25,48 @@ from m3d2.io.atomic import write_bytes_atomic  # noqa: E402
 from m3d2.shards.render import project_edges  # noqa: E402
 
 
+def bev_extent(boxes: list[np.ndarray], bev_range: float = 5.0, margin: float = 0.5) -> float:
+    """Half width (metres) of a BEV plot that shows the detector's range and every box of ``boxes`` whole."""
+    corners = [box_corners(b)[..., :2].reshape(-1, 2) for b in boxes if len(b)]
+    reach = max([bev_range, *(float(np.abs(c).max()) for c in corners)])
+    return reach + margin
+
+
 def draw(sample, pred_boxes, pred_labels, pred_scores, bev_range: float = 5.0):
-    """A figure: BEV (left) and the six images (right, 2 x 3) with GT dashed and predictions solid."""
-    colors = np.array([c.color for c in load_classes()]) / 255.0
-    names = [c.name for c in load_classes()]
+    """A figure: BEV (left) and the six images (right, 2 x 3) with GT dashed and predictions solid; a legend of
+    the classes drawn; cameras named as ``m3d2 show`` names them (i1_0 .. i1_5)."""
+    classes = load_classes()
+    colors = np.array([c.color for c in classes]) / 255.0
+    names = [c.name for c in classes]
     fig = plt.figure(figsize=(17, 6.4), dpi=100)
     grid = fig.add_gridspec(2, 4, width_ratios=[1.25, 1, 1, 1])
     bev = fig.add_subplot(grid[:, 0])
     bev.set_title(f"{sample.scan} / {sample.viewpoint}\nGT dashed, predicted solid", fontsize=9)
-    bev.set_xlim(-bev_range - 1, bev_range + 1)
-    bev.set_ylim(-bev_range - 1, bev_range + 1)
+    extent = bev_extent([sample.boxes, pred_boxes], bev_range)
+    bev.set_xlim(-extent, extent)
+    bev.set_ylim(-extent, extent)
     bev.set_aspect("equal")
-    bev.add_patch(plt.Rectangle((-bev_range, -bev_range), 2 * bev_range, 2 * bev_range, fill=False, color="0.6"))
+    bev.add_patch(plt.Rectangle((-bev_range, -bev_range), 2 * bev_range, 2 * bev_range, fill=False, color="0.6",
+                                label="detector range"))
     for k in range(len(sample.cam2ego)):  # camera viewing directions
         fwd = sample.cam2ego[k, :3, 2]
         bev.plot([0, fwd[0]], [0, fwd[1]], color="0.3", lw=1)
-        bev.text(1.15 * fwd[0], 1.15 * fwd[1], str(k), fontsize=8, ha="center", va="center")
+        bev.text(1.25 * fwd[0], 1.25 * fwd[1], f"i1_{k}", fontsize=7, ha="center", va="center", color="0.2")
     for boxes, labels, style in ((sample.boxes, sample.class_ids, "--"), (pred_boxes, pred_labels, "-")):
         for corners, label in zip(box_corners(boxes), labels):
             ring = corners[[0, 1, 2, 3, 0], :2]
             bev.plot(ring[:, 0], ring[:, 1], style, color=colors[label], lw=1.5)
-    for box, label, score in zip(pred_boxes, pred_labels, pred_scores):
-        bev.text(box[0], box[1], f"{names[label]} {score:.2f}", fontsize=7, color=colors[label])
+    for corners, label, score in zip(box_corners(pred_boxes), pred_labels, pred_scores):
+        # the score sits just above the box's footprint, on a white ground, so it never hides a box edge
+        top = corners[:4, :2][np.argmax(corners[:4, 1])]
+        bev.annotate(f"{score:.2f}", top, xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+                     fontsize=7, color=colors[label], bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none",
+                                                            "alpha": 0.8})
+    present = sorted(set(np.asarray(sample.class_ids).tolist()) | set(np.asarray(pred_labels).tolist()))
+    handles = [Line2D([], [], color=colors[c], lw=2, label=names[c]) for c in present]
+    handles += [Line2D([], [], color="0.3", ls="--", label="ground truth"),
+                Line2D([], [], color="0.3", label="predicted")]
+    bev.legend(handles=handles, loc="upper left", bbox_to_anchor=(0, -0.08), ncol=3, fontsize=7, frameon=False)
     bev.set_xlabel("x (m, ego)")
     bev.set_ylabel("y (m, ego)")
     for k in range(len(sample.images)):
@@ -58,7 +79,7 @@ def draw(sample, pred_boxes, pred_labels, pred_scores, bev_range: float = 5.0):
                     ax.plot(seg[:, 0], seg[:, 1], style, color=colors[label], lw=1.2)
         ax.set_xlim(0, image.shape[1])
         ax.set_ylim(image.shape[0], 0)
-        ax.set_title(f"camera {k}", fontsize=9)
+        ax.set_title(f"i1_{k}", fontsize=9)
         ax.axis("off")
     fig.tight_layout()
     return fig
