@@ -43,7 +43,7 @@ step_build() {  # m3d2 build resumes by itself and prints the statistics table
 
 # the viewpoint the pictures show: the first val_unseen viewpoint with at least 3 boxes
 pick_viewpoint() {
-    read -r scan vp < <("$BIN/python" -c "from m3d2.shards import ShardReader; print(*ShardReader('$DEMO/m3d2').keys('val_unseen', min_boxes=3)[0])")
+    read -r scan vp < <("$BIN/python" -c "from m3d2.shards import ShardReader; r = ShardReader('$DEMO/m3d2'); print(*(r.keys('val_unseen', min_boxes=3) or r.keys())[0])")
     echo "pictures of scan $scan, viewpoint $vp"
 }
 
