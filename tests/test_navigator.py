@@ -12,6 +12,7 @@ from nav_fixtures import FakeBev, FakePano, cell_grid
 from bsg.nav.data import load_episodes
 from bsg.nav.env import NavEnv
 from bsg.nav.evaluate import evaluate_file
+from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent, Stores, demonstrator_target, nearest_direction
 from bsg.navigator.bsg_ops import backtrack, node_embeddings, overlap_masks, pooling_weights
@@ -19,7 +20,6 @@ from bsg.navigator.config import load_config
 from bsg.navigator.engine import build_navigator, make_tokenizer, run_policy, score, store_dims, train
 from bsg.navigator.navigate import navigate
 from bsg.navigator.topomap import TopoMap
-from bsg.nav.submission import write_submission
 from m3d2.errors import InputError
 
 SMALL = ["model.hidden=32", "model.num_heads=4", "model.ffn_dim=64", "model.text_layers=1", "model.pano_layers=1",

@@ -5,9 +5,9 @@ and no table or MCAP file that the manifest does not list; the schema of every P
 references between the tables (cameras 0..5 of every viewpoint, boxes of known viewpoints and objects,
 class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the manifest counts), finite values,
 canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
-bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint). With
-``--inputs`` the source files are re-hashed against the manifest and the cameras table; with ``--deep`` every
-source JPEG is decoded (about 20 ms per 1280x1024 image).
+bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint); no temporary
+file of a killed build left in the folder. With ``--inputs`` the source files are re-hashed against the manifest
+and the cameras table; with ``--deep`` every source JPEG is decoded (about 20 ms per 1280x1024 image).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from m3d2.build.fingerprint import file_record, record_matches
 from m3d2.errors import FormatError
 from m3d2.io.images import verify_jpeg
 from m3d2.io.text import read_bytes
-from m3d2.shards.manifest import read_manifest
-from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, scan_outputs
+from m3d2.shards.manifest import read_manifest, scans_folder
+from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, build_temporaries, scan_outputs
 
 # Per viewpoint: /tf, six calibrations, six images, /boxes; per scan: /objects.
 MESSAGES_PER_VIEWPOINT = 2 + 2 * NUM_CAMERAS
@@ -213,7 +213,7 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
     except FormatError as e:
         return [str(e)]
     config = manifest["config"]
-    scans_root = Path(scans_root) if scans_root is not None else Path(config.get("scans", ""))
+    scans_root = Path(scans_root) if scans_root is not None else scans_folder(root, manifest)
     classes = load_classes()
     listed: set[Path] = set()
     for scan, entry in manifest["scans"].items():
@@ -246,13 +246,16 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
         if counts and "mcap" in present:
             check_mcap(problems, files["mcap"], counts["viewpoints"])
         if inputs:
-            connectivity = Path(config["connectivity"]) if config.get("connectivity") else None
+            connectivity = root.resolve() / config["connectivity"] if config.get("connectivity") else None
             check_inputs(problems, root, scans_root, connectivity, scan, entry)
         if deep:
             check_images(problems, root, scans_root, scan, entry)
     on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
     for path in sorted(on_disk - listed):
         problems.add(path, "not listed in the manifest (left over from another build?)")
+    for path in build_temporaries(root):
+        problems.add(path, f"stale temporary file ({path.stat().st_size} bytes) of a build that was killed while "
+                     "writing; the next 'm3d2 build' into this folder removes it")
     return problems.lines
 
 
@@ -262,7 +265,8 @@ def add_arguments(p) -> None:
                    "connectivity, images) against the manifest")
     p.add_argument("--deep", action="store_true", help="also decode every source JPEG (truncated or undecodable "
                    "images; about 20 ms per 1280x1024 image)")
-    p.add_argument("--scans-root", help="where the source scans are now (default: the --scans of the build)")
+    p.add_argument("--scans-root", "--scans", dest="scans_root", metavar="DIR",
+                   help="where the source scans are now (default: the --scans of the build, relative to DIR)")
 
 
 def run(args) -> int:
