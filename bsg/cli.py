@@ -17,6 +17,7 @@ COMMANDS = {
     "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),
     "train-nav": ("bsg.navigator.train", "finetune the BSG navigator (teacher + student forcing) from feature stores"),
     "navigate": ("bsg.navigator.navigate", "run a trained navigator on a split and write the official submission"),
+    "show-nav": ("bsg.navigator.render", "draw the navigator's decisions step by step: map, grid scores, choice (PNG)"),
 }
 
 

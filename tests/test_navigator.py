@@ -169,9 +169,10 @@ def test_trajectories_are_edge_walks_and_pass_eval_nav(nav, tiny_world, tmp_path
 # -- training -----------------------------------------------------------------------------------------------------
 def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
     world, stores = nav
-    cfg = load_config(None, SMALL + ["train.max_steps=40", "train.batch_size=4", "train.eval_every=1000",
+    cfg = load_config(None, SMALL + ["train.max_steps=60", "train.batch_size=4", "train.eval_every=1000",
                                      "train.ckpt_every=1000", "data.train_split=val_unseen", "data.val_episodes=4",
-                                     "data.val_split=val_unseen", "loss.tf_weight=1.0"])
+                                     "data.val_split=val_unseen", "loss.tf_weight=1.0", "optim.lr=2e-3",
+                                     "train.threads=1"])
     # train on the first 4 instructions only (the sampler sees 4 episodes: every batch is the same 4)
     from bsg.navigator import engine
 
@@ -183,8 +184,8 @@ def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
         engine.training_episodes = real
     assert summary["finished"]
     log = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
-    losses = [r["loss"] for r in log if "loss" in r]
-    assert np.mean(losses[-5:]) < 0.2 * np.mean(losses[:5])
+    losses = [r["loss_tf"] for r in log if "loss" in r]
+    assert np.mean(losses[-5:]) < 0.1 * np.mean(losses[:5])
     val = [r for r in log if "val/sr" in r][-1]
     assert val["val/sr"] == 1.0  # the 4 training instructions are the 4 validated ones
 

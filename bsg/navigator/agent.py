@@ -89,7 +89,8 @@ class Agent:
     def __init__(self, model, cfg, env: NavEnv, tokenizer, stores: Stores, device, r4r: bool = False,
                  budget: int = 15):
         self.model, self.cfg, self.env, self.tok, self.stores = model, cfg, env, tokenizer, stores
-        self.device, self.r4r, self.budget = device, r4r, budget
+        self.device, self.r4r, self.budget = torch.device(device), r4r, budget
+        self.trace: list | None = None  # a list: every step of the batch's first episode is recorded (show-nav)
         if model.use_bsg:
             self.cells = np.asarray(stores.bev.cell_centres, dtype=np.float64)
 
@@ -153,6 +154,8 @@ class Agent:
                                                             reduction="sum")
             n_steps += len(active)
             probs = torch.softmax(logits.detach(), dim=-1)
+            if self.trace is not None and active[0] == 0:
+                self._record(out, s, maps[0], obs, probs[0])
             if mode == "teacher":
                 choice = targets
             elif mode == "sample":
@@ -177,6 +180,19 @@ class Agent:
         return {"loss": nav_loss * scale, "branch_loss": branch_loss * scale, "og_loss": og_loss * scale,
                 "steps": n_steps, "entries": env.submission(pred if self.stores.objects is not None else None),
                 "pred_objects": pred}
+
+    def _record(self, out, s, tmap: TopoMap, obs, probs) -> None:
+        """One step of episode 0 for ``bsg show-nav`` (numpy copies; first row of every batched tensor)."""
+        k = int(s["cand_mask"][0].sum())
+        step = {"viewpoint": obs.viewpoints[0], "position": obs.position[0].copy(), "map_ids": list(tmap.ids),
+                "map_positions": np.stack(tmap.positions), "visited": list(tmap.visited),
+                "cand_nodes": (s["cand_node"][0, :k] - 1).tolist(), "probs": probs.cpu().numpy()}
+        for key in ("logits", "pano", "bsg", "grid"):
+            if key in out:
+                step[key] = out[key][0].detach().float().cpu().numpy()
+        if "pool_w" in s:
+            step["pool_idx"], step["pool_w"] = s["pool_idx"][0, :k].cpu().numpy(), s["pool_w"][0, :k].cpu().numpy()
+        self.trace.append(step)
 
     # -- inputs of one step -----------------------------------------------------------------------------------------
     def _inputs(self, obs, active, maps, prev_bev, prev_pos, t, text_all, autocast):

@@ -116,6 +116,7 @@ class TrainConfig:
     device: str = "auto"
     amp: bool | str = False
     max_minutes: float = 0.0
+    threads: int = 0  # torch intra-op threads (0: torch's default, one per core)
     select_metric: str = "auto"  # auto: SR + SPL (R2R, R4R) or SPL (REVERIE), as the paper selects
 
     def __post_init__(self):
@@ -124,6 +125,7 @@ class TrainConfig:
         check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
         check(self.amp in (True, False, "auto"), "train.amp", "true, false or auto")
         check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
+        check(self.threads >= 0, "train.threads", ">= 0 (0: torch's default)")
 
 
 @dataclass(frozen=True)

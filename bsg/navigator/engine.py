@@ -134,10 +134,10 @@ class NavTask:
         loss = (lw.tf_weight * (tf["loss"] + lw.branch_weight * tf["branch_loss"])
                 + lw.sf_weight * (sf["loss"] + lw.branch_weight * sf["branch_loss"])
                 + lw.og_weight * (tf["og_loss"] + sf["og_loss"]))
-        values = {"loss": float(loss), "loss_tf": float(tf["loss"]), "loss_sf": float(sf["loss"]),
+        values = {"loss": loss.item(), "loss_tf": tf["loss"].item(), "loss_sf": sf["loss"].item(),
                   "steps_sf": sf["steps"] / len(batch)}
         if get_spec(self.dataset).object_goal:
-            values["loss_og"] = float(tf["og_loss"] + sf["og_loss"])
+            values["loss_og"] = (tf["og_loss"] + sf["og_loss"]).item()
         return loss, values
 
     def log_fields(self) -> dict:
@@ -172,6 +172,17 @@ def train(cfg: NavConfig, data: str | os.PathLike, dataset: str, stores: Stores,
           init: str | None = None, stop_after: int | None = None, progress: bool = True, echo=print,
           store_paths: dict | None = None) -> dict:
     """Finetune a navigator on ``dataset`` of the world ``data`` into ``out_dir``; returns the trainer's summary."""
+    threads = torch.get_num_threads()
+    if cfg.train.threads:
+        torch.set_num_threads(cfg.train.threads)
+    try:
+        return _train(cfg, data, dataset, stores, out_dir, resume=resume, init=init, stop_after=stop_after,
+                      progress=progress, echo=echo, store_paths=store_paths)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, progress, echo, store_paths) -> dict:
     device = resolve_device(cfg.train.device)
     info = init_distributed(device)
     out = Path(out_dir)

@@ -1,0 +1,24 @@
+# CPU-sized navigator for `make demo` and the README's measurements on the procedural world. Every deviation from
+# the paper's values (bsg/navigator/config.py, nav_paper.yaml) is listed with its reason; everything else keeps the
+# paper's value: |Omega^n| = 9, Gaussian pooling N(0, diag(2)) in metres, BEV update on, graph + grid decisions,
+# W_f = 0.5, branches 0.7 BSG / 0.3 panoramic, 15 actions, L = 0.2 L_TF + L_SF (+ L_OG), Adam.
+model:
+  hidden: 128          # paper 768 (LXMERT): a from-scratch CPU run cannot train 100M+ parameters in minutes
+  num_heads: 4
+  ffn_dim: 256
+  text_layers: 2       # paper 9 (LXMERT-initialised); the procedural instructions use a vocabulary of ~70 words
+  pano_layers: 1       # paper 2
+  bsg_layers: 2        # paper 4
+  dropout: 0.1
+optim:
+  lr: 2.0e-4           # paper 1e-5 is for finetuning a pretrained model; from scratch needs more
+  warmup_steps: 50
+train:
+  max_steps: 100000    # bounded by max_minutes: the run stops at whichever comes first
+  max_minutes: 5.0     # the demo's share of the CPU; the README's runs pass --set train.max_minutes=...
+  batch_size: 8        # the paper's finetuning batch
+  log_every: 10
+  eval_every: 100
+  ckpt_every: 100
+  amp: false           # float32: the navigator's small matrices gain nothing from bfloat16 on a CPU
+  threads: 1           # one thread per run: small matrices, two runs side by side on 2 cores
