@@ -289,3 +289,23 @@ def test_full_size_images(tmp_path):
     conf = read_conf(sp.conf)
     assert 1068 <= conf.scans[0].K[0, 0] <= 1084
     assert read_depth(sp.depth_dir / conf.scans[0].depth_name).shape == (1024, 1280)
+
+
+def test_instruction_augmentation_leaves_the_official_splits_unchanged(tmp_path):
+    from dataclasses import replace
+
+    cfg = SynthConfig(houses=1, seed=7, width=32, height=24, r2r_paths_per_house=3, reverie_paths_per_house=2)
+    synth_world(tmp_path / "a", cfg, workers=1, progress=False)
+    synth_world(tmp_path / "b", replace(cfg, aug_paths_per_house=6), workers=1, progress=False)
+    tasks_a, tasks_b = tmp_path / "a" / "tasks", tmp_path / "b" / "tasks"
+    for f in tasks_a.iterdir():  # every official file, byte for byte
+        assert (tasks_b / f.name).read_bytes() == f.read_bytes(), f.name
+    from bsg.nav.data import load_episodes
+    from bsg.nav.world import NavWorld
+
+    world = NavWorld(tmp_path / "b")
+    aug = load_episodes(world, "r2r", "train_aug")
+    train = load_episodes(world, "r2r", "train")
+    assert len({ep.path_id for ep in aug}) == 6 and not {ep.path_id for ep in aug} & {ep.path_id for ep in train}
+    assert {ep.scan for ep in aug} <= {ep.scan for ep in train}
+    assert load_episodes(world, "reverie", "train_aug")

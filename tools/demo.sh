@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The main job on the built-in procedural world, end to end (called by `make demo`):
 #   synth -> build -> validate / stats / show -> eval (oracle, jittered) -> train the BEV detector -> predict ->
-#   eval (detector vs the no-image prior) -> BEV feature store -> R4R -> navigation baselines -> eval-nav.
+#   eval (detector vs the no-image prior) -> BEV feature store -> R4R -> navigation baselines -> eval-nav ->
+#   panoramic / object stores -> BSG navigator (train-nav on R2R, navigate, eval-nav, show-nav).
 # Environment: DEMO (output folder), HOUSES, SEED, SIZE (WxH), VENV; DET_CONFIG (default det_demo) and DET_ARGS
-# (extra train-det arguments, e.g. "--set train.max_steps=20") for a quick run.
+# (extra train-det arguments, e.g. "--set train.max_steps=20") for a quick run; NAV_CONFIG (default nav_demo) and
+# NAV_ARGS alike for train-nav; AUG (default 120): extra train-only R2R paths per train house (m3d2 synth --aug-paths).
 # A rerun after an interruption continues: complete steps are skipped (markers in $DEMO/.steps, see
-# tools/demo_steps.py) and an interrupted detector run is resumed from its last.pt with `bsg train-det --resume`.
+# tools/demo_steps.py) and an interrupted detector or navigator run is resumed from its last.pt with --resume.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -15,6 +17,9 @@ SEED=${SEED:-0}
 SIZE=${SIZE:-320x256}
 DET_CONFIG=${DET_CONFIG:-det_demo}
 DET_ARGS=${DET_ARGS:-}
+NAV_CONFIG=${NAV_CONFIG:-nav_demo}
+NAV_ARGS=${NAV_ARGS:-}
+AUG=${AUG:-120}
 BIN="$VENV/bin"
 STEPS=("$BIN/python" tools/demo_steps.py)
 say() { printf '\n==> %s\n' "$*"; }
@@ -32,7 +37,7 @@ run_step() {
 }
 
 step_world() {
-    "$BIN/m3d2" synth --out "$DEMO/world" --houses "$HOUSES" --seed "$SEED" --image-size "$SIZE"
+    "$BIN/m3d2" synth --out "$DEMO/world" --houses "$HOUSES" --seed "$SEED" --image-size "$SIZE" --aug-paths "$AUG"
     "$BIN/m3d2" check "$DEMO/world" --quiet
 }
 
@@ -96,6 +101,31 @@ step_nav() {
         --preds "$DEMO/nav/r2r_random.json" -o "$DEMO/nav/episode_${first}.png"
 }
 
+step_nav_stores() {
+    "$BIN/bsg" extract-pano --ckpt "$DEMO/det/best.pt" --shards "$DEMO/m3d2" -o "$DEMO/pano_store"
+    "$BIN/bsg" extract-objects --ckpt "$DEMO/det/best.pt" --shards "$DEMO/m3d2" -o "$DEMO/object_store"
+}
+
+STORES=(--bev "$DEMO/bev_store" --pano "$DEMO/pano_store")
+step_navigator() {
+    # shellcheck disable=SC2086  # NAV_ARGS is a list of arguments
+    case "$("${STEPS[@]}" train-mode "$DEMO" navigator "$DEMO/nav_r2r")" in
+        resume)
+            echo "continuing the interrupted navigator run in $DEMO/nav_r2r (bsg train-nav --resume)"
+            "$BIN/bsg" train-nav --dataset r2r --data "$DEMO/world" "${STORES[@]}" --out "$DEMO/nav_r2r" --resume ;;
+        *)
+            "$BIN/bsg" train-nav --dataset r2r --data "$DEMO/world" "${STORES[@]}" --config "$NAV_CONFIG" \
+                --out "$DEMO/nav_r2r" $NAV_ARGS ;;
+    esac
+    "$BIN/bsg" navigate --ckpt "$DEMO/nav_r2r/best.pt" --data "$DEMO/world" --dataset r2r --split val_unseen \
+        "${STORES[@]}" -o "$DEMO/nav/r2r_bsg.json"
+    "$BIN/bsg" eval-nav --dataset r2r --split val_unseen --data "$DEMO/world" --preds "$DEMO/nav/r2r_bsg.json" \
+        --out "$DEMO/nav/r2r_bsg_metrics.json"
+    first=$("$BIN/python" -c "import json; print(json.load(open('$DEMO/nav/r2r_bsg.json'))[0]['instr_id'])")
+    "$BIN/bsg" show-nav --ckpt "$DEMO/nav_r2r/best.pt" --data "$DEMO/world" --dataset r2r --split val_unseen \
+        "${STORES[@]}" --instr-id "$first" --steps 1,2,3 -o "$DEMO/nav/show_nav"
+}
+
 run_step world "1. procedural world: $HOUSES houses, seed $SEED, $SIZE images -> $DEMO/world"
 run_step build "2. Matterport3D^2 build -> $DEMO/m3d2 (statistics beside the paper's)"
 pick_viewpoint
@@ -104,5 +134,7 @@ run_step eval_gt "3. detection evaluation: oracle and jittered ground truth"
 run_step det "4. BEV detector: train ($DET_CONFIG on the CPU, about 17 minutes)"
 run_step det_eval "   predict, evaluate against the no-image prior, BEV feature store"
 run_step nav "5. navigation: R4R, baselines (R2R, REVERIE, R4R), official metrics"
+run_step nav_stores "6. panoramic and object feature stores of the detector's backbone"
+run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: a 5-minute budget), navigate, eval-nav, show-nav"
 
 say "done: outputs in $DEMO/"

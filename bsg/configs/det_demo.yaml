@@ -32,6 +32,7 @@ optim:
   warmup_steps: 50
 train:
   max_steps: 2000
+  max_minutes: 20             # wall-clock cap: on a slower CPU the run stops early instead of running for hours
   batch_size: 4
   log_every: 20
   eval_every: 200

@@ -9,7 +9,7 @@ model:
   text_layers: 2       # paper 9 (LXMERT-initialised); the procedural instructions use a vocabulary of ~70 words
   pano_layers: 1       # paper 2
   bsg_layers: 2        # paper 4
-  dropout: 0.1
+  dropout: 0.0         # paper 0.1: random masks cost 29 % of a CPU step (attention probabilities); short runs do not overfit
 optim:
   lr: 2.0e-4           # paper 1e-5 is for finetuning a pretrained model; from scratch needs more
   warmup_steps: 50

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from bsg.nav.world import NAV_SPLITS, NavWorld
+
+AUG_SPLIT = "train_aug"  # tasks/<PREFIX>_train_aug.json: extra train-only instructions (m3d2 synth --aug-paths)
 from m3d2.errors import FormatError, InputError
 from m3d2.io.tasks import R2RItem, read_r2r, read_reverie
 
@@ -95,7 +97,7 @@ def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
     errors name the task file, the entry and the field.
     """
     spec = get_spec(dataset)
-    if split not in NAV_SPLITS:
+    if split not in NAV_SPLITS + (AUG_SPLIT,):
         raise InputError(f"unknown split '{split}' (choose from {', '.join(NAV_SPLITS)})")
     path = world.paths.task(spec.file_prefix, split)
     if not path.exists():

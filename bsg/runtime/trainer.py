@@ -174,6 +174,8 @@ class Trainer:
         if self.step >= end:
             reason = "already complete" if self.step >= s.max_steps else reason
         start, base = time.perf_counter(), self.seconds
+        if self.step < end and self._over_budget(self.seconds):  # resumed after the budget was spent
+            reason, end = "time budget", self.step
         self.net.train()
         while self.step < end:
             loss, values = self.task.train_step(self.step, self.autocast)

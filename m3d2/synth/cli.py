@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
     p.add_argument("--image-size", default="320x256", help="WxH of every image (real data: 1280x1024)")
     p.add_argument("--r2r-paths", type=int, default=40, help="R2R paths per house (default 40)")
     p.add_argument("--reverie-paths", type=int, default=20, help="REVERIE paths per house (default 20)")
+    p.add_argument("--aug-paths", type=int, default=0,
+                   help="extra train-only R2R paths per train house (REVERIE: half), written to tasks/*_train_aug.json "
+                        "for instruction augmentation; the official splits are unchanged (default 0)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -41,6 +44,7 @@ def run(args) -> int:
         height=h,
         r2r_paths_per_house=args.r2r_paths,
         reverie_paths_per_house=args.reverie_paths,
+        aug_paths_per_house=args.aug_paths,
     )
     t0 = time.time()
     summary = synth_world(args.out, cfg, workers=args.workers, progress=not args.quiet)

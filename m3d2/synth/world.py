@@ -50,6 +50,7 @@ class SynthConfig:
     jpeg_quality: int = 90
     r2r_paths_per_house: int = 40
     reverie_paths_per_house: int = 20
+    aug_paths_per_house: int = 0  # extra train-only R2R paths per train house (REVERIE: half as many), own RNG stream
     val_seen_fraction: float = 0.15
     viewpoint_spacing: float = 1.7
     max_edge: float = 3.0
@@ -179,6 +180,12 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         rev_by = {"train": reverie[: len(reverie) - m_vs], "val_seen": reverie[len(reverie) - m_vs :]}
     else:
         r2r_by, rev_by = {split: r2r}, {split: reverie}
+    aug_r2r, aug_rev = [], []
+    if split == "train" and cfg.aug_paths_per_house > 0:  # a stream of its own: the official splits do not change
+        rng_aug = np.random.default_rng(np.random.SeedSequence([cfg.seed, house_index, 0xA06]))
+        aug_base = 1_000_000 + house_index * 10000
+        aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, False)
+        aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, False)
     bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
     summary = {
         "scan": scan,
@@ -189,7 +196,7 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         "faces": int(len(mesh.faces)),
         "rooms": [r.type for r in layout.rooms],
     }
-    return {"r2r": r2r_by, "reverie": rev_by, "bboxes": bboxes, "summary": summary}
+    return {"r2r": r2r_by, "reverie": rev_by, "bboxes": bboxes, "summary": summary, "aug": (aug_r2r, aug_rev)}
 
 
 def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, progress: bool = True) -> dict:
@@ -213,6 +220,9 @@ def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, pro
     for split in TASK_SPLITS:
         write_r2r(paths.task("R2R", split), [it for r in results for it in r["r2r"].get(split, [])])
         write_reverie(paths.task("REVERIE", split), [it for r in results for it in r["reverie"].get(split, [])])
+    if cfg.aug_paths_per_house > 0:  # speaker-style augmentation: train houses only, the train_aug pseudo-split
+        write_r2r(paths.task("R2R", "train_aug"), [it for r in results for it in r["aug"][0]])
+        write_reverie(paths.task("REVERIE", "train_aug"), [it for r in results for it in r["aug"][1]])
     bboxes = {}
     for r in results:
         bboxes.update(r["bboxes"])

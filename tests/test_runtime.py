@@ -1,0 +1,69 @@
+"""Shared run machinery: the precision choice, the wall-clock budget, the run record, config unions."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+import yaml
+
+from bsg.det.config import load_config
+from bsg.det.engine import train
+from bsg.det.toy import ToyReader
+from bsg.runtime import precision
+from bsg.runtime.checkpoint import load_checkpoint
+from m3d2.errors import InputError
+
+QUIET = {"progress": False, "echo": lambda s: None}
+
+
+def test_precision_choice(monkeypatch):
+    cpu = torch.device("cpu")
+    assert precision.resolve_amp(True, cpu)[0] is True
+    assert precision.resolve_amp(False, cpu)[0] is False
+    monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    use, why = precision.resolve_amp("auto", cpu)
+    assert use is False and "no native bfloat16" in why  # emulated bfloat16 is never chosen
+    monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: True)
+    monkeypatch.setattr(precision, "probe_speedup", lambda device: 1.4)
+    assert precision.resolve_amp("auto", cpu)[0] is True
+    monkeypatch.setattr(precision, "probe_speedup", lambda device: 0.98)
+    assert precision.resolve_amp("auto", cpu)[0] is False
+
+
+def test_probe_measures_both_precisions():
+    assert precision.probe_speedup(torch.device("cpu"), rounds=1) > 0
+
+
+def test_amp_field_accepts_auto_and_rejects_other_strings():
+    assert load_config("det_tiny", ["train.amp=auto"]).train.amp == "auto"
+    with pytest.raises(InputError, match="true, false or auto"):
+        load_config("det_tiny", ["train.amp=fast"])
+
+
+def test_time_budget_stops_the_run_and_is_recorded(tmp_path, monkeypatch):
+    monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
+    reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
+    cfg = load_config("det_tiny", ["train.max_steps=1000", "train.max_minutes=0.0001", "train.amp=auto"])
+    summary = train(cfg, reader, tmp_path, **QUIET)
+    assert summary["stopped_by"] == "time budget" and summary["step"] == 1
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["stopped_by"] == "time budget" and run["finished"] and run["precision"] == "float32"
+    assert yaml.safe_load((tmp_path / "config.yaml").read_text())["train"]["amp"] is False  # resolved, stored
+    assert (tmp_path / "best.pt").exists() and load_checkpoint(tmp_path / "last.pt")["step"] == 1
+    log = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert any("val/loss" in r for r in log)  # validated at the stop
+    again = train(cfg, reader, tmp_path, resume=True, **QUIET)  # the budget is spent: nothing more to train
+    assert again["step"] == 1 and again["stopped_by"] == "time budget"
+
+
+def test_checkpoint_of_another_kind_or_format_is_refused(tmp_path):
+    from bsg.runtime.checkpoint import save_checkpoint
+
+    save_checkpoint(tmp_path / "nav.pt", kind="nav", config={})
+    with pytest.raises(InputError, match="expected a detector"):
+        load_checkpoint(tmp_path / "nav.pt", kind="det")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match="not a bsg checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
