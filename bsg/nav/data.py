@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 from bsg.nav.world import NAV_SPLITS, NavWorld
 
-AUG_SPLIT = "train_aug"  # tasks/<PREFIX>_train_aug.json: extra train-only instructions (m3d2 synth --aug-paths)
 from m3d2.errors import FormatError, InputError
 from m3d2.io.tasks import R2RItem, read_r2r, read_reverie
+
+AUG_SPLIT = "train_aug"  # tasks/<PREFIX>_train_aug.json: extra train-only instructions (m3d2 synth --aug-paths)
 
 
 @dataclass(frozen=True)
