@@ -11,7 +11,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from bsg.nav.world import NAV_SPLITS, NavWorld
-
 from m3d2.errors import FormatError, InputError
 from m3d2.io.tasks import R2RItem, read_r2r, read_reverie
 
