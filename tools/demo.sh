@@ -135,6 +135,6 @@ run_step det "4. BEV detector: train ($DET_CONFIG on the CPU, about 17 minutes)"
 run_step det_eval "   predict, evaluate against the no-image prior, BEV feature store"
 run_step nav "5. navigation: R4R, baselines (R2R, REVERIE, R4R), official metrics"
 run_step nav_stores "6. panoramic and object feature stores of the detector's backbone"
-run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: a 5-minute budget), navigate, eval-nav, show-nav"
+run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: 100 steps, about 5 minutes), navigate, eval-nav, show-nav"
 
 say "done: outputs in $DEMO/"

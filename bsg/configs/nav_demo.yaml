@@ -14,11 +14,12 @@ optim:
   lr: 2.0e-4           # paper 1e-5 is for finetuning a pretrained model; from scratch needs more
   warmup_steps: 50
 train:
-  max_steps: 100000    # bounded by max_minutes: the run stops at whichever comes first
-  max_minutes: 5.0     # the demo's share of the CPU; the README's runs pass --set train.max_minutes=...
+  max_steps: 100       # paper 25k after pretraining; about 5 minutes here (2.7 s per step of 8 episodes, TF + SF),
+                       #   so the demo's result is reproduced exactly by a second run; README runs set max_minutes
+  max_minutes: 8.0     # wall-clock cap: on a slower CPU the run stops early instead of running for hours
   batch_size: 8        # the paper's finetuning batch
   log_every: 10
-  eval_every: 100
-  ckpt_every: 100
+  eval_every: 50
+  ckpt_every: 50
   amp: false           # float32: the navigator's small matrices gain nothing from bfloat16 on a CPU
   threads: 1           # one thread per run: small matrices, two runs side by side on 2 cores

@@ -46,7 +46,7 @@ def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike,
     val_loss = [(r["step"], r["val/loss"]) for r in val if "val/loss" in r]
     if val_loss:
         ax_loss.plot(*zip(*val_loss), "o-", color="tab:red", label="val loss")
-    ax_loss.set_ylabel("loss (weighted, all layers)")
+    ax_loss.set_ylabel("train loss (weighted total)")
     ax_loss.legend(loc="upper right")
     ax_loss.grid(alpha=0.3)
     for name, style, color in curves:
