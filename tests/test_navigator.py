@@ -134,10 +134,10 @@ def _agent(world, stores, cfg, episodes):
     return Agent(model, cfg, NavEnv(world, max_actions=16), tok, stores, torch.device("cpu"), False, 15)
 
 
-@pytest.mark.parametrize("branch", ["full", "bsg"])
-def test_batched_rollout_equals_single_episodes(nav, branch):
+@pytest.mark.parametrize("branch,progress", [("full", False), ("bsg", False), ("pano", True)])
+def test_batched_rollout_equals_single_episodes(nav, branch, progress):
     world, stores = nav
-    cfg = load_config(None, SMALL + [f"policy.branch={branch}"])
+    cfg = load_config(None, SMALL + [f"policy.branch={branch}", f"policy.progress_feature={str(progress).lower()}"])
     episodes = load_episodes(world, "r2r", "val_unseen")[:4]
     agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
     with torch.no_grad():

@@ -1,7 +1,7 @@
 # CPU-sized navigator for `make demo` and the README's measurements on the procedural world. Every deviation from
 # the paper's values (bsg/navigator/config.py, nav_paper.yaml) is listed with its reason; everything else keeps the
 # paper's value: |Omega^n| = 9, Gaussian pooling N(0, diag(2)) in metres, BEV update on, graph + grid decisions,
-# W_f = 0.5, branches 0.7 BSG / 0.3 panoramic, 15 actions, L = 0.2 L_TF + L_SF (+ L_OG), Adam.
+# W_f = 0.5, branches 0.7 BSG / 0.3 panoramic, 15 actions, L = alpha L_TF + L_SF (+ L_OG), Adam.
 model:
   hidden: 128          # paper 768 (LXMERT): a from-scratch CPU run cannot train 100M+ parameters in minutes
   num_heads: 4
@@ -10,6 +10,12 @@ model:
   pano_layers: 1       # paper 2
   bsg_layers: 2        # paper 4
   dropout: 0.0         # paper 0.1: random masks cost 29 % of a CPU step (attention probabilities); short runs do not overfit
+policy:
+  progress_feature: true  # not in the paper: t / 15 on every stop token; the agent knows how many actions it took
+loss:
+  tf_weight: 1.0       # paper 0.2 after pretraining (which already teaches single-step actions on expert paths); from
+                       #   scratch with 0.2 the agent never learnt to stop in 15 minutes (val_unseen TL 55 m, SR 16 %),
+                       #   with 1.0 it stops (TL 27 m, SR 35 % after 200 steps): tools/nav_runs.sh, README
 optim:
   lr: 2.0e-4           # paper 1e-5 is for finetuning a pretrained model; from scratch needs more
   warmup_steps: 50

@@ -218,7 +218,8 @@ class Agent:
             cand_visited[i, :k] = [maps[b].visited[j] for j in cand_nodes[i]]
             cand_angles[i, :k] = angle_features(obs.cand_heading[b, :k], obs.cand_elevation[b, :k])
         s = {"cand_mask": self._t(cand_mask, torch.bool), "cand_node": self._t(cand_node, torch.long),
-             "cand_visited": self._t(cand_visited, torch.bool), "cand_angles": self._t(cand_angles)}
+             "cand_visited": self._t(cand_visited, torch.bool), "cand_angles": self._t(cand_angles),
+             "progress": self._t(np.full((A, 1), (t + 1) / self.budget, dtype=np.float32))}
         keys = [(obs.scans[b], obs.viewpoints[b]) for b in active]
         info = {"here": here, "obj_ids": [[] for _ in active], "obj_target": [-100] * A}
         ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)

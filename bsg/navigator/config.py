@@ -55,6 +55,7 @@ class PolicyConfig:
     bsg_weight: float = 0.7  # the two branches: 0.7 BSG / 0.3 panoramic (paper); the released script uses 0.5
     max_actions: int = 15  # DUET's budget; R4R episodes get twice as many (longer paths)
     return_to_best: bool = True  # at the step limit, go back to the visited node with the highest stop score
+    progress_feature: bool = False  # add the action count t / limit to every stop token (not in the paper)
 
     def __post_init__(self):
         check(self.branch in ("full", "pano", "bsg"), "policy.branch", "full, pano or bsg")

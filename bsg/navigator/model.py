@@ -97,10 +97,11 @@ class GraphEncoder(nn.Module):
         self.encoder = CrossModalEncoder(layers, m.hidden, m.num_heads, m.ffn_dim, m.dropout)
         self.head = ffn_head(m.hidden)
 
-    def forward(self, nodes, node_pos, visited, mask, pair_dist, text, text_mask):
+    def forward(self, nodes, node_pos, visited, mask, pair_dist, text, text_mask, stop_extra=None):
         b = nodes.shape[0]
         x = nodes + self.pos(node_pos) + self.visited(visited.long())
-        x = torch.cat([self.stop.expand(b, 1, -1), x], dim=1)
+        stop = self.stop.expand(b, 1, -1) if stop_extra is None else self.stop + stop_extra[:, None]
+        x = torch.cat([stop, x], dim=1)
         m = torch.cat([mask.new_ones(b, 1), mask], dim=1)
         bias = self.dist_bias(pair_dist[..., None]).squeeze(-1)
         out = self.encoder(x, m, text, text_mask, bias)
@@ -119,6 +120,8 @@ class Navigator(nn.Module):
         self.use_pano, self.use_bsg = p.branch in ("full", "pano"), p.branch in ("full", "bsg")
         self.text = TextEncoder(vocab_size, d, m.num_heads, m.ffn_dim, m.text_layers, m.max_text_len, m.dropout)
         self.angle = nn.Sequential(nn.Linear(m.angle_dim, d), nn.LayerNorm(d))
+        if p.progress_feature:
+            self.progress = nn.Linear(1, d)
         if obj_dim:
             self.obj_proj = nn.Sequential(nn.Linear(obj_dim, d), nn.LayerNorm(d))
         if self.use_pano:
@@ -176,6 +179,8 @@ class Navigator(nn.Module):
         n = node_mask.shape[1]
         has_obj = "obj_feats" in s
         obj_scores = []
+        extra = self.progress(s["progress"]) if hasattr(self, "progress") else None  # (B, D) or None
+        stop_add = 0.0 if extra is None else extra[:, None]
         if has_obj:
             objs = self.obj_proj(s["obj_feats"]) + self.angle(s["obj_angles"])
         if self.use_pano:
@@ -183,7 +188,7 @@ class Navigator(nn.Module):
             views = s["views"]  # (B, V, D) already encoded
             cand = torch.gather(views, 1, s["cand_view"][..., None].expand(-1, -1, views.shape[-1]))
             cand = cand + self.angle(s["cand_angles"]) + self.token_type.weight[1]
-            parts = [self.local_stop.expand(b, 1, -1) + self.token_type.weight[0], cand,
+            parts = [self.local_stop.expand(b, 1, -1) + self.token_type.weight[0] + stop_add, cand,
                      views + self.token_type.weight[2]]
             masks = [s["cand_mask"].new_ones(b, 1), s["cand_mask"], s["view_mask"]]
             if has_obj:
@@ -193,7 +198,7 @@ class Navigator(nn.Module):
             local = self.local_head(x[:, : 1 + k]).squeeze(-1)
             local = local.masked_fill(~torch.cat([masks[0], s["cand_mask"]], 1), 0.0)
             glob, g_stop = self.pano_global(s["pano_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"],
-                                            text, text_mask)
+                                            text, text_mask, extra)
             w = torch.sigmoid(self.fuse(torch.cat([g_stop, x[:, 0]], dim=-1)))  # (B, 1)
             pano = w * glob + backtrack((1 - w) * local, s["cand_node"], s["cand_mask"], s["cand_visited"], n)
             out["pano"] = pano.masked_fill(~valid, NEG)
@@ -203,8 +208,8 @@ class Navigator(nn.Module):
             p = self.cfg.policy
             b, q = s["bev"].shape[:2]
             graph, _ = self.graph(s["bsg_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"], text,
-                                  text_mask)
-            parts = [self.grid_stop.expand(b, 1, -1), s["bev"]]
+                                  text_mask, extra)
+            parts = [self.grid_stop.expand(b, 1, -1) + stop_add, s["bev"]]
             masks = [node_mask.new_ones(b, 1 + q)]
             if has_obj:
                 parts.append(objs + self.grid_obj_type)
