@@ -29,6 +29,12 @@ def cell(k: str, v: float) -> str:
     return f"{v:.2f}" if k in ("tl", "ne") else f"{100 * v:.2f}"
 
 
+def spread(runs: list[dict], key: str, scale: float = 100.0) -> str:
+    vals = [scale * m[key] for m in runs]
+    sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{statistics.mean(vals):.2f} +- {sd:.2f} ({', '.join(f'{v:.1f}' for v in vals)})"
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--demo", default="demo")
@@ -63,11 +69,7 @@ def main() -> int:
         print("| runs | n | SR | SPL | TL (m) |")
         print("|---|---|---|---|---|")
         for name, ms in groups.items():
-            def stat(k, scale=100.0):
-                vals = [scale * m[k] for m in ms]
-                sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
-                return f"{statistics.mean(vals):.2f} +- {sd:.2f} ({', '.join(f'{v:.1f}' for v in vals)})"
-            print(f"| {name} | {len(ms)} | {stat('sr')} | {stat('spl')} | {stat('tl', 1.0)} |")
+            print(f"| {name} | {len(ms)} | {spread(ms, 'sr')} | {spread(ms, 'spl')} | {spread(ms, 'tl', 1.0)} |")
     return 0
 
 
