@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 
+import torch
+
 from bsg.nav.data import add_task_arguments, load_episodes
 from bsg.nav.env import NavEnv
 from bsg.nav.submission import write_submission
@@ -31,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu") -> list[dict]:
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
+    if cfg.train.threads:  # the run's thread count: small matrices, and no oversubscription beside other runs
+        torch.set_num_threads(cfg.train.threads)
     if meta["dataset"] != dataset:
         raise InputError(f"--ckpt {ckpt}: trained on {meta['dataset']}, not {dataset}")
     check_stores(cfg, dataset, stores)

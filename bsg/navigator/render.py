@@ -31,6 +31,8 @@ from m3d2.io.atomic import write_bytes_atomic
 def trace_episode(ckpt: str, data, dataset: str, split: str, instr_id: str, stores, device="cpu"):
     """(episode, world, recorded steps, submission entry) of one greedy episode."""
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
+    if cfg.train.threads:
+        torch.set_num_threads(cfg.train.threads)
     check_stores(cfg, dataset, stores)
     world = NavWorld(data)
     episodes = [ep for ep in load_episodes(world, dataset, split) if ep.instr_id == instr_id]

@@ -209,7 +209,7 @@ class Trainer:
                 record = {k: v / n for k, v in self.accum.items()}
                 record.update(step=self.step, lr=lr, wall_s=round(self.seconds, 3), **self.task.log_fields())
                 log.write(record)
-                bar.set_postfix(loss=f"{record['loss']:.4f}")
+                bar.set_postfix(loss=f"{record['loss']:.4f}", refresh=False)
                 self.accum = {}
             if self.step % s.eval_every == 0 or self.step == s.max_steps or over:
                 self._validate(log, say)
