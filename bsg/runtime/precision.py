@@ -22,18 +22,23 @@ NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
 
 def cpu_has_native_bf16() -> bool:
     """True when the CPU executes bfloat16 natively (cpuinfo flags, else oneDNN's own check)."""
-    try:
-        flags = set()
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                flags.update(line.split(":", 1)[1].split())
-                break
-        if flags:
-            return any(f in flags for f in NATIVE_BF16_FLAGS)
-    except OSError:
-        pass
+    flags = _cpu_flags()
+    if flags:
+        return any(f in flags for f in NATIVE_BF16_FLAGS)
     check = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
     return bool(check()) if check is not None else False
+
+
+def _cpu_flags() -> set[str]:
+    """The first ``flags`` line of /proc/cpuinfo (empty where there is none, e.g. not Linux)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return set()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return set(line.split(":", 1)[1].split())
+    return set()
 
 
 def probe_speedup(device: torch.device, rounds: int = 6) -> float:
