@@ -23,9 +23,8 @@ from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
 from bsg.det.postprocess import postprocess
 from bsg.det.predict import predictions_table, to_device
-from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
-from bsg.runtime.precision import resolve_amp
+from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.schedule import warmup_cosine_scheduler
@@ -146,10 +145,7 @@ def train(
     out = Path(out_dir)
     if not resume and (out / "last.pt").exists():
         raise InputError(f"--out {out}: already holds a run (last.pt); pass --resume or choose another folder")
-    amp_setting = cfg.train.amp
-    if resume and amp_setting == "auto":  # keep the precision the run started with
-        amp_setting = load_checkpoint(out / "last.pt")["config"]["train"]["amp"]
-    amp, amp_reason = resolve_amp(amp_setting, device)
+    amp, amp_reason = run_amp(cfg.train.amp, device, out / "last.pt" if resume else None)
     cfg = replace(cfg, train=replace(cfg.train, amp=amp))  # the run's config holds the resolved precision
     t = cfg.train
 

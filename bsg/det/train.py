@@ -10,13 +10,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from bsg.det.checkpoint import load_checkpoint
-from bsg.det.config import apply_overrides, from_dict, load_config
+from bsg.det.config import DetConfig
 from bsg.det.data import SCANS_HELP, open_reader
 from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.validation import m3d2_evaluator
+from bsg.runtime.config import run_config
 from bsg.runtime.curve import plot_learning_curve
-from m3d2.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,12 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def resolve(args: argparse.Namespace):
     """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
-    if args.config:
-        return load_config(args.config, args.set)
-    if args.resume:
-        ckpt = Path(args.out) / "last.pt"
-        return apply_overrides(from_dict(load_checkpoint(ckpt)["config"], str(ckpt)), args.set)
-    raise InputError("--config is required (a YAML file or det_demo / det_paper) unless --resume is given")
+    return run_config(DetConfig, args.config, args.set, args.out, args.resume, "det", "det_demo / det_paper")
 
 
 def run(args: argparse.Namespace) -> int:

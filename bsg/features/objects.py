@@ -29,6 +29,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from bsg.features.store import KeyedStore, read_index
 from m3d2.errors import FormatError, InputError
 from m3d2.io.atomic import atomic_write, write_text_atomic
 
@@ -109,7 +110,7 @@ def write_object_store(
     return info
 
 
-class ObjectStore:
+class ObjectStore(KeyedStore):
     """Read an object store: ``get(scan, vp)`` -> read-only (n, D) features (n may be 0);
     ``objects(scan, vp)`` -> (object_ids (n,) int64, angles (n, 2) float32, class_ids (n,) int64)."""
 
@@ -128,27 +129,12 @@ class ObjectStore:
         self.features = np.load(self.root / "features.npy", mmap_mode="r")
         a = {name: np.load(self.root / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
         self.offsets, self.object_ids, self.object_angles, self.class_ids = (a[n] for n in _ARRAYS)
-        index = pq.read_table(self.root / "index.parquet").to_pydict()
-        self._rows = {(s, v): r for s, v, r in zip(index["scan"], index["viewpoint"], index["row"])}
+        self._rows = read_index(self.root)
         m = self.features.shape[0]
         if (self.features.ndim != 2 or len(self.offsets) != len(self._rows) + 1 or self.offsets[-1] != m
                 or len(self.object_ids) != m or self.object_angles.shape != (m, 2) or len(self.class_ids) != m):
             raise FormatError(self.root, None, "arrays", f"offsets ({len(self._rows) + 1},) ending at the "
                               f"{m} feature rows, and object_ids / angles / class_ids of {m} rows")
-
-    @property
-    def feature_shape(self) -> tuple[int, ...]:
-        """(D,): the width of one object's feature."""
-        return tuple(self.features.shape[1:])
-
-    def __len__(self) -> int:
-        return len(self._rows)
-
-    def __contains__(self, key) -> bool:
-        return tuple(key) in self._rows
-
-    def keys(self) -> list[tuple[str, str]]:
-        return list(self._rows)
 
     def _slice(self, scan: str, viewpoint: str) -> slice:
         try:

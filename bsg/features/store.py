@@ -70,7 +70,33 @@ def write_store(
     return info
 
 
-class MemmapStore:
+def read_index(root: Path) -> dict[tuple[str, str], int]:
+    """``index.parquet`` of a store: (scan, viewpoint) -> row."""
+    index = pq.read_table(root / "index.parquet").to_pydict()
+    return {(sc, v): r for sc, v, r in zip(index["scan"], index["viewpoint"], index["row"])}
+
+
+class KeyedStore:
+    """What every store answers from its key index ``self._rows`` and its ``self.features`` array."""
+
+    _rows: dict[tuple[str, str], int]
+    features: np.ndarray
+
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        return tuple(self.features.shape[1:])
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __contains__(self, key) -> bool:
+        return tuple(key) in self._rows
+
+    def keys(self) -> list[tuple[str, str]]:
+        return list(self._rows)
+
+
+class MemmapStore(KeyedStore):
     """Read a store written by :func:`write_store`: ``store.get(scan, viewpoint)`` (or ``store[scan, viewpoint]``)
     is a read-only view of the memory-mapped row (nothing is read until used).
 
@@ -97,24 +123,10 @@ class MemmapStore:
                              f"(written by '{self.writer}')")
         self.features = np.load(self.root / "features.npy", mmap_mode="r")
         self.shared = {n: np.load(self.root / f"{n}.npy") for n in self.shared_names}
-        index = pq.read_table(self.root / "index.parquet").to_pydict()
-        self._rows = {(s, v): r for s, v, r in zip(index["scan"], index["viewpoint"], index["row"])}
+        self._rows = read_index(self.root)
         if len(self._rows) != self.features.shape[0]:
             raise FormatError(self.root / "index.parquet", None, "row", f"{self.features.shape[0]} unique keys",
                               len(self._rows))
-
-    @property
-    def feature_shape(self) -> tuple[int, ...]:
-        return tuple(self.features.shape[1:])
-
-    def __len__(self) -> int:
-        return len(self._rows)
-
-    def __contains__(self, key) -> bool:
-        return tuple(key) in self._rows
-
-    def keys(self) -> list[tuple[str, str]]:
-        return list(self._rows)
 
     def get(self, scan: str, viewpoint: str) -> np.ndarray:
         try:

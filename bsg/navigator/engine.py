@@ -29,7 +29,7 @@ from bsg.navigator.config import NavConfig, from_dict, to_dict, to_yaml
 from bsg.navigator.model import Navigator
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
-from bsg.runtime.precision import resolve_amp
+from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.schedule import warmup_cosine_scheduler
@@ -191,10 +191,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     check_stores(cfg, dataset, stores)
     if info.world > 1:
         raise InputError("bsg train-nav runs in one process (DDP of the navigator is not supported yet)")
-    amp_setting = cfg.train.amp
-    if resume and amp_setting == "auto":
-        amp_setting = load_checkpoint(out / "last.pt", kind="nav")["config"]["train"]["amp"]
-    amp, amp_reason = resolve_amp(amp_setting, device)
+    amp, amp_reason = run_amp(cfg.train.amp, device, out / "last.pt" if resume else None, kind="nav")
     cfg = replace(cfg, train=replace(cfg.train, amp=amp))
     t = cfg.train
     spec = get_spec(dataset)

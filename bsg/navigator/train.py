@@ -13,13 +13,12 @@ import sys
 from pathlib import Path
 
 from bsg.nav.data import DATASETS
-from bsg.navigator.config import apply_overrides, from_dict, load_config
+from bsg.navigator.config import NavConfig
 from bsg.navigator.engine import train
 from bsg.navigator.stores import open_stores
-from bsg.runtime.checkpoint import load_checkpoint
+from bsg.runtime.config import run_config
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.trainer import NonFiniteLoss
-from m3d2.errors import InputError
 
 
 def add_store_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,12 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve(args: argparse.Namespace):
-    if args.config:
-        return load_config(args.config, args.set)
-    if args.resume:
-        ckpt = Path(args.out) / "last.pt"
-        return apply_overrides(from_dict(load_checkpoint(ckpt, kind="nav")["config"], str(ckpt)), args.set)
-    raise InputError("--config is required (a YAML file or nav_demo / nav_paper) unless --resume is given")
+    """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
+    return run_config(NavConfig, args.config, args.set, args.out, args.resume, "nav", "nav_demo / nav_paper")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -161,3 +161,18 @@ def apply_overrides(cfg, overrides: typing.Sequence[str]):
         return from_dict(type(cfg), data, "--set")
     except FormatError as e:
         raise InputError(str(e)) from e
+
+
+def run_config(cls: type, config: str | None, overrides: typing.Sequence[str], out: str | os.PathLike, resume: bool,
+               kind: str, shipped: str):
+    """The config of a training command: ``--config`` with ``--set``, or, with ``--resume`` and no ``--config``,
+    the one stored in ``out/last.pt`` (checkpoint ``kind``) with ``--set`` applied; ``shipped`` names the configs
+    the error message suggests."""
+    if config:
+        return load_config(cls, config, overrides)
+    if resume:
+        from bsg.runtime.checkpoint import load_checkpoint
+
+        ckpt = Path(out) / "last.pt"
+        return apply_overrides(from_dict(cls, load_checkpoint(ckpt, kind=kind)["config"], str(ckpt)), overrides)
+    raise InputError(f"--config is required (a YAML file or {shipped}) unless --resume is given")

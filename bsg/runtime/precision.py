@@ -77,3 +77,13 @@ def resolve_amp(setting, device: torch.device) -> tuple[bool, str]:
     if speedup > 1.05:
         return True, f"auto: native bfloat16, probe {speedup:.2f}x faster than float32"
     return False, f"auto: native bfloat16 but the probe is not faster ({speedup:.2f}x): float32"
+
+
+def run_amp(setting, device: torch.device, resume_from=None, kind: str | None = None) -> tuple[bool, str]:
+    """:func:`resolve_amp` for a training run; a run resumed from the checkpoint ``resume_from`` with ``auto``
+    keeps the precision it started with (the resolved value its config holds), whatever this machine's probe says."""
+    if resume_from is not None and setting == "auto":
+        from bsg.runtime.checkpoint import load_checkpoint
+
+        setting = load_checkpoint(resume_from, kind=kind)["config"]["train"]["amp"]
+    return resolve_amp(setting, device)
