@@ -54,6 +54,9 @@ class HouseTasks:
     object_rooms: list[int]
     object_centers: np.ndarray  # (M, 3)
     seen: dict[int, dict[int, BBoxEntry]]  # viewpoint index -> object index -> what the panorama sees of it
+    object_colors: np.ndarray | None = None  # (M, 3) RGB in [0, 1]: albedo of the object's largest part
+    object_sizes: np.ndarray | None = None  # (M, 3) box extents (dx, dy, dz) in metres, in the object's frame
+    room_levels: list[int] | None = None  # level (storey) of every room, 0 = ground floor
 
 
 def _heading(a: np.ndarray, b: np.ndarray) -> float:
@@ -174,9 +177,19 @@ def r2r_instructions(house: HouseTasks, path: list[int], heading: float, rng: np
     return [one, two, three]
 
 
-def _sample_paths(house: HouseTasks, rng, count: int, min_hops=3, max_hops=6, goals=None, starts=None):
+def _sample_paths(
+    house: HouseTasks,
+    rng,
+    count: int,
+    min_hops=3,
+    max_hops=6,
+    goals=None,
+    starts=None,
+    min_distance=3.0,
+    max_distance=float("inf"),
+):
     """Up to ``count`` distinct shortest paths (lists of viewpoint indices) of ``min_hops..max_hops`` edges and
-    at least 3 m, between random included nodes (or the given ``starts`` / ``goals``)."""
+    ``min_distance..max_distance`` metres, between random included nodes (or the given ``starts`` / ``goals``)."""
     lengths = dict(nx.all_pairs_dijkstra_path_length(house.graph))
     nodes = sorted(house.graph.nodes) if starts is None else sorted(starts)
     paths, seen = [], set()
@@ -190,7 +203,7 @@ def _sample_paths(house: HouseTasks, rng, count: int, min_hops=3, max_hops=6, go
         if s == g or (s, g) in seen or g not in lengths.get(s, {}):
             continue
         path = nx.dijkstra_path(house.graph, s, g)
-        if not (min_hops <= len(path) - 1 <= max_hops) or lengths[s][g] < 3.0:
+        if not (min_hops <= len(path) - 1 <= max_hops) or not min_distance <= lengths[s][g] <= max_distance:
             continue
         seen.add((s, g))
         paths.append(path)
@@ -201,10 +214,15 @@ def _distance(house: HouseTasks, path: list[int]) -> float:
     return float(sum(np.linalg.norm(house.positions[a] - house.positions[b]) for a, b in zip(path, path[1:])))
 
 
-def sample_r2r(house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool) -> list[R2RItem]:
-    """``count`` R2R items; ``hide_goal`` writes the test-split form (start viewpoint only, no distance)."""
+def sample_r2r(
+    house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool, hops=(3, 6), distance=(3.0, float("inf"))
+) -> list[R2RItem]:
+    """``count`` R2R items of ``hops`` (min, max) edges and ``distance`` (min, max) metres; ``hide_goal`` writes the
+    test-split form (start viewpoint only, no distance)."""
     items = []
-    for k, path in enumerate(_sample_paths(house, rng, count)):
+    for k, path in enumerate(
+        _sample_paths(house, rng, count, *hops, min_distance=distance[0], max_distance=distance[1])
+    ):
         heading = float(rng.uniform(0, 2 * np.pi))
         instr = r2r_instructions(house, path, heading, rng)
         vps = [house.names[v] for v in path]
@@ -221,7 +239,9 @@ def sample_r2r(house: HouseTasks, rng, count: int, first_path_id: int, hide_goal
     return items
 
 
-def sample_reverie(house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool) -> list[ReverieItem]:
+def sample_reverie(
+    house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool, hops=(2, 6)
+) -> list[ReverieItem]:
     """REVERIE items: a target object of the 17 classes, reached at the viewpoint that sees it from closest."""
     classes = class_by_mpcat40()
     targets = {}
@@ -243,7 +263,7 @@ def sample_reverie(house: HouseTasks, rng, count: int, first_path_id: int, hide_
         obj = objs[rng.integers(len(objs))]
         goal = targets[obj][0]
         blind = [v for v in house.graph.nodes if obj not in house.seen.get(v, {})]  # start out of sight
-        paths = _sample_paths(house, rng, 1, min_hops=2, max_hops=6, goals=[goal], starts=blind)
+        paths = _sample_paths(house, rng, 1, *hops, goals=[goal], starts=blind)
         if not paths:
             continue
         path = paths[0]

@@ -55,6 +55,10 @@ class SynthConfig:
     viewpoint_spacing: float = 1.7
     max_edge: float = 3.0
     visible_fraction: float = 0.002  # of one image's pixels, summed over the 18 images, to count as seen
+    language: str = "templates"  # instructions: "templates" (the demo's fixed phrasings) or "grammar" (generative)
+    r2r_hops: tuple[int, int] = (3, 6)  # edges of an R2R path (min, max); R2R: 4-6 (5-7 viewpoints)
+    r2r_distance: tuple[float, float] = (3.0, 1000.0)  # shortest start-goal distance of an R2R path (min, max), m
+    reverie_hops: tuple[int, int] = (2, 6)
 
 
 def scan_ids(seed: int, n: int) -> list[str]:
@@ -80,6 +84,11 @@ def house_splits(n: int) -> list[str]:
 def _held_out(n: int, fraction: float) -> int:
     """How many of ``n`` train-house paths go to val_seen: the fraction, but at least one when n >= 2."""
     return 0 if n < 2 else max(1, int(round(fraction * n)))
+
+
+def _main_color(obj) -> np.ndarray:
+    """Albedo of the object's largest part (what an instruction may call its colour)."""
+    return max(obj.parts, key=lambda p: p.area).color if obj.parts else np.zeros(3)
 
 
 def _streams(seed: int, house_index: int) -> list[np.random.Generator]:
@@ -168,11 +177,17 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         [o.region for o in layout.objects],
         np.array([o.box()[:3] for o in layout.objects]),
         seen,
+        object_colors=np.array([_main_color(o) for o in layout.objects]),
+        object_sizes=np.array([o.local_hi - o.local_lo for o in layout.objects]),
+        room_levels=[getattr(r, "level", 0) for r in layout.rooms],
     )
     base = (house_index + 1) * 10000
     hide = split == "test"
-    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide)
-    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide)
+    lang = {"language": cfg.language} if cfg.language != "templates" else {}
+    r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), **lang}
+    rev_kw = {"hops": tuple(cfg.reverie_hops), **lang}
+    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide, **r2r_kw)
+    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide, **rev_kw)
     if split == "train":
         n_vs = _held_out(len(r2r), cfg.val_seen_fraction)
         m_vs = _held_out(len(reverie), cfg.val_seen_fraction)
@@ -184,8 +199,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     if split == "train" and cfg.aug_paths_per_house > 0:  # a stream of its own: the official splits do not change
         rng_aug = np.random.default_rng(np.random.SeedSequence([cfg.seed, house_index, 0xA06]))
         aug_base = 1_000_000 + house_index * 10000
-        aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, False)
-        aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, False)
+        aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, False, **r2r_kw)
+        aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, False, **rev_kw)
     bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
     summary = {
         "scan": scan,
