@@ -1,7 +1,8 @@
 """``m3d2 stats DIR``: the paper-style statistics table of a build (viewpoints with boxes, boxes per class).
 
 The table puts each split of the build beside the numbers the paper reports for its real Matterport3D^2
-build (supplementary Table "Statistics of Matterport3D^2"), for comparison.
+build (supplementary Table "Statistics of Matterport3D^2"), for comparison. ``m3d2 stats --tasks WORLD`` prints
+the navigation-benchmark statistics of a world folder instead (:mod:`m3d2.task_stats`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 
 from m3d2.annotations import SPLITS, load_classes
-from m3d2.errors import FormatError
+from m3d2.errors import FormatError, InputError
 from m3d2.shards.manifest import read_manifest
 
 # Paper: viewpoints with objects, boxes per class in class-id order (chair ... appliances), overall.
@@ -99,12 +100,30 @@ def format_skips(manifest: dict) -> str:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("root", metavar="DIR", help="build folder written by 'm3d2 build'")
-    p.add_argument("--json", action="store_true", help="print the statistics as JSON instead of a table")
-    p.add_argument("--no-paper", action="store_true", help="leave out the paper's numbers")
+    p.add_argument("root", metavar="DIR", nargs="?", help="build folder written by 'm3d2 build'")
+    p.add_argument("--tasks", metavar="WORLD",
+                   help="instead of DIR: the R2R / REVERIE statistics of a world folder ('m3d2 synth --out', or the "
+                        "official files arranged alike) beside real R2R")
+    p.add_argument("--json", nargs="?", const=True, default=None, metavar="OUT",
+                   help="DIR: print the statistics as JSON instead of a table; --tasks: also write them to OUT "
+                        "(without OUT: print the JSON instead of the tables)")
+    p.add_argument("--levels", action="store_true",
+                   help="--tasks: also count the levels per scan (reads every scan's .house file)")
+    p.add_argument("--no-paper", action="store_true", help="leave out the paper's (with --tasks: real R2R's) numbers")
 
 
 def run(args) -> int:
+    if args.root is None and args.tasks is None and isinstance(args.json, str):
+        args.root, args.json = args.json, True  # 'm3d2 stats --json DIR', as before --json took a value
+    if (args.root is None) == (args.tasks is None):
+        raise InputError("give exactly one of DIR (a build folder) or --tasks WORLD (a world folder)")
+    if args.tasks is not None:
+        return _run_tasks(args)
+    if isinstance(args.json, str):
+        raise InputError(f"--json {args.json}: with DIR, --json takes no file (it prints the JSON); "
+                         "--json OUT goes with --tasks")
+    if args.levels:
+        raise InputError("--levels goes with --tasks WORLD")
     stats = compute_stats(args.root)
     manifest = read_manifest(args.root)
     if args.json:
@@ -112,4 +131,17 @@ def run(args) -> int:
         return 0
     print(format_table(stats, paper=not args.no_paper))
     print(format_skips(manifest))
+    return 0
+
+
+def _run_tasks(args) -> int:
+    from m3d2.task_stats import compute_task_stats, format_tables, write_stats_json
+
+    stats = compute_task_stats(args.tasks, levels=args.levels)
+    if args.json is True:
+        print(json.dumps(stats, indent=1, sort_keys=True))
+        return 0
+    if args.json is not None:
+        write_stats_json(args.json, stats)
+    print(format_tables(stats, reference=not args.no_paper))
     return 0
