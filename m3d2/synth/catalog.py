@@ -412,6 +412,40 @@ def storage_box(rng) -> list[Part]:
     ]
 
 
+def washing_machine(rng) -> list[Part]:
+    w = rng.uniform(0.58, 0.62)
+    body = _pick(rng, WHITES + METALS)
+    return [
+        box([w, 0.6, 0.85], [0, 0, 0.425], body),
+        box([0.38, 0.03, 0.38], [0, 0.31, 0.42], (0.2, 0.22, 0.25)),
+        box([w, 0.04, 0.1], [0, 0.28, 0.8], _jitter(rng, body, 0.05)),
+    ]
+
+
+def stairs(run: float, width: float, rise: float, steps: int, color) -> list[Part]:
+    """A solid straight staircase climbing along local +x: ``steps`` risers of ``rise / steps``, ``steps - 1``
+    treads over ``run`` metres (the last riser meets the upper floor), centred on x = y = 0."""
+    r, t = rise / steps, run / (steps - 1)
+    return [
+        box([t, width, (i + 1) * r], [-run / 2 + (i + 0.5) * t, 0, (i + 1) * r / 2], color) for i in range(steps - 1)
+    ]
+
+
+def railing(length: float, width: float, color, closed_end: float = -1.0, height: float = 0.95) -> list[Part]:
+    """A solid balustrade round a stair opening of ``length`` (x) by ``width`` (y), centred on x = y = 0: along its
+    +y side and across its end on the ``closed_end`` (-1 or +1) side of x; the other end is where the stairs
+    arrive."""
+    t = 0.05
+    return [
+        box([length, t, height], [0, width / 2 - t / 2, height / 2], color),
+        box([t, width, height], [closed_end * (length / 2 - t / 2), 0, height / 2], color),
+    ]
+
+
+# Kinds only the large (benchmark) houses use: their C lines are written only when a house has one, so that the
+# default world's .house files stay as they were.
+EXTRA_KINDS = ("washing machine",)
+
 KINDS: dict[str, Kind] = {
     k.name: k
     for k in [
@@ -448,11 +482,14 @@ KINDS: dict[str, Kind] = {
         Kind("mirror", 21, mirror, "hang", (1.1, 1.3)),
         Kind("rug", 40, rug, "flat"),
         Kind("box", 39, storage_box, "free"),
+        Kind("washing machine", 37, washing_machine, "wall"),
     ]
 }
 
 # Structural categories (not built by a Kind): name -> mpcat40.
 STRUCTURE = {"wall": 1, "floor": 2, "ceiling": 17}
+# Structure of two-level houses (placed by the floor plan, not by a Kind), written only when present.
+LEVEL_STRUCTURE = {"stairs": 16, "railing": 30}
 
 # Which kinds a room type holds: (kind, how many (lo, hi), probability of appearing). Objects that go
 # "on" something name their support: (kind, support kinds).
@@ -464,6 +501,13 @@ ROOM_CODES = {
     "dining room": "d",
     "office": "o",
     "hallway": "h",
+    # The Matterport3D region labels of the rooms that only the large houses have.
+    "closet": "c",
+    "entryway": "e",
+    "family room": "f",
+    "laundry room": "j",
+    "porch": "p",
+    "stairs": "s",
 }
 
 ROOM_CONTENTS: dict[str, list[tuple[str, tuple[int, int], float]]] = {
@@ -546,6 +590,55 @@ ROOM_CONTENTS: dict[str, list[tuple[str, tuple[int, int], float]]] = {
         ("ceiling lamp", (1, 1), 0.8),
         ("box", (1, 1), 0.3),
         ("chair", (1, 1), 0.3),
+    ],
+    "closet": [
+        ("cabinet", (1, 2), 0.8),
+        ("bookshelf", (1, 1), 0.5),
+        ("box", (1, 3), 0.9),
+        ("ceiling lamp", (1, 1), 0.6),
+        ("mirror", (1, 1), 0.3),
+    ],
+    "entryway": [
+        ("cabinet", (1, 1), 0.7),
+        ("mirror", (1, 1), 0.6),
+        ("picture", (1, 2), 0.8),
+        ("plant", (1, 2), 0.7),
+        ("chair", (1, 1), 0.4),
+        ("rug", (1, 1), 0.5),
+        ("ceiling lamp", (1, 1), 0.9),
+    ],
+    "family room": [
+        ("sofa", (1, 2), 1.0),
+        ("coffee table", (1, 1), 0.7),
+        ("cabinet", (1, 1), 0.9),
+        ("chair", (1, 2), 0.6),
+        ("bookshelf", (1, 2), 0.6),
+        ("plant", (1, 2), 0.6),
+        ("floor lamp", (1, 1), 0.6),
+        ("picture", (1, 3), 0.8),
+        ("rug", (1, 1), 0.5),
+        ("ceiling lamp", (1, 1), 0.5),
+    ],
+    "laundry room": [
+        ("washing machine", (1, 2), 1.0),
+        ("sink", (1, 1), 0.6),
+        ("kitchen cabinet", (1, 2), 0.8),
+        ("bookshelf", (1, 1), 0.4),
+        ("box", (1, 2), 0.7),
+        ("ceiling lamp", (1, 1), 0.9),
+    ],
+    "porch": [
+        ("chair", (2, 4), 1.0),
+        ("coffee table", (1, 1), 0.6),
+        ("plant", (2, 3), 0.9),
+        ("stool", (1, 2), 0.4),
+        ("ceiling lamp", (1, 1), 0.6),
+    ],
+    "stairs": [
+        ("picture", (1, 2), 0.8),
+        ("plant", (1, 1), 0.6),
+        ("cabinet", (1, 1), 0.3),
+        ("ceiling lamp", (1, 1), 0.5),
     ],
 }
 

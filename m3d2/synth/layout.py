@@ -32,6 +32,8 @@ class Room:
     lo: np.ndarray  # (2,) house frame
     hi: np.ndarray
     height: float
+    level: int = 0  # storey, 0 = ground floor
+    base: float = 0.0  # floor height of the storey in the house frame
 
     @property
     def code(self) -> str:
@@ -50,6 +52,7 @@ class Door:
     center: float  # position of the opening centre along the wall
     width: float = DOOR_WIDTH
     height: float = DOOR_HEIGHT
+    frame: bool = True  # False: an open passage (corridor joints, open-plan rooms), no door object
 
 
 @dataclass
@@ -162,8 +165,25 @@ def _yaw_facing(normal: np.ndarray) -> float:
     return float(np.arctan2(-normal[0], normal[1]))
 
 
-def _structure(rng, room: Room, doors: list[Door]) -> list[SceneObject]:
-    """Walls (one object per side, split around door openings), floor, ceiling and door frames."""
+def _slab(lo, hi, z, color, hole=None) -> list[Part]:
+    """A 5 cm slab over the rectangle ``lo``..``hi`` with its top at ``z``, with an optional rectangular ``hole``
+    (lo, hi) cut out (the stair opening between two storeys): up to four boxes round it."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    if hole is None:
+        return [box([*(hi - lo), 0.05], [*(lo + hi) / 2, z - 0.025], color)]
+    h_lo, h_hi = np.maximum(hole[0], lo), np.minimum(hole[1], hi)
+    pieces = [  # full-depth strips left and right of the hole, then below and above it
+        (lo, np.array([h_lo[0], hi[1]])),
+        (np.array([h_hi[0], lo[1]]), hi),
+        (np.array([h_lo[0], lo[1]]), np.array([h_hi[0], h_lo[1]])),
+        (np.array([h_lo[0], h_hi[1]]), np.array([h_hi[0], hi[1]])),
+    ]
+    return [box([*(b - a), 0.05], [*(a + b) / 2, z - 0.025], color) for a, b in pieces if np.all(b - a > 1e-6)]
+
+
+def _structure(rng, room: Room, doors: list[Door], floor_hole=None, ceiling_hole=None) -> list[SceneObject]:
+    """Walls (one object per side, split around door openings), floor, ceiling and door frames; the holes are
+    the stair opening of a two-storey house (in the upper room's floor, the lower room's ceiling)."""
     out = []
     H = room.height
     wall_color = np.clip(np.array([0.86, 0.84, 0.78]) + rng.uniform(-0.08, 0.05, 3), 0, 1)
@@ -186,12 +206,11 @@ def _structure(rng, room: Room, doors: list[Door]) -> list[SceneObject]:
             parts.append(box([*size, zhi - zlo], [*c, (zlo + zhi) / 2], wall_color))
         out.append(_static("wall", room.index, parts, rng))
     floor_color = np.clip(np.array([0.6, 0.45, 0.3]) + rng.uniform(-0.15, 0.15, 3), 0, 1)
-    c = (room.lo + room.hi) / 2
-    size = room.hi - room.lo
-    out.append(_static("floor", room.index, [box([*size, 0.05], [*c, -0.025], floor_color)], rng))
-    out.append(_static("ceiling", room.index, [box([*size, 0.05], [*c, H + 0.025], (0.93, 0.93, 0.92))], rng))
+    out.append(_static("floor", room.index, _slab(room.lo, room.hi, 0.0, floor_color, floor_hole), rng))
+    ceiling = _slab(room.lo, room.hi, H + 0.05, (0.93, 0.93, 0.92), ceiling_hole)
+    out.append(_static("ceiling", room.index, ceiling, rng))
     for d in doors:
-        if d.rooms[0] != room.index:
+        if d.rooms[0] != room.index or not d.frame:
             continue
         pos = np.array([d.line, d.center, 0.0]) if d.axis == 0 else np.array([d.center, d.line, 0.0])
         yaw = np.pi / 2 if d.axis == 0 else 0.0  # local x runs along the wall
@@ -350,10 +369,11 @@ class _Placer:
         return None
 
 
-def _furnish(rng, room: Room, doors: list[Door], objects: list[SceneObject]) -> None:
+def _furnish(rng, room: Room, doors: list[Door], objects: list[SceneObject], contents=None) -> None:
+    """Furniture of the room's kind (or the given ``contents`` table), then things on top of it."""
     placer = _Placer(rng, room, doors, objects)
     wants = []
-    for name, (lo, hi), p in ROOM_CONTENTS[room.type]:
+    for name, (lo, hi), p in ROOM_CONTENTS[room.type] if contents is None else contents:
         if rng.random() < p:
             wants += [name] * int(rng.integers(lo, hi + 1))
     order = {"wall": 0, "free": 1, "hang": 2, "ceiling": 3, "flat": 4}
@@ -393,6 +413,8 @@ def _windows(rng, room: Room, doors: list[Door], bounds: tuple, objects: list[Sc
         parts = KINDS["window"].build(rng)
         lo, hi = local_extent(parts)
         half_w = (hi[0] - lo[0]) / 2
+        if a1 - a0 < 2 * half_w + 0.6:  # a wall too short for this window (small rooms of the large houses)
+            continue
         for _ in range(20):
             along = rng.uniform(a0 + half_w + 0.3, a1 - half_w - 0.3)
             xy = (np.array([line, along]) if axis == 0 else np.array([along, line])) + normal * (
@@ -414,9 +436,10 @@ def _windows(rng, room: Room, doors: list[Door], bounds: tuple, objects: list[Sc
                 break
 
 
-def _viewpoints(rng, rooms: list[Room], doors: list[Door], objects: list[SceneObject], spacing: float):
-    """Camera positions in free space: one on each side of every door, then a Poisson-disk fill per room."""
-    points, owners = [], []
+def _viewpoints(rng, rooms: list[Room], doors: list[Door], objects: list[SceneObject], spacing: float, fixed=()):
+    """Camera positions in free space: the ``fixed`` ones (xy, room) first (on a staircase), then one on each side
+    of every door, then a Poisson-disk fill per room."""
+    points, owners = [np.asarray(p, dtype=np.float64) for p, _ in fixed], [r for _, r in fixed]
     blocked = {r.index: [] for r in rooms}
     for o in objects:
         if o.footprint is not None and o.zrange[0] < 1.8 and o.name not in ("door", "window", "picture", "mirror"):
@@ -425,7 +448,9 @@ def _viewpoints(rng, rooms: list[Room], doors: list[Door], objects: list[SceneOb
     for r in rooms:
         inner = shapely_box(*(r.lo + WALL_HALF + 0.55), *(r.hi - WALL_HALF - 0.55))
         free[r.index] = inner.difference(unary_union(blocked[r.index])) if blocked[r.index] else inner
-    for d in doors:
+    # Framed doors first: their two points are the only way through a 0.9 m opening; an open passage is wide
+    # enough to cross diagonally, so its points give way to a door's nearby.
+    for d in sorted(doors, key=lambda d: not d.frame):
         for room_index, sign in ((d.rooms[0], -1.0), (d.rooms[1], 1.0)):
             p = (
                 np.array([d.line + sign * 0.75, d.center])

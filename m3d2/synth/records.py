@@ -24,7 +24,7 @@ from m3d2.io.house import (
 )
 from m3d2.io.images import color_image_name, depth_image_name
 from m3d2.io.ply import HouseMesh
-from m3d2.synth.catalog import KINDS, MPCAT40_NAMES, STRUCTURE
+from m3d2.synth.catalog import EXTRA_KINDS, KINDS, LEVEL_STRUCTURE, MPCAT40_NAMES, STRUCTURE
 from m3d2.synth.layout import Layout, SceneObject
 from m3d2.synth.render import SceneMesh
 from m3d2.synth.rig import RigCamera
@@ -41,9 +41,13 @@ class Panorama:
     cameras: list[RigCamera]
 
 
-def category_table() -> list[tuple[str, int]]:
-    """(mapping name, mpcat40 index) of every category the generator uses, in C-line order."""
-    return [(name, mp) for name, mp in STRUCTURE.items()] + [(k.name, k.mpcat40) for k in KINDS.values()]
+def category_table(used: set[str] = frozenset()) -> list[tuple[str, int]]:
+    """(mapping name, mpcat40 index) of every category the generator uses, in C-line order; the categories of the
+    large houses (extra kinds, stairs, railing) only where ``used`` names them."""
+    base = [(name, mp) for name, mp in STRUCTURE.items()]
+    base += [(k.name, k.mpcat40) for k in KINDS.values() if k.name not in EXTRA_KINDS]
+    extra = [(n, KINDS[n].mpcat40) for n in EXTRA_KINDS] + list(LEVEL_STRUCTURE.items())
+    return base + [(n, mp) for n, mp in extra if n in used]
 
 
 def _obb_axes(rng, obj: SceneObject) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -61,7 +65,7 @@ def _obb_axes(rng, obj: SceneObject) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def house_records(
     rng, scan: str, layout: Layout, mesh: SceneMesh, panoramas: list[Panorama], width: int, height: int
 ) -> House:
-    cats = category_table()
+    cats = category_table({o.name for o in layout.objects})
     cat_index = {name: i for i, (name, _) in enumerate(cats)}
     categories = [HouseCategory(i, i + 1, name, mp, MPCAT40_NAMES[mp]) for i, (name, mp) in enumerate(cats)]
     T = layout.transform
@@ -69,21 +73,28 @@ def house_records(
     floor_z = shift[2]
 
     regions, surfaces, vertices = [], [], []
-    all_lo, all_hi = [], []
+    by_level: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
     for r in layout.rooms:
         corners = np.array([[r.lo[0], r.lo[1], 0], [r.hi[0], r.lo[1], 0], [r.hi[0], r.hi[1], 0], [r.lo[0], r.hi[1], 0]])
         world = corners @ R.T + shift
-        lo = np.r_[world[:, :2].min(0), floor_z]
-        hi = np.r_[world[:, :2].max(0), floor_z + r.height]
-        all_lo.append(lo)
-        all_hi.append(hi)
+        z0 = floor_z + r.base
+        lo = np.r_[world[:, :2].min(0), z0]
+        hi = np.r_[world[:, :2].max(0), z0 + r.height]
+        by_level.setdefault(r.level, []).append((lo, hi))
+        if r.base:
+            world = world + [0.0, 0.0, r.base]
         center = world.mean(axis=0)
-        regions.append(HouseRegion(r.index, 0, r.code, center, lo, hi, r.height))
-        surfaces.append(HouseSurface(r.index, r.index, "floor", center, (0.0, 0.0, 1.0), lo, np.r_[hi[:2], floor_z]))
+        regions.append(HouseRegion(r.index, r.level, r.code, center, lo, hi, r.height))
+        surfaces.append(HouseSurface(r.index, r.index, "floor", center, (0.0, 0.0, 1.0), lo, np.r_[hi[:2], z0]))
         for p in world:
             vertices.append(HouseVertex(len(vertices), r.index, None, p, (0.0, 0.0, 1.0)))
-    lo, hi = np.min(all_lo, axis=0), np.max(all_hi, axis=0)
-    levels = [HouseLevel(0, len(regions), None, (lo + hi) / 2, lo, hi)]
+    levels = []
+    for level in sorted(by_level):
+        l_lo = np.min([b[0] for b in by_level[level]], axis=0)
+        l_hi = np.max([b[1] for b in by_level[level]], axis=0)
+        levels.append(HouseLevel(level, len(by_level[level]), None, (l_lo + l_hi) / 2, l_lo, l_hi))
+    lo = np.min([lv.bbox_lo for lv in levels], axis=0)
+    hi = np.max([lv.bbox_hi for lv in levels], axis=0)
 
     portals = []
     for d in layout.doors:
@@ -98,6 +109,8 @@ def house_records(
             else np.array([d.center + d.width / 2, d.line, d.height])
         )
         ends = np.array([a, b]) @ R.T + shift
+        if layout.rooms[d.rooms[0]].base:
+            ends = ends + [0.0, 0.0, layout.rooms[d.rooms[0]].base]
         portals.append(HousePortal(len(portals), d.rooms[0], d.rooms[1], "door", ends.min(0), ends.max(0)))
 
     pano_records, images = [], []

@@ -27,16 +27,20 @@ from m3d2.io.images import color_image_name, depth_image_name, write_color, writ
 from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import write_house_ply
 from m3d2.io.tasks import BBoxEntry, write_bboxes, write_r2r, write_reverie
-from m3d2.synth.catalog import STRUCTURE
+from m3d2.synth.catalog import LEVEL_STRUCTURE, STRUCTURE
 from m3d2.synth.instructions import HouseTasks, sample_r2r, sample_reverie, view_boxes
 from m3d2.synth.layout import generate_layout
 from m3d2.synth.navgraph import connectivity_nodes, navigation_graph
+from m3d2.synth.plan import generate_large_layout
 from m3d2.synth.records import Panorama, conf_records, house_records, mesh_records
 from m3d2.synth.render import Renderer, assemble
 from m3d2.synth.rig import panorama_rig, sample_intrinsics
 
 TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
 MIN_INCLUDED = 8
+MIN_INCLUDED_LARGE = 60
+PLANS = ("small", "large")
+LANGUAGES = ("templates", "grammar")
 
 
 @dataclass(frozen=True)
@@ -55,10 +59,39 @@ class SynthConfig:
     viewpoint_spacing: float = 1.7
     max_edge: float = 3.0
     visible_fraction: float = 0.002  # of one image's pixels, summed over the 18 images, to count as seen
+    plan: str = "small"  # houses: "small" (4-6 rooms, the demo's) or "large" (corridor plans, 1-2 storeys)
+    two_storeys: float = 0.5  # share of the large houses with a second storey (joined by a staircase)
     language: str = "templates"  # instructions: "templates" (the demo's fixed phrasings) or "grammar" (generative)
     r2r_hops: tuple[int, int] = (3, 6)  # edges of an R2R path (min, max); R2R: 4-6 (5-7 viewpoints)
     r2r_distance: tuple[float, float] = (3.0, 1000.0)  # shortest start-goal distance of an R2R path (min, max), m
     reverie_hops: tuple[int, int] = (2, 6)
+
+
+# ``m3d2 synth --preset NAME``: the configuration fields a preset sets (explicit options override them).
+PRESETS: dict[str, dict] = {
+    "demo": {},  # the dataclass defaults: 10 small houses, templated instructions, the tests' world
+    "benchmark": {  # as hard as R2R: real house sizes, R2R's path rule, a generative grammar
+        "houses": 60,
+        "width": 160,
+        "height": 128,
+        "plan": "large",
+        "two_storeys": 0.6,
+        "viewpoint_spacing": 1.6,  # R2R's mean edge is about 2.25 m; this gives about 2.05 m
+        "max_edge": 3.2,
+        "language": "grammar",
+        # R2R: shortest paths of 4-6 edges (5-7 viewpoints), at least 5 m (Anderson et al. 2018, section 3.2)
+        "r2r_hops": (4, 6),
+        "r2r_distance": (5.0, 1000.0),
+        "reverie_hops": (4, 6),
+    },
+}
+
+
+def preset_config(name: str, **overrides) -> SynthConfig:
+    """The configuration of a preset, with ``overrides`` (fields of SynthConfig) applied on top."""
+    if name not in PRESETS:
+        raise ValueError(f"preset: expected one of {', '.join(PRESETS)}, got {name!r}")
+    return SynthConfig(**{**PRESETS[name], **overrides})
 
 
 def scan_ids(seed: int, n: int) -> list[str]:
@@ -95,6 +128,13 @@ def _streams(seed: int, house_index: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, house_index]).spawn(5)]
 
 
+def _check(cfg: SynthConfig) -> None:
+    if cfg.plan not in PLANS:
+        raise ValueError(f"plan: expected one of {', '.join(PLANS)}, got {cfg.plan!r}")
+    if cfg.language not in LANGUAGES:
+        raise ValueError(f"language: expected one of {', '.join(LANGUAGES)}, got {cfg.language!r}")
+
+
 def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthConfig, progress: bool = False) -> dict:
     """Generate and write one house. Returns its tasks, BBoxes entries and a summary."""
     rng_layout, rng_rig, rng_records, rng_tasks, rng_names = _streams(cfg.seed, house_index)
@@ -102,21 +142,25 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     sp = paths.scan(scan)
     W, H = cfg.width, cfg.height
 
+    min_included = MIN_INCLUDED if cfg.plan == "small" else MIN_INCLUDED_LARGE
     for _ in range(20):
-        layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
+        if cfg.plan == "small":
+            layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
+        else:
+            layout = generate_large_layout(rng_layout, cfg.viewpoint_spacing, cfg.two_storeys)
         mesh = assemble(layout.objects)
         renderer = Renderer(mesh)
         visible, unobstructed, included = navigation_graph(
             renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge
         )
-        if included.sum() >= MIN_INCLUDED:
+        if included.sum() >= min_included:
             break
     else:
-        raise RuntimeError(f"house {house_index}: no layout with {MIN_INCLUDED} connected viewpoints")
+        raise RuntimeError(f"house {house_index}: no layout with {min_included} connected viewpoints")
 
     names = [rng_names.bytes(16).hex() for _ in range(len(layout.viewpoints))]
     intrinsics = sample_intrinsics(rng_rig, W, H)
-    structure = {k for k, o in enumerate(layout.objects) if o.name in STRUCTURE}
+    structure = {k for k, o in enumerate(layout.objects) if o.name in STRUCTURE or o.name in LEVEL_STRUCTURE}
     min_pixels = cfg.visible_fraction * W * H
     panoramas, seen = [], {}
     sp.color_dir.mkdir(parents=True, exist_ok=True)
@@ -179,7 +223,7 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         seen,
         object_colors=np.array([_main_color(o) for o in layout.objects]),
         object_sizes=np.array([o.local_hi - o.local_lo for o in layout.objects]),
-        room_levels=[getattr(r, "level", 0) for r in layout.rooms],
+        room_levels=[r.level for r in layout.rooms],
     )
     base = (house_index + 1) * 10000
     hide = split == "test"
@@ -210,12 +254,14 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         "objects": len(layout.objects),
         "faces": int(len(mesh.faces)),
         "rooms": [r.type for r in layout.rooms],
+        "levels": len({r.level for r in layout.rooms}),
     }
     return {"r2r": r2r_by, "reverie": rev_by, "bboxes": bboxes, "summary": summary, "aug": (aug_r2r, aug_rev)}
 
 
 def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, progress: bool = True) -> dict:
     """Write the whole world under ``root``. Returns the summary that is also written to ``root/synth.json``."""
+    _check(cfg)
     root = str(root)
     paths = WorldPaths(root)
     scans = scan_ids(cfg.seed, cfg.houses)
