@@ -6,11 +6,19 @@
 # Environment: DEMO (output folder), HOUSES, SEED, SIZE (WxH), VENV; DET_CONFIG (default det_demo) and DET_ARGS
 # (extra train-det arguments, e.g. "--set train.max_steps=20") for a quick run; NAV_CONFIG (default nav_demo) and
 # NAV_ARGS alike for train-nav; AUG (default 120): extra train-only R2R paths per train house (m3d2 synth --aug-paths).
+# PRESET=benchmark runs the same steps on the benchmark world (m3d2 synth --preset benchmark: HOUSES 60, SIZE
+# 160x128, AUG 0 unless given); DET_FROM=RUN reuses the detector of an earlier run folder (RUN/best.pt) instead of
+# training one (e.g. the demo's on the benchmark world: DEMO=bench PRESET=benchmark DET_FROM=demo/det).
 # A rerun after an interruption continues: complete steps are skipped (markers in $DEMO/.steps, see
 # tools/demo_steps.py) and an interrupted detector or navigator run is resumed from its last.pt with --resume.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
+PRESET=${PRESET:-demo}
+if [ "$PRESET" = benchmark ]; then
+    HOUSES=${HOUSES:-60} SIZE=${SIZE:-160x128} AUG=${AUG:-0}
+fi
+DET_FROM=${DET_FROM:-}
 DEMO=${DEMO:-demo}
 HOUSES=${HOUSES:-10}
 SEED=${SEED:-0}
@@ -24,7 +32,10 @@ BIN="$VENV/bin"
 STEPS=("$BIN/python" tools/demo_steps.py)
 say() { printf '\n==> %s\n' "$*"; }
 
-"${STEPS[@]}" check "$DEMO" "houses=$HOUSES seed=$SEED size=$SIZE det=$DET_CONFIG $DET_ARGS"
+key="houses=$HOUSES seed=$SEED size=$SIZE det=$DET_CONFIG $DET_ARGS"
+[ "$PRESET" != demo ] && key="preset=$PRESET aug=$AUG $key"
+[ -n "$DET_FROM" ] && key="$key det_from=$DET_FROM"
+"${STEPS[@]}" check "$DEMO" "$key"
 # run_step NAME TITLE: run step_NAME unless a previous run completed it
 run_step() {
     if "${STEPS[@]}" done "$DEMO" "$1"; then
@@ -37,7 +48,8 @@ run_step() {
 }
 
 step_world() {
-    "$BIN/m3d2" synth --out "$DEMO/world" --houses "$HOUSES" --seed "$SEED" --image-size "$SIZE" --aug-paths "$AUG"
+    "$BIN/m3d2" synth --out "$DEMO/world" --preset "$PRESET" --houses "$HOUSES" --seed "$SEED" --image-size "$SIZE" \
+        --aug-paths "$AUG"
     "$BIN/m3d2" check "$DEMO/world" --quiet
 }
 
@@ -66,6 +78,12 @@ step_eval_gt() {
 }
 
 step_det() {
+    if [ -n "$DET_FROM" ]; then
+        echo "reusing the detector $DET_FROM/best.pt (DET_FROM)"
+        mkdir -p "$DEMO/det"
+        cp "$DET_FROM/best.pt" "$DEMO/det/best.pt"
+        return
+    fi
     # shellcheck disable=SC2086  # DET_ARGS is a list of arguments
     case "$("${STEPS[@]}" train-mode "$DEMO" det "$DEMO/det")" in
         resume)
