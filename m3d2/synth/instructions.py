@@ -177,6 +177,14 @@ def r2r_instructions(house: HouseTasks, path: list[int], heading: float, rng: np
     return [one, two, three]
 
 
+LANGUAGES = ("templates", "grammar")
+
+
+def _check_language(language: str) -> None:
+    if language not in LANGUAGES:
+        raise ValueError(f"unknown instruction language {language!r}: expected one of {', '.join(LANGUAGES)}")
+
+
 def _sample_paths(
     house: HouseTasks,
     rng,
@@ -215,16 +223,31 @@ def _distance(house: HouseTasks, path: list[int]) -> float:
 
 
 def sample_r2r(
-    house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool, hops=(3, 6), distance=(3.0, float("inf"))
+    house: HouseTasks,
+    rng,
+    count: int,
+    first_path_id: int,
+    hide_goal: bool,
+    hops=(3, 6),
+    distance=(3.0, float("inf")),
+    language: str = "templates",
 ) -> list[R2RItem]:
     """``count`` R2R items of ``hops`` (min, max) edges and ``distance`` (min, max) metres; ``hide_goal`` writes the
-    test-split form (start viewpoint only, no distance)."""
+    test-split form (start viewpoint only, no distance). ``language``: "templates" (the fixed phrasings above) or
+    "grammar" (:mod:`m3d2.synth.grammar`)."""
+    _check_language(language)
+    from m3d2.synth import grammar  # grammar builds on this module
+
+    if language == "grammar":
+        write = grammar.Writer(house, rng).r2r
+    else:
+        write = lambda path, heading: r2r_instructions(house, path, heading, rng)  # noqa: E731
     items = []
     for k, path in enumerate(
         _sample_paths(house, rng, count, *hops, min_distance=distance[0], max_distance=distance[1])
     ):
         heading = float(rng.uniform(0, 2 * np.pi))
-        instr = r2r_instructions(house, path, heading, rng)
+        instr = write(path, heading)
         vps = [house.names[v] for v in path]
         items.append(
             R2RItem(
@@ -240,9 +263,14 @@ def sample_r2r(
 
 
 def sample_reverie(
-    house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool, hops=(2, 6)
+    house: HouseTasks, rng, count: int, first_path_id: int, hide_goal: bool, hops=(2, 6), language: str = "templates"
 ) -> list[ReverieItem]:
-    """REVERIE items: a target object of the 17 classes, reached at the viewpoint that sees it from closest."""
+    """REVERIE items: a target object of the 17 classes, reached at the viewpoint that sees it from closest.
+    ``language`` as in :func:`sample_r2r`."""
+    _check_language(language)
+    from m3d2.synth import grammar  # grammar builds on this module
+
+    writer = grammar.Writer(house, rng) if language == "grammar" else None
     classes = class_by_mpcat40()
     targets = {}
     for vp, objs in house.seen.items():
@@ -267,16 +295,10 @@ def sample_reverie(
         if not paths:
             continue
         path = paths[0]
-        mp = KINDS[house.object_names[obj]].mpcat40
-        verb = VERBS[classes[mp].name]
-        target = desc.object(obj)
-        room = desc.room(house.object_rooms[obj])
-        short = [
-            f"Go to {room} and {rng.choice(verb)} {target}.",
-            f"In {room}, {rng.choice(verb)} {target}.",
-            f"{rng.choice(verb).capitalize()} {target} in {room}.",
-        ]
-        long = [s[:-1] + f", starting from {desc.room(house.vp_room[path[0]])}." for s in short]
+        if language == "grammar":
+            short, long = writer.reverie(path, obj)
+        else:
+            short, long = _reverie_templates(house, path, obj, desc, classes, rng)
         pid = first_path_id + len(items)
         vps = [house.names[v] for v in path]
         items.append(
@@ -293,6 +315,19 @@ def sample_reverie(
             )
         )
     return items
+
+
+def _reverie_templates(house: HouseTasks, path: list[int], obj: int, desc: Describer, classes, rng):
+    """(short, long) fixed-phrasing REVERIE instructions for the target ``obj`` at the end of ``path``."""
+    verb = VERBS[classes[KINDS[house.object_names[obj]].mpcat40].name]
+    target = desc.object(obj)
+    room = desc.room(house.object_rooms[obj])
+    short = [
+        f"Go to {room} and {rng.choice(verb)} {target}.",
+        f"In {room}, {rng.choice(verb)} {target}.",
+        f"{rng.choice(verb).capitalize()} {target} in {room}.",
+    ]
+    return short, [s[:-1] + f", starting from {desc.room(house.vp_room[path[0]])}." for s in short]
 
 
 # Matterport3DSimulator discretised views: 12 headings x 3 elevations (-30, 0, +30 degrees), 640 x 480, vfov 60.
