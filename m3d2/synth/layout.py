@@ -436,17 +436,26 @@ def _windows(rng, room: Room, doors: list[Door], bounds: tuple, objects: list[Sc
                 break
 
 
-def _viewpoints(rng, rooms: list[Room], doors: list[Door], objects: list[SceneObject], spacing: float, fixed=()):
+def _viewpoints(
+    rng,
+    rooms: list[Room],
+    doors: list[Door],
+    objects: list[SceneObject],
+    spacing: float,
+    fixed=(),
+    clearance=(0.55, 0.4),
+):
     """Camera positions in free space: the ``fixed`` ones (xy, room) first (on a staircase), then one on each side
-    of every door, then a Poisson-disk fill per room."""
+    of every door, then a Poisson-disk fill per room, ``clearance`` (wall, furniture) metres from the walls and
+    the furniture."""
     points, owners = [np.asarray(p, dtype=np.float64) for p, _ in fixed], [r for _, r in fixed]
     blocked = {r.index: [] for r in rooms}
     for o in objects:
         if o.footprint is not None and o.zrange[0] < 1.8 and o.name not in ("door", "window", "picture", "mirror"):
-            blocked[o.region].append(o.footprint.buffer(0.4))
+            blocked[o.region].append(o.footprint.buffer(clearance[1]))
     free = {}
     for r in rooms:
-        inner = shapely_box(*(r.lo + WALL_HALF + 0.55), *(r.hi - WALL_HALF - 0.55))
+        inner = shapely_box(*(r.lo + WALL_HALF + clearance[0]), *(r.hi - WALL_HALF - clearance[0]))
         free[r.index] = inner.difference(unary_union(blocked[r.index])) if blocked[r.index] else inner
     # Framed doors first: their two points are the only way through a 0.9 m opening; an open passage is wide
     # enough to cross diagonally, so its points give way to a door's nearby.

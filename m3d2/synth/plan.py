@@ -35,6 +35,7 @@ from m3d2.synth.parts import Part
 
 STEP_RISE, STEP_RUN, STAIR_WIDTH = 0.19, 0.26, 1.1
 BOTTOM_LANDING = 1.1
+CLEARANCE = (0.4, 0.3)  # viewpoints this far from walls and furniture (m): real scans stand closer than the demo's
 # Room kinds per storey: the ones every storey has, then the pool the other rooms are drawn from.
 GROUND_REQUIRED = ["living room", "kitchen", "dining room", "bedroom", "bathroom", "entryway"]
 GROUND_POOL = ["bedroom", "bathroom", "office", "laundry room", "closet", "family room", "porch", "bedroom"]
@@ -42,7 +43,9 @@ UPPER_REQUIRED = ["bedroom", "bedroom", "bathroom"]
 UPPER_POOL = ["bedroom", "bathroom", "office", "closet", "family room", "laundry room", "bedroom"]
 # Corridors and stair rooms keep their floor free: only things on the walls and the ceiling.
 CORRIDOR_CONTENTS = [("picture", (1, 2), 0.9), ("mirror", (1, 1), 0.2), ("ceiling lamp", (1, 1), 0.8)]
-OPEN_PLAN = {frozenset(p) for p in (("living room", "dining room"), ("kitchen", "dining room"))}
+# The shared rooms of a house: neighbours among them are often one open-plan space (a wide opening, no door), and
+# they often open onto the corridor the same way, as living areas of real houses do.
+OPEN_ROOMS = {"living room", "dining room", "kitchen", "family room", "entryway", "porch"}
 
 
 class Storey:
@@ -106,13 +109,15 @@ def _storey(rng, level, base, height, xs, ys, types, stair_column, first_index) 
             if room.type == "closet" and plain and rng.random() < 0.5:  # a walk-in closet of the next room
                 door(room, neighbour, 0)
                 continue
+            wide = room.type in OPEN_ROOMS and rng.random() < 0.5
+            opening = {"width": float(xs[i + 1] - xs[i] - 1.2), "frame": False} if wide else {}
             if low:
-                door(room, hall[i], 1)
+                door(room, hall[i], 1, **opening)
             else:
-                door(hall[i], room, 1)
+                door(hall[i], room, 1, **opening)
             if neighbour is None or "stairs" in (room.type, neighbour.type):
                 continue
-            if frozenset((room.type, neighbour.type)) in OPEN_PLAN and rng.random() < 0.7:
+            if {room.type, neighbour.type} <= OPEN_ROOMS and rng.random() < 0.8:
                 door(room, neighbour, 0, width=float(depth - 1.2), frame=False)
             elif rng.random() < 0.25:
                 door(room, neighbour, 0)
@@ -188,7 +193,7 @@ def generate_large_layout(rng: np.random.Generator, viewpoint_spacing: float = 2
     needed = set(class_by_mpcat40())
     for _ in range(50):
         n_storeys = 2 if rng.random() < two_storeys else 1
-        nx = int(rng.integers(5, 8)) if n_storeys == 2 else int(rng.integers(8, 11))
+        nx = int(rng.integers(5, 8)) if n_storeys == 2 else int(rng.integers(7, 10))
         height = float(rng.uniform(2.6, 2.9))
         rise = height + 0.1  # the slab between storeys is the lower ceiling plus the upper floor
         stair_column = int(rng.integers(nx)) if n_storeys == 2 else None
@@ -230,7 +235,8 @@ def generate_large_layout(rng: np.random.Generator, viewpoint_spacing: float = 2
             for room in s.rooms:
                 transit = room.type == "stairs" or room.lo[1] == ys[1] and room.hi[1] == ys[2]  # stair room, corridor
                 _furnish(rng, room, s.doors, mine, CORRIDOR_CONTENTS if transit else None)
-            p, w, h = _viewpoints(rng, s.rooms, s.doors, mine, viewpoint_spacing, [(xy, r) for xy, r, _ in fixed])
+            fixed_xy = [(xy, r) for xy, r, _ in fixed]
+            p, w, h = _viewpoints(rng, s.rooms, s.doors, mine, viewpoint_spacing, fixed_xy, CLEARANCE)
             lift = np.zeros(len(p))
             lift[: len(fixed)] = [z for _, _, z in fixed]
             xyz.append(p + np.c_[np.zeros((len(p), 2)), s.base + lift])
