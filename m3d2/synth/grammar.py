@@ -18,6 +18,7 @@ import functools
 import re
 from dataclasses import dataclass
 
+import networkx as nx
 import numpy as np
 
 from m3d2.annotations import class_by_mpcat40
@@ -128,7 +129,7 @@ RULES: dict[str, str] = {
     "on_side": "on your {side} *8 | to your {side} *4 | on the {side} *2 | at your {side} | on the {side} side "
     "| to the {side} | on your {side} hand side | off to your {side}",
     "towards": "towards *5 | toward *4 | in the direction of | straight for | up to *2 | over to | on towards "
-    "| on toward | heading for | aiming for",
+    "| on toward",
     "between": "between *5 | in between *2 | through the gap between | through the space between",
     "see": "you will see {obj} <on_side> *3 | you'll notice {obj} <on_side> *2 | {obj} will be <on_side> *2 "
     "| you should spot {obj} <on_side> | look out for {obj} <on_side> | there will be {a_obj} <on_side> "
@@ -279,7 +280,8 @@ RULES: dict[str, str] = {
     "| when you get to {room}, <verb> {target}",
     "long_open": "starting in {start}, *3 | from {start}, *3 | leave {start}, *2 | walk out of {start}, "
     "| begin in {start} and | you are in {start}; | exit {start} and | head out of {start}, "
-    "| you start in {start}, so | beginning from {start}, | get out of {start}, | leaving {start}, | out of {start},",
+    "| you start in {start}, so | beginning from {start}, | get out of {start}, | leaving {start}, | out of {start}, "
+    "| from where you are, *3 | from your current spot, | starting from here, | from here,",
     "long": "<long_open> <long_route> and <verb> {target} in {room}. *4 "
     "| <long_open> <long_route>; in {room}, <verb> {target}. *3 "
     "| <long_open> <long_route>, then find {target} in {room} and {verb_it}. *2 "
@@ -867,8 +869,33 @@ class Referrer(Describer):
                     out.append(on)
                 if all(self.h.object_rooms[r] == room for r in rivals):
                     out += self._relations(obj, rivals, surface)
+        out += self._door_to(obj, in_room)
         if not in_room and not out:
             out = [f"{p} in {r}" for p in self.objects(obj) for r in self.rooms(room)]
+        return out
+
+    @_per_instance
+    def door_rooms(self, k: int) -> frozenset[int]:
+        """The rooms a door joins: its own, and those of the viewpoints right by it (the layout puts one 0.75 m
+        beyond each side of every door where there is room)."""
+        h = self.h
+        near = np.linalg.norm(np.asarray(h.positions, dtype=np.float64)[:, :2] - self.xy[k], axis=1) < 0.8
+        return frozenset({h.object_rooms[k], *(h.vp_room[v] for v in np.nonzero(near)[0])})
+
+    def _door_to(self, k: int, in_room: bool) -> list[str]:
+        """'the door to the kitchen': a door named by the room beyond it, where no other door (of its room, or of
+        the house) joins the same two rooms."""
+        h = self.h
+        if h.object_names[k] != "door" or len(self.door_rooms(k)) != 2:
+            return []
+        pair = self.door_rooms(k)
+        doors = [j for j, n in enumerate(h.object_names) if n == "door" and j != k]
+        if any(self.door_rooms(j) == pair for j in doors if not in_room or h.object_rooms[j] == h.object_rooms[k]):
+            return []
+        out = []
+        for r in pair - {h.object_rooms[k]}:
+            for name in self.rooms(r)[:3]:
+                out += [f"the door to {name}", f"the door leading to {name}", f"the door into {name}"]
         return out
 
     @_per_instance
@@ -888,64 +915,92 @@ class Referrer(Describer):
 
     # Rooms.
     @_per_instance
-    def rooms(self, room: int) -> list[str]:
-        """Phrases that single out a room in the house: its type where that is unique, else the type with the
-        storey, the size, a neighbour, a furnishing or the floor colour that no other room of the type has."""
+    def room_words(self, room: int) -> list[str]:
+        """Nouns for a room: its type's words, plus 'TV room' or 'kitchenette' where its contents or size say so."""
         h = self.h
         kind = h.room_types[room]
         words = list(_words_for(kind, ROOM_WORDS))
-        names = {h.object_names[k] for k in self.landmark_objects(room)}
-        if (
-            kind == "living room"
-            and "tv" in names
-            and "TV room" not in {w for t in h.room_types for w in _words_for(t, ROOM_WORDS)}
-        ):
-            words.append("TV room")
+        if kind == "living room" and "tv" in {h.object_names[k] for k in self.landmark_objects(room)}:
+            words += ["TV room"] if not any("TV room" in _words_for(t, ROOM_WORDS) for t in h.room_types) else []
         if kind == "kitchen" and self.area.get(room, 99) < 9:
             words.append("kitchenette")
-        twins = [r for r, t in enumerate(h.room_types) if t == kind and r != room]
+        return words
+
+    @_per_instance
+    def room_facts(self, room: int) -> dict[tuple, list[str]]:
+        """What is true of a room, keyed by the fact, each with the words that say it after the room's noun: its
+        storey, a neighbouring room type, a kind of furnishing (of a colour), at least n of a kind, its floor."""
+        h = self.h
+        facts: dict[tuple, list[str]] = {}
+        lv = self.levels[room]
+        if len(set(self.levels)) > 1:
+            facts["level", lv] = [f"on {f}" for f in FLOORS.get(lv, [f"level {lv + 1}"])]
+            facts["level", lv] += ["upstairs"] if lv == max(self.levels) else ["downstairs"] if lv == 0 else []
+        for nb in sorted(self.adjacent[room]):
+            t = h.room_types[nb]
+            the = "the" if h.room_types.count(t) == 1 else "a"
+            facts["next", t] = [f"next to {the} {w}" for w in _words_for(t, ROOM_WORDS)[:2]] + [f"beside {the} {t}"]
+        counts: dict[str, int] = {}
+        for k in self.landmark_objects(room):
+            noun = head_noun(h.object_names[k])
+            counts[noun] = counts.get(noun, 0) + 1
+            word = _words_for(h.object_names[k], OBJECT_WORDS)[0]
+            if self.colour[k] and noun not in ("door", "window"):
+                facts["colour", self.colour[k], noun] = [f"with the {self.colour[k]} {word}"]
+        for noun, n in counts.items():
+            word = _words_for(noun, OBJECT_WORDS)[0]
+            if noun not in ("door", "window", "picture"):
+                facts["has", noun] = (
+                    [f"with the {word}", f"that has the {word}"] if n == 1 else [f"with the {plural(word)}"]
+                )
+            for m in range(2, min(n, 4) + 1):  # 'with two windows' holds of every room with at least two
+                facts["count", noun, m] = [f"with {NUMBERS[m]} {plural(word)}"]
+        k = self.floors.get(room)
+        if k is not None and self.colour[k]:
+            facts["floor", self.colour[k]] = [f"with the {self.colour[k]} floor"]
+        return facts
+
+    @_per_instance
+    def rooms(self, room: int) -> list[str]:
+        """Phrases that single out a room in the house: its type where that is unique, else the type with one fact
+        (or two together) that no other room of the type has, or its size; empty where nothing does."""
+        h = self.h
+        words = self.room_words(room)
+        twins = [r for r, t in enumerate(h.room_types) if t == h.room_types[room] and r != room]
         elsewhere = {h.object_names[k] for r in range(len(h.room_types)) if r != room for k in self.landmark_objects(r)}
         only_here = sorted({h.object_names[k] for k in self.landmark_objects(room)} - elsewhere - {"door", "window"})
         with_one = [f"the room with the {_words_for(n, OBJECT_WORDS)[0]}" for n in only_here[:1]]
         if not twins:
             return [f"the {w}" for w in words] * 3 + with_one
+        mine, theirs = self.room_facts(room), [set(self.room_facts(t)) for t in twins]
         out = list(with_one)
+        for fact, said in mine.items():
+            if all(fact not in th for th in theirs):
+                out += [f"the {w} {p}" for w in words for p in said]
         lv = self.levels[room]
-        if all(self.levels[t] != lv for t in twins):
-            for floor in FLOORS.get(lv, [f"level {lv + 1}"]):
-                out += [f"the {w} on {floor[4:] if floor.startswith('the ') else floor}" for w in words]
-            if lv > 0 and all(self.levels[t] < lv for t in twins):
-                out += [f"the upstairs {w}" for w in words] + [f"the {w} upstairs" for w in words]
-            if lv == 0 and all(self.levels[t] > lv for t in twins):
-                out += [f"the downstairs {w}" for w in words] + [f"the {w} downstairs" for w in words]
+        if ("level", lv) in mine and all(self.levels[t] != lv for t in twins):
+            out += [f"the {'upstairs' if lv else 'downstairs'} {w}" for w in words]
         if room in self.area and all(t in self.area for t in twins):
             a, others = self.area[room], [self.area[t] for t in twins]
             if a > 1.3 * max(others):
                 out += [f"the {'larger' if len(twins) == 1 else 'largest'} {w}" for w in words]
-                out += [f"the big {w}" for w in words] + (["the <master>"] if kind == "bedroom" else [])
+                out += ["the <master>"] if h.room_types[room] == "bedroom" else []
             if a * 1.3 < min(others):
                 out += [f"the {'smaller' if len(twins) == 1 else 'smallest'} {w}" for w in words]
-                out += [f"the small {w}" for w in words]
-        for nb in sorted(self.adjacent[room]):
-            nk = h.room_types[nb]
-            if sum(t == nk for t in h.room_types) == 1 and all(
-                all(h.room_types[x] != nk for x in self.adjacent[t]) for t in twins
-            ):
-                out += [f"the {w} next to the {n}" for w in words for n in _words_for(nk, ROOM_WORDS)]
-                out += [f"the {w} beside the {nk}" for w in words]
-        mine = {head_noun(h.object_names[k]) for k in self.landmark_objects(room)}
-        theirs = set().union(*({head_noun(h.object_names[k]) for k in self.landmark_objects(t)} for t in twins))
-        for noun in sorted(mine - theirs - {"door", "window", "picture"}):
-            noun = _words_for(noun, OBJECT_WORDS)[0]
-            out += [f"the {w} with the {noun}" for w in words] + [f"the {w} that has the {noun}" for w in words]
-        k = self.floors.get(room)
-        if (
-            k is not None
-            and self.colour[k]
-            and all((j := self.floors.get(t)) is not None and self.colour[j] != self.colour[k] for t in twins)
-        ):
-            out += [f"the {w} with the {self.colour[k]} floor" for w in words]
-        return out or [Describer.room(self, room)]
+        if len(out) > len(with_one):
+            return out
+        facts = sorted(mine)
+        for i, f1 in enumerate(facts):  # two facts that together no twin has
+            for f2 in facts[i + 1 :]:
+                if f1[0] != f2[0] and all(not (f1 in th and f2 in th) for th in theirs):
+                    p1, p2 = mine[f1][0], mine[f2][0]
+                    out += [
+                        f"the {w} {p1} {'and' + p2[4:] if p1.startswith('with') and p2.startswith('with') else p2}"
+                        for w in words[:2]
+                    ]
+            if len(out) >= 6:
+                break
+        return out
 
     def floor(self, room: int) -> list[str]:
         """Names of the storey a room is on."""
@@ -1093,13 +1148,55 @@ class Writer:
     def __init__(self, house: HouseTasks, rng: np.random.Generator):
         self.h, self.g = house, Grammar(rng)
         self.ref = Referrer(house, rng)
-        self.names: dict[tuple[str, int], str | None] = {}  # the current instruction's phrase for a room / object
+        self.names: dict[tuple[str, int], str] = {}  # the current instruction's phrase for a room / object
+        self.route: Route | None = None  # the path being described
+        self.relative = False  # whether the instruction follows the route (so that 'the next bedroom' is clear)
+        self._walks: dict[int, dict[int, float]] = {}  # walking distances from a start viewpoint
 
     def room(self, r: int) -> str:
-        """The phrase for a room, chosen once per instruction so that one instruction names a room one way."""
-        if ("room", r) not in self.names:
-            self.names["room", r] = self.g(self.g.pick(self.ref.rooms(r)))
+        """The phrase for a room, chosen at its first mention in an instruction: one that singles it out in the
+        house, else one that does so on the route ('the hallway you are in', 'the next bedroom', 'the nearest
+        bathroom'); later mentions call it by its noun where no other room of that noun was named."""
+        if ("room", r) in self.names:  # 'the bedroom' again, unless another bedroom came up
+            first = self.names["room", r]
+            noun = next((w for w in self.ref.room_words(r) if w in first), self.ref.room_words(r)[0])
+            kind = self.h.room_types[r]
+            others = [k for k in self.names if k[0] == "room" and k[1] != r and self.h.room_types[k[1]] == kind]
+            return first if others else f"the {noun}"
+        g, found = self.g, self.ref.rooms(r)
+        self.names["room", r] = g(g.pick(found or self.on_route(r)))
         return self.names["room", r]
+
+    def on_route(self, r: int) -> list[str]:
+        """Names that single out a room on the current route: where the walker starts, the next one entered (in a
+        route-following instruction), the nearest of its type from the start, the one off the room before it;
+        'one of the bedrooms' where none does."""
+        route, words, g = self.route, self.ref.room_words(r)[:2], self.g
+        if r == route.rooms[0]:
+            return [f"the {w} you are in" for w in words] + [f"this {w}" for w in words] + [f"the current {words[0]}"]
+        out = [f"the next {w}" for w in words] + [f"another {w}" for w in words] if self.relative else []
+        if r in route.rooms and r == route.rooms[-1]:
+            if self._nearest(route, r):
+                out += [f"the nearest {w}" for w in words] + [f"the closest {words[0]}", f"the {words[0]} nearest you"]
+            before = route.rooms[route.rooms.index(r) - 1]
+            if self.ref.rooms(before):
+                out += [f"the {w} off {g(g.pick(self.ref.rooms(before)))}" for w in words]
+            for k in self.ref.landmark_objects(r):  # a room holding an object that is one of a kind in the house
+                out += [f"the {w} with {g(p)}" for p in self.ref.objects(k, False)[:2] for w in words[:1]]
+        return out or [f"one of the {plural(w)}" for w in words]
+
+    def _nearest(self, route: Route, r: int) -> bool:
+        """Whether room r is, by walking distance from the start, clearly the nearest room of its type."""
+        h = self.h
+        if route.path[0] not in self._walks:
+            self._walks[route.path[0]] = nx.single_source_dijkstra_path_length(h.graph, route.path[0])
+        far = self._walks[route.path[0]]
+
+        def reach(room: int) -> float:
+            return min((d for v, d in far.items() if h.vp_room[v] == room), default=np.inf)
+
+        twins = [t for t, kind in enumerate(h.room_types) if kind == h.room_types[r] and t != r]
+        return reach(r) + 1.0 < min((reach(t) for t in twins), default=np.inf)
 
     def obj(self, k: int) -> str:
         """The phrase for an object that singles it out in its room, chosen once per instruction ('one of the
@@ -1140,11 +1237,15 @@ class Writer:
         slots["target"] = slots["room"]
         if obj is not None:
             names = self.obj(obj)
+            placed_only = not ref.objects(obj)  # 'the chair' is clear only as 'on your left', 'in front of you'
+            if placed_only:
+                names = self.seen(obj)
             hd = route.headings[-1]
             rel = ref.xy[obj] - here
             t, lat = float(rel @ [np.sin(hd), np.cos(hd)]), float(rel @ [np.cos(hd), -np.sin(hd)])
-            slots["near"] = slots["target"] = names
-            if np.hypot(t, lat) < 1.6:
+            if not placed_only:
+                slots["near"] = slots["target"] = names
+            if np.hypot(t, lat) < 1.6 and not placed_only:
                 slots["beside"] = names
             if t > 0.3 and abs(lat) < 0.7 * t:
                 slots["ahead"] = names
@@ -1366,6 +1467,7 @@ class Writer:
     def _avoid(self, route: Route, leg: list[int]) -> str | None:
         """'don't go into the kitchen': a room next to one the leg walks through that the path never enters."""
         near = {r for j in range(leg[0], leg[-1] + 2) for r in self.ref.adjacent[route.rooms[j]]} - set(route.rooms)
+        near = {r for r in near if self.ref.rooms(r)}
         return self.g("<avoid>", room=self.room(self.g.pick(sorted(near)))) if near else None
 
     def _until(self, route: Route, leg: list[int]) -> str | None:
@@ -1411,7 +1513,7 @@ class Writer:
     # The three R2R styles.
     def step_by_step(self, route: Route) -> str:
         """Turns (and where they happen), then per leg the room entered or a landmark passed."""
-        g = self.g
+        g, self.relative = self.g, True
         used = {o for o in [self.goal_object(route)] if o is not None}
         legs = []
         for i, leg in enumerate(route.legs):
@@ -1420,13 +1522,13 @@ class Writer:
             if i and route.through.get(leg[0]) is not None and entered[:1] == [leg[0] + 1] and g.chance(0.4):
                 turn = g("<turn_door>", turn=turn)  # the door is where the walker turns to
             if i == 0:
-                start = self._start(route) if g.chance(0.35) else None
+                start = self._start(route) if g.chance(0.25) else None
                 if start is None and route.turns[0][0] != "straight" and g.chance(0.15):
                     turn = g("<first_turn>", ing=self.turn(route, 0, gerund=True))
                 else:
                     turn = f"{g('<opener>')} {start + ', ' if start else ''}{turn}"
             else:
-                place = self._turn_place(route, leg, used) if g.chance(0.45) else None
+                place = self._turn_place(route, leg, used) if g.chance(0.35) else None
                 walked = route.arc[leg[0]] - route.arc[route.legs[i - 1][0]]
                 if place is None and walked >= 1.5 and g.chance(0.15):
                     place = f"after {_distance(walked, g)}"
@@ -1450,18 +1552,23 @@ class Writer:
             elif entered:
                 parts.append(self._enter(route, entered[-1]))
             extra = None
-            if not entered or g.chance(0.35):
+            if g.chance(0.2 if entered else 0.75):
                 extra = (self._count(route, leg) if g.chance(0.4) else None) or self._landmark(route, leg, used)
             if extra:
                 parts.append(extra)
             if len(parts) <= (1 if turn else 0):
                 until = self._until(route, leg) if g.chance(0.35) and leg is not route.legs[-1] else None
                 parts.append(self._stay(route, leg) + (f" {until}" if until else ""))
-            avoid = self._avoid(route, leg) if g.chance(0.07) else None
+            avoid = self._avoid(route, leg) if g.chance(0.05) else None
             if avoid:
                 parts.append(avoid)
             text = self._join(parts)
-            if i == 0 and g.chance(0.12) and (contents := self.contents(route.rooms[0])):
+            if (
+                i == 0
+                and g.chance(0.12)
+                and self.ref.rooms(route.rooms[0])
+                and (contents := self.contents(route.rooms[0]))
+            ):
                 text = g("<start_room>", start=self.room(route.rooms[0]), contents=contents) + ". " + text
             if entered and g.chance(0.1):
                 text += ". " + g("<now_in>", room=self.room(route.rooms[entered[-1]])) + "."
@@ -1472,7 +1579,7 @@ class Writer:
 
     def landmarks(self, route: Route) -> str:
         """A chain of landmarks and rooms in the order met, with few turns."""
-        g = self.g
+        g, self.relative = self.g, True
         if g.chance(0.3):
             return self._summary(route)
         used = {o for o in [self.goal_object(route)] if o is not None}
@@ -1507,13 +1614,15 @@ class Writer:
                 )
         if len(parts) == turned:
             parts.append(self._stay(route, route.legs[0]))
+        if len(parts) > 4:  # a few of them, in order
+            parts = [parts[i] for i in sorted(g.rng.choice(len(parts), 4, replace=False))]
         parts[0] = f"{g('<opener>')} {parts[0]}"
         return tidy(self._join(parts) + " " + self.stop(route))
 
     def _summary(self, route: Route) -> str:
         """The landmark style as one sentence: 'your route takes you past the sofa, into the kitchen and past
         the fridge', then where to stop."""
-        g = self.g
+        g, self.relative = self.g, True
         goal_obj = self.goal_object(route)
         items, used = [], {goal_obj}
         for e in range(len(route.path) - 1):
@@ -1535,11 +1644,11 @@ class Writer:
 
     def goal_only(self, route: Route) -> str:
         """Where to end up, with at most the start room, a room on the way and a storey change."""
-        g, ref = self.g, self.ref
+        g, ref, self.relative = self.g, self.ref, False
         goal_room = route.rooms[-1]
         goal = self.room(goal_room)
         opening = g("<goal_open>", goal=goal)
-        vias = [r for r in dict.fromkeys(route.rooms) if r not in (route.rooms[0], goal_room)]
+        vias = [r for r in dict.fromkeys(route.rooms) if r not in (route.rooms[0], goal_room) and ref.rooms(r)]
         climb = sum(route.level_change(j) for j in range(1, len(route.rooms)))
         if climb:
             up = g("<up>" if climb > 0 else "<down_stairs>", floor=ref.floor(goal_room))
@@ -1551,7 +1660,7 @@ class Writer:
         length = route.arc[-1]
         if (length < 5 or length > 11) and g.chance(0.25):
             opening = opening.rstrip(".") + ". " + g("<trip>" if length < 5 else "<long_trip>") + "."
-        if route.rooms[0] != goal_room and g.chance(0.4):
+        if route.rooms[0] != goal_room and self.ref.rooms(route.rooms[0]) and g.chance(0.4):
             start = self.room(route.rooms[0])
             options = [f"{g('<start_from>', start=start)}, {opening}", f"{g('<you_are_in>', start=start)}. {opening}"]
             if not opening.endswith("."):
@@ -1561,7 +1670,7 @@ class Writer:
 
     def r2r(self, path: list[int], heading: float) -> list[str]:
         """Three distinct instructions, one in each style, in random order."""
-        route = Route(self.h, path, heading, self.ref)
+        route = self.route = Route(self.h, path, heading, self.ref)
         styles = [self.step_by_step, self.landmarks, self.goal_only]
         out: list[str] = []
         for i in self.g.rng.permutation(3):
@@ -1573,22 +1682,25 @@ class Writer:
         """Three short instructions naming the target with its room and what singles it out there, and three long
         ones that add the route (the start room, a landmark passed or a room crossed, the stairs)."""
         g, ref, h = self.g, self.ref, self.h
-        route = Route(h, path, None, ref)
-        room = h.object_rooms[obj]
+        route = self.route = Route(h, path, None, ref)
+        self.relative, room = False, h.object_rooms[obj]
         cls = class_by_mpcat40().get(KINDS[h.object_names[obj]].mpcat40) if h.object_names[obj] in KINDS else None
         verbs = VERBS.get(cls.name, []) + EXTRA_VERBS.get(cls.name, []) if cls else GENERIC_VERBS
-        templates = ref.objects(obj)
-        targets = [g(t) for t in templates] or [ref.fallback(obj)]
+        templates, rooms = ref.objects(obj), [g(r) for r in ref.rooms(room)]
+        if not rooms and ref.objects(obj, False):  # an object unique in the house lets its room go by its type
+            templates, rooms = ref.objects(obj, False), [f"the {w}" for w in ref.room_words(room)]
+        targets = [g(t) for t in templates] or self._on_arrival(route, obj) or [ref.fallback(obj)]
         slots = {
             "verb": verbs,
             "verb_it": [verb_it(v) for v in verbs],
             "target": targets,
             "a_target": [indefinite(g(t)) for t in templates if not any(r in t for r in RELATIONS)],
-            "room": [g(r) for r in ref.rooms(room)],
+            "room": rooms or self.on_route(room),
             "level": [f"on {f}" for f in FLOORS.get(ref.levels[room], [])] if len(set(ref.levels)) > 1 else None,
         }
         short = self._distinct(lambda: g("<short>", **slots))
         climb = sum(route.level_change(j) for j in range(1, len(path)))
+        self.relative = True
         route_slots = {
             "start": [g(r) for r in ref.rooms(route.rooms[0])],
             "landmark": [self.seen(p.obj) for p in route.passes if p.obj != obj][:3],
@@ -1597,6 +1709,27 @@ class Writer:
         }
         long = self._distinct(lambda: g("<long>", **slots, **route_slots))
         return short, long
+
+    def _on_arrival(self, route: Route, obj: int) -> list[str]:
+        """'the chair on your left as you arrive': where the last walking direction tells the target from the
+        others of its kind in its room."""
+        h, ref = self.h, self.ref
+        surface = ref.surfaces[obj][0]
+        hd, here = route.headings[-1], h.positions[route.path[-1], :2]
+
+        def side(k: int) -> float:
+            return float((ref.xy[k] - here) @ [np.cos(hd), -np.sin(hd)])
+
+        rivals = [k for k in ref.matches(surface, h.object_rooms[obj]) if k != obj]
+        out = []
+        mine = side(obj)
+        if abs(mine) >= 0.4 and all(side(k) * mine < 0 and abs(side(k)) >= 0.4 for k in rivals):
+            where = "right" if mine > 0 else "left"
+            out += [f"the {surface} on your {where} as you arrive", f"the {surface} to your {where} when you get there"]
+        d = np.linalg.norm(ref.xy[[obj, *rivals]] - here, axis=1)
+        if len(d) > 1 and d[0] + 0.5 < d[1:].min():
+            out += [f"the {surface} closest to where you stop", f"the {surface} nearest to you when you arrive"]
+        return out
 
     def _distinct(self, write, n: int = 3, exclude: list[str] = (), tries: int = 30) -> list[str]:
         """``n`` distinct texts from ``write`` (each with fresh names), none of them in ``exclude``."""
