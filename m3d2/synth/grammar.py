@@ -34,10 +34,11 @@ RULES: dict[str, str] = {
     "| move along | keep heading | wander | navigate | walk on | move on",
     "go_in": "go into *5 | walk into *5 | enter *6 | step into *2 | head into *2 | move into | proceed into "
     "| make your way into | continue into | wander into | pass into | slip into | go on into | venture into "
-    "| duck into | go straight into | cut into | head on into | move on into | walk inside | step inside | get into",
+    "| duck into | go straight into | cut into | head on into | move on into | walk inside | step inside | get into "
+    "| amble into | stroll into | wander on into",
     "exit": "exit *5 | leave *5 | walk out of *3 | go out of *2 | step out of | head out of | get out of "
     "| make your way out of | move out of | depart from | exit out of | get yourself out of | exit from "
-    "| walk out from | head out from",
+    "| walk out from | head out from | step away from | walk away from",
     "door": "the door *4 | the doorway *4 | the open door | the doorframe | the opening | the opening in the wall "
     "| the open doorway",
     "across": "across *3 | through *3 | along | straight through | all the way across | over to the other side of "
@@ -51,28 +52,32 @@ RULES: dict[str, str] = {
     "forward": "forward *4 | ahead *3 | straight *2 | straight ahead *2 | onward | forwards | straight on | onwards "
     "| further | farther",
     "briefly": "a bit | a little | a short distance | a couple of steps | a few steps | a step or two "
-    "| just a little further | a short way | a few paces | only a little way",
+    "| just a little further | a short way | a few paces | only a little way | a pace or two | just a bit",
     "and": "and *8 | , then *5 | , and then *3 | and then *3 | , *2 | ; then | , after which | and immediately "
     "| and from there | and after that",
     "next": ". *6 | . Then, *3 | . Next, *2 | . After that, *2 | , then *3 | ; *2 | . From there, *2 | . Now "
     "| . Once there, | , and then | . Afterwards, | . At that point, | . Following that, | . From here, | . Then "
     "| . Continuing on, | . Here, | . Afterward, | . Keep going. | . Keep moving. | . Carry on. | . Continue. Then "
-    "| . Following this, | . With that done, | . Having done that, | . Once done, | . Subsequently, | . Thereafter,",
+    "| . Following this, | . With that done, | . Having done that, | . Once done, | . Subsequently, | . Thereafter, "
+    "| . Shortly after, | . A moment later, | . Right after that,",
     "about": "about *4 | around *2 | roughly *2 | approximately | nearly | almost | some | maybe | close to "
     "| just about | more or less",
     "opener": "*24 | okay, | alright, | first, *2 | to begin, | to start, | first of all, | from where you are, "
     "| from your starting point, | starting out, | right away, | initially, | from here, | so, | now, "
     "| to get started, | first things first, | from the start, | from this spot, | at the start, | for this one, "
-    "| to begin with, | okay so, | at first, | as a first step,",
+    "| to begin with, | okay so, | at first, | as a first step, | first off, | for starters, | to kick things off, "
+    "| well, | ok,",
     # Turns: the planner picks the class from the angle, the grammar only the words.
     "turn_left": "turn left *10 | make a left *3 | hang a left *2 | take a left *4 | go left | turn to your left *2 "
     "| make a left turn | take a left turn | swing left | head left | turn to the left | pivot left "
     "| rotate to your left | swivel to the left | turn leftward | make a turn to the left | turn towards the left "
-    "| take the left | veer off to the left | go to your left",
+    "| take the left | veer off to the left | go to your left | cut left | hook a left | take a turn to the left "
+    "| make a leftward turn",
     "turn_right": "turn right *10 | make a right *3 | hang a right *2 | take a right *4 | go right "
     "| turn to your right *2 | make a right turn | take a right turn | swing right | head right | turn to the right "
     "| pivot right | rotate to your right | swivel to the right | turn rightward | make a turn to the right "
-    "| turn towards the right | take the right | veer off to the right | go to your right",
+    "| turn towards the right | take the right | veer off to the right | go to your right | cut right | hook a right "
+    "| take a turn to the right | make a rightward turn",
     "quarter_left": "turn ninety degrees to the left | make a ninety-degree left turn "
     "| make a quarter turn to the left | turn left at a right angle | turn 90 degrees left",
     "quarter_right": "turn ninety degrees to the right | make a ninety-degree right turn "
@@ -94,7 +99,8 @@ RULES: dict[str, str] = {
     "| keep straight | go straight ahead | proceed straight | go directly forward | keep heading forward "
     "| walk directly ahead | go straight on | keep walking straight | walk straight on | move straight ahead "
     "| go straight forward | advance straight ahead | head directly forward | keep on going straight "
-    "| go straight through | walk on straight ahead",
+    "| go straight through | walk on straight ahead | march straight ahead | head onward | keep heading straight "
+    "| move directly ahead",
     "exact_slight_left": "turn about forty-five degrees to the left | turn roughly forty-five degrees left",
     "exact_slight_right": "turn about forty-five degrees to the right | turn roughly forty-five degrees right",
     "around_left": "turn around to your left | turn around counterclockwise | turn around anticlockwise "
@@ -107,8 +113,9 @@ RULES: dict[str, str] = {
     "ing_around": "turning around *3 | making a u-turn | turning back",
     "ing_slight_left": "veering left | bearing left | turning slightly left",
     "ing_slight_right": "veering right | bearing right | turning slightly right",
-    "after_ing": "after {ing}, *3 | once you finish {ing}, | right after {ing}, | immediately after {ing},",
-    "first_turn": "begin by {ing} *3 | start by {ing} *3 | first, try {ing}",
+    "after_ing": "after {ing}, *3 | once you finish {ing}, | right after {ing}, | immediately after {ing}, "
+    "| having finished {ing},",
+    "first_turn": "begin by {ing} *3 | start by {ing} *3 | first, try {ing} | kick off by {ing}",
     # Where a turn happens.
     "at_node": "at *4 | by *2 | next to | near | beside | once you reach *2 | when you get to *2 | as you reach "
     "| when you come to | upon reaching | level with | alongside",
@@ -135,7 +142,8 @@ RULES: dict[str, str] = {
     "| you should spot {obj} <on_side> | look out for {obj} <on_side> | there will be {a_obj} <on_side> "
     "| you'll be passing {obj} <on_side> | keep an eye out for {obj} <on_side> | you will walk by {obj} <on_side> "
     "| {obj} should be <on_side> | notice {obj} <on_side> as you go | you'll catch sight of {obj} <on_side> "
-    "| {obj} comes into view <on_side> | {obj} will be visible <on_side>",
+    "| {obj} comes into view <on_side> | {obj} will be visible <on_side> | you can't miss {obj} <on_side> "
+    "| {obj} sits <on_side> | spot {obj} <on_side> as you go",
     "ignore": "ignore {obj} <on_side> *3 | don't go through {obj} <on_side> *2 | do not take {obj} <on_side> "
     "| skip {obj} <on_side> | walk past {obj} <on_side> without going through it | pass by {obj} <on_side>",
     "count_pass": "<pass> {count} {plural} <on_side> *3 | {count} {plural} will be <on_side> "
@@ -144,7 +152,7 @@ RULES: dict[str, str] = {
     "| there are {count} {plural} <on_side> as you go",
     "watch": "watch out for {obj} *2 | careful not to bump into {obj} *2 | mind {obj} | be careful around {obj} "
     "| avoid bumping into {obj} | steer clear of {obj} | squeeze by {obj} | step around {obj} | go around {obj} "
-    "| walk around {obj} | make your way around {obj}",
+    "| walk around {obj} | make your way around {obj} | take care around {obj} | don't knock into {obj} | dodge {obj}",
     "keep_side": "stay to the {other} of {obj} *2 | pass to the {other} of {obj} *2 "
     "| go around the {other} side of {obj} | keep to the {other} of {obj} | walk on the {other} side of {obj} "
     "| make sure {obj} stays <on_side> | pass {obj}, keeping it <on_side>",
@@ -154,16 +162,18 @@ RULES: dict[str, str] = {
     "| {turn} and take the doorway | {turn} into the open doorway",
     "avoid": "don't go into {room} *2 | do not enter {room} *2 | avoid {room} | stay out of {room} | skip {room} "
     "| don't turn into {room} | ignore the entrance to {room} | bypass {room} | don't step into {room} "
-    "| there is no need to enter {room}",
+    "| there is no need to enter {room} | keep out of {room} | there's no need to go into {room}",
     "contents": "which has {contents} *3 | which contains {contents} *2 | with {contents} in it "
-    "| where you will see {contents} | a room with {contents} | furnished with {contents} | the one with {contents}",
+    "| where you will see {contents} | a room with {contents} | furnished with {contents} | the one with {contents} "
+    "| containing {contents} | which holds {contents} | which is home to {contents}",
     "now_in": "you should now be in {room} *2 | you are now in {room} | you will now be in {room} | this is {room} "
     "| you have now reached {room} | you're now inside {room} | you should be standing in {room}",
     "summary": "<walk> {items} *4 | your route takes you {items} *2 | the path leads {items} "
     "| follow the route {items} | the way goes {items} | you will go {items} | make your way {items} *2 "
     "| your path goes {items} | the route runs {items} | you'll travel {items}",
     "until": "until you reach {x} *4 | until you get to {x} *3 | until you come to {x} *2 | till you reach {x} "
-    "| until you arrive at {x} | until you're near {x} | as far as {x}",
+    "| until you arrive at {x} | until you're near {x} | as far as {x} | until you are right by {x} "
+    "| up until you reach {x}",
     # Stairs and storeys.
     "up": "go up the stairs *4 | walk up the stairs *3 | climb the stairs *3 | head upstairs *3 | go upstairs *3 "
     "| take the stairs up *3 | take the staircase up to {floor} *3 | climb up to {floor} *2 | go up to {floor} *2 "
@@ -174,9 +184,10 @@ RULES: dict[str, str] = {
     "| descend the stairs | head down the staircase | make your way down the stairs | descend to {floor}",
     # Where to stop.
     "stop": "stop *10 | wait *5 | halt *2 | pause | come to a stop | stop walking | come to a halt | stop moving "
-    "| stop and wait | stop there | stop right away",
+    "| stop and wait | stop there | stop right away | come to a standstill | stop in your tracks",
     "stay": "<stop> *12 | stand *2 | stay | remain | stand still | wait patiently | stay put | come to rest "
-    "| wait quietly | stand and wait | position yourself | hold your position | linger | settle",
+    "| wait quietly | stand and wait | position yourself | hold your position | linger | settle | stand there "
+    "| stay right there",
     "stop_at": "<stay> {beside_rel} {beside} *6 | <stay> in front of {ahead} *3 | <stay> facing {ahead} *2 "
     "| <stop> just before {ahead} | <stay> directly in front of {ahead} | <stay> with {side_obj} <on_side> *3 "
     "| <stop> once {side_obj} is <on_side> | <stop> when you have passed {behind} | <stop> just past {behind} *2 "
@@ -192,7 +203,8 @@ RULES: dict[str, str] = {
     "| {target} marks the end | the walk ends at {target} | your final destination is {target} "
     "| the route ends at {target} | the spot you want is at {target} | that is it once you reach {target} "
     "| you've made it once you reach {target} | that is all: {target} is the goal | arrival is at {target} "
-    "| you should now be at your destination, {target}",
+    "| you should now be at your destination, {target} | you will have arrived once you are at {target} "
+    "| {target} is the finish | consider yourself done at {target}",
     "final": ", and <stop_at>. *5 | ; <stop_at>. *2 | , then <stop_at>. *2 | <final_sentence> *8",
     "final_sentence": ". <stop_at>. *10 | . <stop_at> <there>. *2 | . <done>. *3 | . Finally, <stop_at>. *2 "
     "| . <stop_at> and wait there. | . <stop_at>, and you are done. *2 | . <stop_at> and you're there. "
@@ -201,7 +213,9 @@ RULES: dict[str, str] = {
     "| . <stop_at>; you've reached your destination. | . <stop_at>. This is the spot. | . <stop_at> and stay there. "
     "| . <stop_at>; you have reached the goal. | . <stop_at>. That is all. | . <stop_at>. You've made it. "
     "| . <stop_at>. That is your destination. | . <stop_at>. This is where the route ends. "
-    "| . <stop_at> and wait for further instructions. | . <stop_at>, then await further instructions.",
+    "| . <stop_at> and wait for further instructions. | . <stop_at>, then await further instructions. "
+    "| . <stop_at>. That's the end of the route. | . <stop_at>. That is your final position. "
+    "| . <stop_at>. Well done. | . <stop_at>. This is the endpoint.",
     "there": "there | right there | at that spot | in that spot | in place | ",
     # Goal-only.
     "go_to": "go to *6 | walk to *5 | head to *3 | make your way to *3 | proceed to *2 | find *2 | go into *2 "
@@ -212,7 +226,8 @@ RULES: dict[str, str] = {
     "| make it to {goal}",
     "goal_state": "your goal is {goal} | you need to get to {goal} | the destination is {goal} "
     "| you want to reach {goal} | you're going to {goal} | the target is {goal} | you are heading for {goal} "
-    "| the goal is in {goal} | your final destination is {goal} | the place you want is {goal}",
+    "| the goal is in {goal} | your final destination is {goal} | the place you want is {goal} "
+    "| you are looking for {goal} | you should end up in {goal} | the room you want is {goal}",
     "via": "by way of {via} | via {via} *2 | passing through {via} *2 | going through {via} | through {via} "
     "| crossing {via}",
     "trip": "it's a short walk *2 | it is not far | it's only a few steps | this one is quick | it's close by",
@@ -220,7 +235,7 @@ RULES: dict[str, str] = {
     # Start orientations.
     "facing": "facing {facing} *3 | with {facing} in front of you *2 | starting with {facing} ahead of you "
     "| looking at {facing} | as you face {facing} | while facing {facing} | with {facing} straight ahead "
-    "| looking toward {facing}",
+    "| looking toward {facing} | gazing at {facing} | eyes on {facing}",
     "with_behind": "with {behind_start} behind you *3 | with your back to {behind_start} *3 "
     "| keeping {behind_start} at your back | facing away from {behind_start} | with {behind_start} at your back "
     "| with {behind_start} directly behind you",
@@ -257,11 +272,12 @@ RULES: dict[str, str] = {
     "| go ahead and <verb> | i would like you to <verb> | hurry and <verb> | take a moment to <verb> "
     "| you must <verb> | i'd appreciate it if you would <verb> | someone needs to <verb> | do me a favor and <verb> "
     "| make your way over and <verb> | it would be great if you could <verb> | we would like you to <verb> "
-    "| please make sure to <verb>",
+    "| please make sure to <verb> | i'd be grateful if you could <verb> | please be sure to <verb> "
+    "| could you quickly <verb> | i'd love it if you could <verb> | would you kindly <verb>",
     "verb": "{verb}",
     "thanks": " *12 | , please | , thanks | , thank you | when you get a chance | for me | right away | now "
     "| if you can | as soon as possible | before dinner | this afternoon | today | soon | when you can | at once "
-    "| before the guests arrive | while you are there",
+    "| before the guests arrive | while you are there | thanks a lot | much appreciated | cheers",
     "short": "<could_you> {target} in {room} <thanks> *5 | <go_to> {room} and <verb> {target} *4 "
     "| in {room}, <verb> {target} <thanks> *3 | <could_you> {target} located in {room} *2 "
     "| <could_you> {target} that is in {room} *2 | there is {a_target} in {room}; {verb_it} *2 "
@@ -281,7 +297,8 @@ RULES: dict[str, str] = {
     "long_open": "starting in {start}, *3 | from {start}, *3 | leave {start}, *2 | walk out of {start}, "
     "| begin in {start} and | you are in {start}; | exit {start} and | head out of {start}, "
     "| you start in {start}, so | beginning from {start}, | get out of {start}, | leaving {start}, | out of {start}, "
-    "| from where you are, *3 | from your current spot, | starting from here, | from here,",
+    "| from where you are, *3 | from your current spot, | starting from here, | from here, "
+    "| setting off from {start}, | after leaving {start},",
     "long": "<long_open> <long_route> and <verb> {target} in {room}. *4 "
     "| <long_open> <long_route>; in {room}, <verb> {target}. *3 "
     "| <long_open> <long_route>, then find {target} in {room} and {verb_it}. *2 "
@@ -400,7 +417,7 @@ OBJECT_WORDS = {
     "stool": ["stool"],
     "mirror": ["mirror", "wall mirror", "looking glass"],
     "washing machine": ["washing machine", "washer", "laundry machine"],
-    "stairs": ["stairs", "staircase", "stairway"],
+    "stairs": ["staircase", "stairs", "stairway"],
     "staircase": ["staircase", "stairs", "stairway"],
     "railing": ["railing", "banister", "handrail"],
     "box": ["box", "storage box", "crate"],
@@ -426,7 +443,7 @@ ROOM_WORDS = {
     "bathroom": ["bathroom", "restroom", "washroom", "powder room", "lavatory"],
     "dining room": ["dining room", "dining area", "eating area"],
     "office": ["office", "study", "home office", "workroom"],
-    "hallway": ["hallway", "hall", "corridor", "passageway", "passage"],
+    "hallway": ["hallway", "hall", "corridor", "passageway", "passage", "walkway"],
     "laundry room": ["laundry room", "laundry", "utility room"],
     "entryway": ["entryway", "entrance hall", "foyer"],
     "family room": ["family room", "den"],
@@ -434,11 +451,11 @@ ROOM_WORDS = {
     "closet": ["closet", "walk-in closet"],
     "porch": ["porch"],
     "garage": ["garage"],
-    "stairs": ["stairwell", "staircase"],
+    "stairs": ["stair hall", "stairwell", "landing"],  # not 'staircase': walking 'down' it would read as descending
 }
-HALL_LIKE = {"hallway", "entryway", "porch", "stairs"}
+HALL_LIKE = {"hallway", "entryway", "porch"}
 FLOORS = {
-    0: ["the ground floor", "the main floor", "the first level"],
+    0: ["the ground floor", "the main floor", "the lower level"],
     1: ["the second floor", "the upper floor", "the upper level"],
     2: ["the third floor", "the third level"],
 }
@@ -470,25 +487,25 @@ COLOURS = {
     "dark brown": (0.33, 0.21, 0.1),
 }
 COLOUR_WORDS = {
-    "grey": ["grey", "gray", "slate grey"],
+    "grey": ["grey", "gray", "slate grey", "ash grey", "stone grey"],
     "light grey": ["light grey", "light gray", "pale grey", "silver"],
     "dark grey": ["dark grey", "dark gray", "charcoal", "graphite"],
-    "white": ["white", "off-white", "snow-white"],
+    "white": ["white", "off-white", "snow-white", "bright white", "chalk white"],
     "cream": ["cream", "cream-colored", "ivory", "eggshell"],
-    "beige": ["beige", "sand-colored", "khaki"],
+    "beige": ["beige", "sand-colored", "khaki", "oatmeal", "buff"],
     "dark red": ["dark red", "maroon", "burgundy", "wine-colored"],
     "navy": ["navy", "navy blue", "dark blue"],
-    "light brown": ["light brown", "tan", "honey-colored", "caramel"],
+    "light brown": ["light brown", "tan", "honey-colored", "caramel", "camel"],
     "dark brown": ["dark brown", "chocolate brown", "coffee-colored"],
     "brown": ["brown", "chestnut"],
     "yellow": ["yellow", "mustard", "golden", "ochre"],
-    "green": ["green", "leafy green", "forest green"],
+    "green": ["green", "leafy green", "forest green", "emerald", "olive green"],
     "red": ["red", "crimson", "brick red", "scarlet"],
-    "blue": ["blue", "royal blue", "denim blue", "cobalt"],
+    "blue": ["blue", "royal blue", "denim blue", "cobalt", "sapphire"],
     "light blue": ["light blue", "sky blue", "pale blue"],
     "orange": ["orange", "rust-colored"],
     "terracotta": ["terracotta", "clay-colored"],
-    "black": ["black", "jet black"],
+    "black": ["black", "jet black", "ebony", "pitch black"],
 }
 NO_COLOUR = {"window", "mirror", "stairs", "staircase", "railing"}  # their colour is of glass or frame, not the thing
 FRAMED = {"picture"}  # their colour is their frame's
