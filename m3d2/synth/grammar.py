@@ -188,7 +188,7 @@ RULES: dict[str, str] = {
     "stay": "<stop> *12 | stand *2 | stay | remain | stand still | wait patiently | stay put | come to rest "
     "| wait quietly | stand and wait | position yourself | hold your position | linger | settle | stand there "
     "| stay right there",
-    "stop_at": "<stay> {beside_rel} {beside} *6 | <stay> in front of {ahead} *3 | <stay> facing {ahead} *2 "
+    "stop_at": "<stay> <beside_rel> {beside} *6 | <stay> in front of {ahead} *3 | <stay> facing {ahead} *2 "
     "| <stop> just before {ahead} | <stay> directly in front of {ahead} | <stay> with {side_obj} <on_side> *3 "
     "| <stop> once {side_obj} is <on_side> | <stop> when you have passed {behind} | <stop> just past {behind} *2 "
     "| <stop> right after {behind} | <stay> at {count_obj} *5 | <stay> near {near} *2 | <stay> close to {near} "
@@ -523,7 +523,12 @@ ABSOLUTE_SIZES = {  # kind: (axis, from, to, word); axis 0 is the width, 2 the h
     "curtain": [(2, 2.15, 9, "long")],
 }
 MATERIALS = {"wood": WOODS, "metal": METALS, "fabric": FABRICS, "white": WHITES}
-MATERIAL_WORDS = {"wood": ["wooden", "wood"], "metal": ["metal", "metallic", "steel"], "fabric": ["fabric", "cloth"]}
+MATERIAL_WORDS = {
+    "wood": ["wooden", "wood"],
+    "metal": ["metal", "metallic", "steel"],
+    "fabric": ["fabric", "cloth"],
+    "ceramic": ["ceramic", "porcelain"],
+}
 FINISHES = {  # what each palette entry of the catalog looks like, by material and entry
     ("wood", 0): ["oak", "medium-toned wood"],
     ("wood", 1): ["pine", "maple", "light wood"],
@@ -918,12 +923,13 @@ class Referrer(Describer):
     @_per_instance
     def plain(self, obj: int) -> list[str]:
         """Names of an object that are true of it but need not single it out: 'the chair', 'the red chair'."""
-        words = self.surfaces[obj][:2]
-        out = [f"the {w}" for w in words] * 2
+        words = self.surfaces[obj]
+        out = [f"the {words[0]}"] * 4 + [f"the {w}" for w in words[1:]]
         adjectives = [*COLOUR_WORDS.get(self.colour[obj], [self.colour[obj]] if self.colour[obj] else [])]
         adjectives += FINISHES.get(self.finish[obj], []) + ([self.size_word[obj]] if self.size_word[obj] else [])
+        adjectives += MATERIAL_WORDS.get(self.material[obj], [])
         if self.h.object_names[obj] not in FRAMED:
-            out += [f"the {a} {w}" for a in adjectives for w in words[:1]]
+            out += [f"the {a} {w}" for a in adjectives for w in words[:2]]
         return out
 
     def fallback(self, obj: int) -> str:
@@ -1402,17 +1408,19 @@ class Writer:
 
     def contents(self, room: int) -> str | None:
         """'a sofa and two chairs': a few of the kinds of landmark the room holds, with their counts."""
-        g, ref = self.g, self.ref
+        g, h = self.g, self.h
         counts: dict[str, int] = {}
-        for k in ref.landmark_objects(room):
-            if head_noun(self.h.object_names[k]) not in ("door", "window"):
-                w = ref.surfaces[k][0]
-                counts[w] = counts.get(w, 0) + 1
+        for k in self.ref.landmark_objects(room):
+            if head_noun(h.object_names[k]) not in ("door", "window"):
+                counts[h.object_names[k]] = counts.get(h.object_names[k], 0) + 1
         if not counts:
             return None
         kinds = sorted(counts)
-        chosen = [kinds[i] for i in g.rng.permutation(len(kinds))[: min(len(kinds), int(g.rng.integers(1, 4)))]]
-        items = [indefinite(w) if counts[w] == 1 else f"{NUMBERS[counts[w]]} {plural(w)}" for w in chosen]
+        chosen = [kinds[i] for i in g.rng.permutation(len(kinds))[: int(g.rng.integers(1, 4))]]
+        items = []
+        for kind in chosen:
+            w = g.pick(_words_for(kind, OBJECT_WORDS)[:2])
+            items.append(indefinite(w) if counts[kind] == 1 else f"{NUMBERS[min(counts[kind], 15)]} {plural(w)}")
         return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
     def _go_into(self, route: Route, j: int) -> str:
@@ -1568,9 +1576,9 @@ class Writer:
                 )
             elif entered:
                 parts.append(self._enter(route, entered[-1]))
-            extra = None
-            if g.chance(0.2 if entered else 0.75):
-                extra = (self._count(route, leg) if g.chance(0.4) else None) or self._landmark(route, leg, used)
+            extra, after = None, [e for e in leg if not entered or e >= entered[-1]]  # edges in the room entered
+            if after and g.chance(0.2 if entered else 0.75):
+                extra = (self._count(route, after) if g.chance(0.4) else None) or self._landmark(route, after, used)
             if extra:
                 parts.append(extra)
             if len(parts) <= (1 if turn else 0):
@@ -1602,33 +1610,32 @@ class Writer:
         used = {o for o in [self.goal_object(route)] if o is not None}
         parts = [g("<around>")] if route.turns[0][0] == "around" else []
         turned = bool(parts)
-        for leg in route.legs:
-            entered = [j for j in range(leg[0] + 1, leg[-1] + 2) if route.rooms[j] != route.rooms[j - 1]]
-            passes = [p for p in route.passes if p.edge in leg and p.obj not in used]
-            if passes and (not entered or g.chance(0.5)):
+        for e in range(len(route.path) - 1):  # in the order met; an edge through a doorway has no landmark
+            crossing = route.rooms[e + 1] != route.rooms[e]
+            passes = [p for p in route.passes if p.edge == e and p.obj not in used]
+            if passes and not crossing and g.chance(0.6):
                 p = g.pick(passes)
                 used.add(p.obj)
                 name = self.seen(p.obj)
                 options = [f"{g('<pass>')} {name}", f"{g('<walk>')} {g('<past>')} {name}"]
-                if p.edge == leg[-1]:
-                    options.append(f"{g('<walk>')} {g('<towards>')} {name}")
                 parts.append(g.pick(options))
-            for j in entered:
-                if route.level_change(j):
-                    parts.append(self._enter(route, j))
-                    continue
-                room = self.room(route.rooms[j])
-                parts.append(
-                    g.pick(
-                        [
-                            f"{g('<go_in>')} {room}",
-                            f"{g('<walk>')} through {g('<door>')} into {room}",
-                            f"{g('<walk>')} {g('<towards>')} {room}",
-                            f"head for {room}",
-                            f"make for {room}",
-                        ]
-                    )
+            if not crossing:
+                continue
+            if route.level_change(e + 1):
+                parts.append(self._enter(route, e + 1))
+                continue
+            room = self.room(route.rooms[e + 1])
+            parts.append(
+                g.pick(
+                    [
+                        f"{g('<go_in>')} {room}",
+                        f"{g('<walk>')} through {g('<door>')} into {room}",
+                        f"{g('<walk>')} {g('<towards>')} {room}",
+                        f"head for {room}",
+                        f"make for {room}",
+                    ]
                 )
+            )
         if len(parts) == turned:
             parts.append(self._stay(route, route.legs[0]))
         if len(parts) > 4:  # a few of them, in order
@@ -1644,7 +1651,7 @@ class Writer:
         items, used = [], {goal_obj}
         for e in range(len(route.path) - 1):
             p = next((p for p in route.passes if p.edge == e and p.obj not in used), None)
-            if p is not None and g.chance(0.7):
+            if p is not None and route.rooms[e + 1] == route.rooms[e] and g.chance(0.7):
                 used.add(p.obj)
                 items.append(f"{g('<past>')} {self.seen(p.obj)}")
             if route.rooms[e + 1] != route.rooms[e]:
@@ -1718,9 +1725,11 @@ class Writer:
         short = self._distinct(lambda: g("<short>", **slots))
         climb = sum(route.level_change(j) for j in range(1, len(path)))
         self.relative = True
+        out = next((j for j, r in enumerate(route.rooms) if r != route.rooms[0]), len(path))
+        beyond = {e for e in range(out, len(path) - 1) if route.rooms[e + 1] == route.rooms[e]}  # once out of the start
         route_slots = {
             "start": [g(r) for r in ref.rooms(route.rooms[0])],
-            "landmark": [self.seen(p.obj) for p in route.passes if p.obj != obj][:3],
+            "landmark": [self.seen(p.obj) for p in route.passes if p.obj != obj and p.edge in beyond][:3],
             "via": [self.room(r) for r in dict.fromkeys(route.rooms[1:]) if r not in (route.rooms[0], room)],
             "stairs": [g("<up>" if climb > 0 else "<down_stairs>", floor=ref.floor(room))] if climb else None,
         }
