@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from m3d2.synth.world import SynthConfig, synth_world
+from m3d2.synth.world import SynthConfig, preset_config, synth_world
 
 TINY = SynthConfig(houses=3, seed=0, width=64, height=48, r2r_paths_per_house=6, reverie_paths_per_house=3)
+# The benchmark preset at test size: 3 large houses (seed 1: two of them have two storeys), tiny images.
+BENCH = preset_config(
+    "benchmark", houses=3, seed=1, width=32, height=24, r2r_paths_per_house=6, reverie_paths_per_house=3
+)
 
 
 @pytest.fixture(scope="session")
@@ -15,6 +19,20 @@ def tiny_world(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny_world")
     synth_world(root, TINY, workers=1, progress=False)
     return root
+
+
+@pytest.fixture(scope="session")
+def bench_world(tmp_path_factory):
+    """Path of a 3-house world of the benchmark preset at 32x24 (large houses, grammar instructions)."""
+    root = tmp_path_factory.mktemp("bench_world")
+    synth_world(root, BENCH, workers=2, progress=False)
+    return root
+
+
+@pytest.fixture(params=["tiny_world", "bench_world"])
+def any_world(request):
+    """Each world the synth contracts must hold for: the default (tiny) one and the benchmark preset."""
+    return request.getfixturevalue(request.param)
 
 
 @pytest.fixture(scope="session")

@@ -25,9 +25,9 @@ def scans_of(root):
     return read_scans_txt(WorldPaths(root).connectivity_dir / "scans.txt")
 
 
-def test_tree_and_splits(tiny_world):
-    w = WorldPaths(tiny_world)
-    scans = scans_of(tiny_world)
+def test_tree_and_splits(any_world):
+    w = WorldPaths(any_world)
+    scans = scans_of(any_world)
     assert len(scans) == 3 and all(len(s) == 11 and s.isalnum() for s in scans)
     splits = load_scan_splits(str(w.splits_dir))
     assert sorted(splits.values()) == ["test", "train", "val_unseen"]
@@ -42,15 +42,15 @@ def test_tree_and_splits(tiny_world):
         pano, kind, cam, yaw = parse_image_name(names[0])
         assert kind == "i" and cam in (0, 1, 2) and yaw in range(6)
         rgb = read_color(sp.color_dir / names[0])
-        assert rgb.shape == (48, 64, 3) and rgb.std() > 1  # not a blank image
+        assert rgb.shape == (house.images[0].height, house.images[0].width, 3) and rgb.std() > 1  # not blank
     for dataset in ("R2R", "REVERIE"):
         for split in ("train", "val_seen", "val_unseen", "test"):
             assert w.task(dataset, split).is_file()
 
 
-def test_house_content_all_classes_and_obb_convention(tiny_world):
-    for scan in scans_of(tiny_world):
-        house = read_house(WorldPaths(tiny_world).scan(scan).house)
+def test_house_content_all_classes_and_obb_convention(any_world):
+    for scan in scans_of(any_world):
+        house = read_house(WorldPaths(any_world).scan(scan).house)
         mp = {house.categories[o.category].mpcat40_index for o in house.objects}
         assert set(class_by_mpcat40()) <= mp, "every house holds all 17 classes"
         assert {1, 2, 17} <= mp  # wall, floor, ceiling
@@ -64,15 +64,15 @@ def test_house_content_all_classes_and_obb_convention(tiny_world):
         assert np.ptp(yaws) > 1.0, "objects have arbitrary yaw"
 
 
-def test_readers_round_trip_synth_output(tiny_world, tmp_path):
+def test_readers_round_trip_synth_output(any_world, tmp_path):
     """Every reader parses what synth wrote, and writing the parsed object back gives the same bytes."""
     from m3d2.io.conf import write_conf
     from m3d2.io.connectivity import write_connectivity
     from m3d2.io.ply import write_house_ply
     from m3d2.io.tasks import write_bboxes, write_r2r, write_reverie
 
-    w = WorldPaths(tiny_world)
-    scan = scans_of(tiny_world)[0]
+    w = WorldPaths(any_world)
+    scan = scans_of(any_world)[0]
     sp = w.scan(scan)
     house = read_house(sp.house)
     mesh = read_house_ply(sp.ply)
@@ -98,9 +98,9 @@ def test_readers_round_trip_synth_output(tiny_world, tmp_path):
     assert with_faces <= set(range(len(house.objects)))
 
 
-def test_conf_matches_house_images(tiny_world):
+def test_conf_matches_house_images(any_world):
     """.conf camera-to-world equals the inverse of the .house I-line world-to-camera; K agrees."""
-    sp = WorldPaths(tiny_world).scan(scans_of(tiny_world)[1])
+    sp = WorldPaths(any_world).scan(scans_of(any_world)[1])
     house, conf = read_house(sp.house), read_conf(sp.conf)
     by_name = conf.by_color_name()
     assert len(by_name) == len(house.images)
@@ -110,7 +110,7 @@ def test_conf_matches_house_images(tiny_world):
         np.testing.assert_allclose(scan.K, np.asarray(im.K), atol=1e-12)
         np.testing.assert_allclose(scan.cam_to_world[:3, 3], im.position, atol=1e-9)
     fx = np.array([s.K[0, 0] for s in conf.scans])
-    np.testing.assert_allclose(fx, 1076 * 64 / 1280, rtol=0.01)
+    np.testing.assert_allclose(fx, 1076 * house.images[0].width / 1280, rtol=0.01)
 
 
 def test_depth_reprojection_pins_the_camera_convention(tiny_world):
@@ -152,12 +152,12 @@ def test_depth_reprojection_pins_the_camera_convention(tiny_world):
     assert np.mean(err < 2.0) > 0.8  # the rest sit on depth edges, where the pixel centre sees another surface
 
 
-def test_depth_backprojection_lands_on_the_mesh(tiny_world):
+def test_depth_backprojection_lands_on_the_mesh(any_world):
     """Exact form of the convention: the ray through a pixel centre (u = col + 0.5, v = row + 0.5) of the
     OpenCV camera, scaled to the PNG's z-depth, ends on the mesh surface (to within the 0.25 mm depth units)."""
     import open3d as o3d
 
-    sp = WorldPaths(tiny_world).scan(scans_of(tiny_world)[2])
+    sp = WorldPaths(any_world).scan(scans_of(any_world)[2])
     mesh, conf = read_house_ply(sp.ply), read_conf(sp.conf)
     scene = build_scene(mesh.vertices, mesh.faces)
     for scan in conf.scans[::17]:
@@ -173,9 +173,9 @@ def test_depth_backprojection_lands_on_the_mesh(tiny_world):
         assert np.quantile(dist, 0.99) < 2e-3, scan.depth_name
 
 
-def test_connectivity_matches_house(tiny_world):
-    w = WorldPaths(tiny_world)
-    for scan in scans_of(tiny_world):
+def test_connectivity_matches_house(any_world):
+    w = WorldPaths(any_world)
+    for scan in scans_of(any_world):
         house = read_house(w.scan(scan).house)
         nodes = read_connectivity(w.connectivity(scan))
         assert [n.image_id for n in nodes] == [p.name for p in house.panoramas]
@@ -190,9 +190,9 @@ def test_connectivity_matches_house(tiny_world):
         assert 0.9 < np.median(lengths) < 3.0
 
 
-def test_paths_follow_unobstructed_edges(tiny_world):
-    w = WorldPaths(tiny_world)
-    graphs = {s: nav_graph(read_connectivity(w.connectivity(s))) for s in scans_of(tiny_world)}
+def test_paths_follow_unobstructed_edges(any_world):
+    w = WorldPaths(any_world)
+    graphs = {s: nav_graph(read_connectivity(w.connectivity(s))) for s in scans_of(any_world)}
     for dataset, reader in (("R2R", read_r2r), ("REVERIE", read_reverie)):
         for split in ("train", "val_seen", "val_unseen"):
             items = reader(w.task(dataset, split))
@@ -208,8 +208,8 @@ def test_paths_follow_unobstructed_edges(tiny_world):
     assert test and all(len(it.path) == 1 and it.distance is None for it in test)
 
 
-def test_reverie_targets_are_seen_from_the_goal(tiny_world):
-    w = WorldPaths(tiny_world)
+def test_reverie_targets_are_seen_from_the_goal(any_world):
+    w = WorldPaths(any_world)
     bboxes = read_bboxes(w.bboxes)
     items = read_reverie(w.task("REVERIE", "train"))
     assert items

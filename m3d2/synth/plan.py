@@ -84,20 +84,13 @@ def _storey(rng, level, base, height, xs, ys, types, stair_column, first_index) 
     doors: list[Door] = []
 
     def door(a: Room, b: Room, axis: int, width=DOOR_WIDTH, frame=True):
-        """A door in the wall a shares with b (a on the low side); centred at random along the shared part."""
+        """A door in the wall a shares with b (a on the low side), at random along the shared part; an open
+        passage (no frame) is centred on it."""
         other = 1 - axis
         lo, hi = max(a.lo[other], b.lo[other]), min(a.hi[other], b.hi[other])
-        margin = 0.5 + width / 2 if frame else (hi - lo) / 2  # open passages: centred
-        doors.append(
-            Door(
-                (a.index, b.index),
-                axis,
-                float(a.hi[axis]),
-                float(rng.uniform(lo + margin, hi - margin)),
-                width,
-                frame=frame,
-            )
-        )
+        margin = 0.5 + width / 2
+        center = rng.uniform(lo + margin, hi - margin) if frame else (lo + hi) / 2
+        doors.append(Door((a.index, b.index), axis, float(a.hi[axis]), float(center), width, frame=frame))
 
     for i in range(nx):
         if i + 1 < nx:  # corridor joints: open passages nearly as wide as the corridor
