@@ -42,7 +42,7 @@ RULES: dict[str, str] = {
     "door": "the door *4 | the doorway *4 | the open door | the doorframe | the opening | the opening in the wall "
     "| the open doorway",
     "across": "across *3 | through *3 | along | straight through | all the way across | over to the other side of "
-    "| traverse | cross over | make your way across",
+    "| traverse | cross over | make your way across | to the opposite side of",
     "down": "down *3 | along *2 | through | the length of",
     "to_end": "<walk> to the end of {room} *3 | <walk> all the way down {room} *2 "
     "| <walk> to the far end of {room} *2 | <walk> to the other end of {room} | follow {room} to its end "
@@ -66,7 +66,7 @@ RULES: dict[str, str] = {
     "| from your starting point, | starting out, | right away, | initially, | from here, | so, | now, "
     "| to get started, | first things first, | from the start, | from this spot, | at the start, | for this one, "
     "| to begin with, | okay so, | at first, | as a first step, | first off, | for starters, | to kick things off, "
-    "| well, | ok,",
+    "| well, | ok, | first up, | to get going, | step one:",
     # Turns: the planner picks the class from the angle, the grammar only the words.
     "turn_left": "turn left *10 | make a left *3 | hang a left *2 | take a left *4 | go left | turn to your left *2 "
     "| make a left turn | take a left turn | swing left | head left | turn to the left | pivot left "
@@ -93,7 +93,7 @@ RULES: dict[str, str] = {
     "around": "turn around *10 | turn all the way around | turn back | make a u-turn | do a u-turn | spin around "
     "| do an about-face | face the opposite direction | turn to face the other way | reverse direction "
     "| turn 180 degrees | rotate 180 degrees | pivot around | turn yourself around | double back | turn on your heel "
-    "| about turn | flip around | wheel around",
+    "| about turn | flip around | wheel around | turn to face behind you",
     "straight": "go straight *6 | continue forward *3 | walk straight ahead *3 | keep going straight *2 "
     "| head straight | go forward *2 | move forward | continue straight | carry on straight | walk forward *2 "
     "| keep straight | go straight ahead | proceed straight | go directly forward | keep heading forward "
@@ -107,7 +107,7 @@ RULES: dict[str, str] = {
     "| spin around to the left | turn back over your left shoulder",
     "around_right": "turn around to your right | turn around clockwise | spin around to the right "
     "| turn back over your right shoulder",
-    "manner": " *12 | slowly | carefully | steadily | calmly | gently | briskly | quietly",
+    "manner": " *12 | slowly | carefully | steadily | calmly | gently | briskly | quietly | cautiously | casually",
     "ing_left": "turning left *3 | making a left | taking a left | hanging a left | going left",
     "ing_right": "turning right *3 | making a right | taking a right | hanging a right | going right",
     "ing_around": "turning around *3 | making a u-turn | turning back",
@@ -132,7 +132,7 @@ RULES: dict[str, str] = {
     "pass": "pass *5 | walk past *5 | go past *4 | move past | continue past | head past | walk by *2 | go by "
     "| stroll past | make your way past | squeeze past | slip past | brush past | go alongside | keep walking past "
     "| travel past | stride past | walk alongside | proceed past | move along past | skirt past | edge past "
-    "| brush by | glide past",
+    "| brush by | glide past | walk beside | go beside | pass alongside",
     "on_side": "on your {side} *8 | to your {side} *4 | on the {side} *2 | at your {side} | on the {side} side "
     "| to the {side} | on your {side} hand side | off to your {side}",
     "towards": "towards *5 | toward *4 | in the direction of | straight for | up to *2 | over to | on towards "
@@ -143,7 +143,8 @@ RULES: dict[str, str] = {
     "| you'll be passing {obj} <on_side> | keep an eye out for {obj} <on_side> | you will walk by {obj} <on_side> "
     "| {obj} should be <on_side> | notice {obj} <on_side> as you go | you'll catch sight of {obj} <on_side> "
     "| {obj} comes into view <on_side> | {obj} will be visible <on_side> | you can't miss {obj} <on_side> "
-    "| {obj} sits <on_side> | spot {obj} <on_side> as you go",
+    "| {obj} sits <on_side> | spot {obj} <on_side> as you go | {obj} will appear <on_side> "
+    "| glance to your {side} and you'll see {obj}",
     "ignore": "ignore {obj} <on_side> *3 | don't go through {obj} <on_side> *2 | do not take {obj} <on_side> "
     "| skip {obj} <on_side> | walk past {obj} <on_side> without going through it | pass by {obj} <on_side>",
     "count_pass": "<pass> {count} {plural} <on_side> *3 | {count} {plural} will be <on_side> "
@@ -152,7 +153,8 @@ RULES: dict[str, str] = {
     "| there are {count} {plural} <on_side> as you go",
     "watch": "watch out for {obj} *2 | careful not to bump into {obj} *2 | mind {obj} | be careful around {obj} "
     "| avoid bumping into {obj} | steer clear of {obj} | squeeze by {obj} | step around {obj} | go around {obj} "
-    "| walk around {obj} | make your way around {obj} | take care around {obj} | don't knock into {obj} | dodge {obj}",
+    "| walk around {obj} | make your way around {obj} | take care around {obj} | don't knock into {obj} | dodge {obj} "
+    "| be mindful of {obj} | mind your step around {obj}",
     "keep_side": "stay to the {other} of {obj} *2 | pass to the {other} of {obj} *2 "
     "| go around the {other} side of {obj} | keep to the {other} of {obj} | walk on the {other} side of {obj} "
     "| make sure {obj} stays <on_side> | pass {obj}, keeping it <on_side>",
@@ -187,7 +189,7 @@ RULES: dict[str, str] = {
     "| stop and wait | stop there | stop right away | come to a standstill | stop in your tracks",
     "stay": "<stop> *12 | stand *2 | stay | remain | stand still | wait patiently | stay put | come to rest "
     "| wait quietly | stand and wait | position yourself | hold your position | linger | settle | stand there "
-    "| stay right there",
+    "| stay right there | pull up | park yourself | plant yourself",
     "stop_at": "<stay> <beside_rel> {beside} *6 | <stay> in front of {ahead} *3 | <stay> facing {ahead} *2 "
     "| <stop> just before {ahead} | <stay> directly in front of {ahead} | <stay> with {side_obj} <on_side> *3 "
     "| <stop> once {side_obj} is <on_side> | <stop> when you have passed {behind} | <stop> just past {behind} *2 "
@@ -204,7 +206,8 @@ RULES: dict[str, str] = {
     "| the route ends at {target} | the spot you want is at {target} | that is it once you reach {target} "
     "| you've made it once you reach {target} | that is all: {target} is the goal | arrival is at {target} "
     "| you should now be at your destination, {target} | you will have arrived once you are at {target} "
-    "| {target} is the finish | consider yourself done at {target}",
+    "| {target} is the finish | consider yourself done at {target} | {target} is where your journey ends "
+    "| the trip ends at {target}",
     "final": ", and <stop_at>. *5 | ; <stop_at>. *2 | , then <stop_at>. *2 | <final_sentence> *8",
     "final_sentence": ". <stop_at>. *10 | . <stop_at> <there>. *2 | . <done>. *3 | . Finally, <stop_at>. *2 "
     "| . <stop_at> and wait there. | . <stop_at>, and you are done. *2 | . <stop_at> and you're there. "
@@ -215,7 +218,8 @@ RULES: dict[str, str] = {
     "| . <stop_at>. That is your destination. | . <stop_at>. This is where the route ends. "
     "| . <stop_at> and wait for further instructions. | . <stop_at>, then await further instructions. "
     "| . <stop_at>. That's the end of the route. | . <stop_at>. That is your final position. "
-    "| . <stop_at>. Well done. | . <stop_at>. This is the endpoint.",
+    "| . <stop_at>. Well done. | . <stop_at>. This is the endpoint. | . <stop_at>. Mission accomplished. "
+    "| . <stop_at>. You're all set. | . <stop_at>. Job done. | . <stop_at>. That should be it.",
     "there": "there | right there | at that spot | in that spot | in place | ",
     # Goal-only.
     "go_to": "go to *6 | walk to *5 | head to *3 | make your way to *3 | proceed to *2 | find *2 | go into *2 "
@@ -223,11 +227,12 @@ RULES: dict[str, str] = {
     "| find your way to | locate | go on to | head toward",
     "goal_open": "<go_to> {goal} *10 | get to {goal} | find and enter {goal} | reach {goal} | aim for {goal} "
     "| get over to {goal} | go find {goal} | walk on to {goal} | head straight to {goal} | go all the way to {goal} "
-    "| make it to {goal}",
+    "| make it to {goal} | track down {goal} | seek out {goal} | venture to {goal}",
     "goal_state": "your goal is {goal} | you need to get to {goal} | the destination is {goal} "
     "| you want to reach {goal} | you're going to {goal} | the target is {goal} | you are heading for {goal} "
     "| the goal is in {goal} | your final destination is {goal} | the place you want is {goal} "
-    "| you are looking for {goal} | you should end up in {goal} | the room you want is {goal}",
+    "| you are looking for {goal} | you should end up in {goal} | the room you want is {goal} | {goal} is your target "
+    "| you are bound for {goal}",
     "via": "by way of {via} | via {via} *2 | passing through {via} *2 | going through {via} | through {via} "
     "| crossing {via}",
     "trip": "it's a short walk *2 | it is not far | it's only a few steps | this one is quick | it's close by",
@@ -1162,6 +1167,8 @@ def _distance(metres: float, g: Grammar) -> str:
             (round(metres * 1.09), "yards"),
         ]
     )
+    if unit in ("steps", "paces") and n in (6, 12) and g.chance(0.5):
+        return f"{g('<about>')} {'half a dozen' if n == 6 else 'a dozen'} {unit}"
     return f"{g('<about>')} {NUMBERS[n] if n < len(NUMBERS) else n} {unit}"
 
 
