@@ -28,7 +28,7 @@ def test_houses_have_real_scan_sizes(bench_world):
     w = WorldPaths(bench_world)
     for scan in _scans(bench_world):
         included = [n for n in read_connectivity(w.connectivity(scan)) if n.included]
-        assert 60 <= len(included) <= 200, (scan, len(included))
+        assert 60 <= len(included) <= 150, (scan, len(included))
         house = read_house(w.scan(scan).house)
         kinds = [r.label for r in house.regions]
         assert kinds.count("b") >= 2 and kinds.count("h") >= 3, "several rooms of one kind, corridors"

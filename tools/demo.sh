@@ -8,7 +8,7 @@
 # NAV_ARGS alike for train-nav; AUG (default 120): extra train-only R2R paths per train house (m3d2 synth --aug-paths).
 # PRESET=benchmark runs the same steps on the benchmark world (m3d2 synth --preset benchmark: HOUSES 60, SIZE
 # 160x128, AUG 0 unless given); DET_FROM=RUN reuses the detector of an earlier run folder (RUN/best.pt) instead of
-# training one (e.g. the demo's on the benchmark world: DEMO=bench PRESET=benchmark DET_FROM=demo/det).
+# training one (e.g. the demo's on the benchmark world: DEMO=demo_bench PRESET=benchmark DET_FROM=demo/det).
 # A rerun after an interruption continues: complete steps are skipped (markers in $DEMO/.steps, see
 # tools/demo_steps.py) and an interrupted detector or navigator run is resumed from its last.pt with --resume.
 set -euo pipefail

@@ -38,7 +38,7 @@ from m3d2.synth.rig import panorama_rig, sample_intrinsics
 
 TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
 MIN_INCLUDED = 8
-MIN_INCLUDED_LARGE = 60
+MIN_INCLUDED_LARGE, MAX_INCLUDED_LARGE = 60, 150  # real scans: about 117 included viewpoints on average
 PLANS = ("small", "large")
 LANGUAGES = ("templates", "grammar")
 
@@ -142,7 +142,9 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     sp = paths.scan(scan)
     W, H = cfg.width, cfg.height
 
-    min_included = MIN_INCLUDED if cfg.plan == "small" else MIN_INCLUDED_LARGE
+    min_included, max_included = (
+        (MIN_INCLUDED, 10**9) if cfg.plan == "small" else (MIN_INCLUDED_LARGE, MAX_INCLUDED_LARGE)
+    )
     for _ in range(20):
         if cfg.plan == "small":
             layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
@@ -153,10 +155,10 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         visible, unobstructed, included = navigation_graph(
             renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge
         )
-        if included.sum() >= min_included:
+        if min_included <= included.sum() <= max_included:
             break
     else:
-        raise RuntimeError(f"house {house_index}: no layout with {min_included} connected viewpoints")
+        raise RuntimeError(f"house {house_index}: no layout with {min_included}-{max_included} connected viewpoints")
 
     names = [rng_names.bytes(16).hex() for _ in range(len(layout.viewpoints))]
     intrinsics = sample_intrinsics(rng_rig, W, H)
