@@ -2,16 +2,18 @@
 
 A storey is a row of columns crossed by a corridor: a band of rooms on each side of it, every room opening onto
 the corridor (closets may open onto the neighbouring room instead), corridor segments joined by open passages,
-a living / dining / kitchen pair sometimes open-plan. A two-storey house stacks a second storey on the same
-columns; a straight staircase along the outer wall of one column climbs from the lower "stairs" room to the one
-above it, through an opening in the ceiling below and the floor above, guarded by a railing upstairs; viewpoints
-on its treads join the two navigation graphs as the stair viewpoints of real scans do.
+the shared rooms (living, dining, kitchen, family, entry) often one open-plan space. A two-storey house stacks a
+second storey on the same columns; a straight staircase along the outer wall of one column climbs from the lower
+"stairs" room to the one above it, through an opening in the ceiling below and the floor above, guarded by a
+railing upstairs; viewpoints on its treads join the two navigation graphs as the stair viewpoints of real scans do.
 
 Everything reuses the small-house machinery of :mod:`m3d2.synth.layout` (walls, windows, furnishing, the
 Poisson-disk viewpoints); each storey is laid out at z = 0 and lifted to its floor height.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from shapely.geometry import box as shapely_box
@@ -48,11 +50,14 @@ CORRIDOR_CONTENTS = [("picture", (1, 2), 0.9), ("mirror", (1, 1), 0.2), ("ceilin
 OPEN_ROOMS = {"living room", "dining room", "kitchen", "family room", "entryway", "porch"}
 
 
+@dataclass
 class Storey:
-    """The rooms, doors and the stair geometry of one storey, in the house frame, before it is furnished."""
+    """The rooms and doors of one storey (house frame, laid out at z = 0) and its floor height ``base``."""
 
-    def __init__(self, level: int, base: float, height: float, rooms: list[Room], doors: list[Door]):
-        self.level, self.base, self.height, self.rooms, self.doors = level, base, height, rooms, doors
+    level: int
+    base: float
+    rooms: list[Room]
+    doors: list[Door]
 
 
 def _columns(rng, n: int, stair_column: int | None, stair_length: float) -> np.ndarray:
@@ -114,7 +119,7 @@ def _storey(rng, level, base, height, xs, ys, types, stair_column, first_index) 
                 door(room, neighbour, 0, width=float(depth - 1.2), frame=False)
             elif rng.random() < 0.25:
                 door(room, neighbour, 0)
-    return Storey(level, base, height, rooms, doors)
+    return Storey(level, base, rooms, doors)
 
 
 def _lift(objects: list[SceneObject], dz: float) -> None:
