@@ -28,7 +28,7 @@ from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import write_house_ply
 from m3d2.io.tasks import BBoxEntry, write_bboxes, write_r2r, write_reverie
 from m3d2.synth.catalog import LEVEL_STRUCTURE, STRUCTURE
-from m3d2.synth.instructions import HouseTasks, sample_r2r, sample_reverie, view_boxes
+from m3d2.synth.instructions import LANGUAGES, HouseTasks, sample_r2r, sample_reverie, view_boxes
 from m3d2.synth.layout import generate_layout
 from m3d2.synth.navgraph import connectivity_nodes, navigation_graph
 from m3d2.synth.plan import generate_large_layout
@@ -40,7 +40,6 @@ TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
 MIN_INCLUDED = 8
 MIN_INCLUDED_LARGE, MAX_INCLUDED_LARGE = 60, 150  # real scans: about 117 included viewpoints on average
 PLANS = ("small", "large")
-LANGUAGES = ("templates", "grammar")
 
 
 @dataclass(frozen=True)
@@ -229,9 +228,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     )
     base = (house_index + 1) * 10000
     hide = split == "test"
-    lang = {"language": cfg.language} if cfg.language != "templates" else {}
-    r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), **lang}
-    rev_kw = {"hops": tuple(cfg.reverie_hops), **lang}
+    r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), "language": cfg.language}
+    rev_kw = {"hops": tuple(cfg.reverie_hops), "language": cfg.language}
     r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide, **r2r_kw)
     reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide, **rev_kw)
     if split == "train":
