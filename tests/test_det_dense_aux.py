@@ -53,7 +53,7 @@ def test_bev_targets_hand_case():
         [[0.1, 0.2, 0, 1, 1, 1, 0], [4.9, -4.9, 0, 1, 1, 1, 0], [6.0, 0, 0, 1, 1, 1, 0], [0.3, 0.0, 1, 1, 1, 1, 0]],
         dtype=torch.float64,
     )
-    cls, codes, has = bev_targets(boxes, torch.tensor([3, 5, 1, 8]), (11, 11), (-5.0, 5.0), (-5.0, 5.0), 17)
+    cls, codes, has = bev_targets(boxes, torch.tensor([3, 5, 1, 8]), (11, 11), (-5.0, 5.0), (-5.0, 5.0), 17, "sincos")
     assert has.nonzero().flatten().tolist() == [10, 60]  # (col 10, row 0) and the centre cell; x = 6 is outside
     assert cls.nonzero().tolist() == [[10, 5], [60, 3], [60, 8]]  # two classes share the centre cell
     cell = 10 / 11

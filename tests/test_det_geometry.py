@@ -17,11 +17,11 @@ def random_canonical_boxes(n, seed=0):
 
 def test_decode_encode_round_trip_on_canonical_boxes():
     b = random_canonical_boxes(200)
-    codes = encode_boxes(torch.from_numpy(b))
+    codes = encode_boxes(torch.from_numpy(b), "sincos")
     assert codes.shape == (200, 8)
-    np.testing.assert_allclose(decode_boxes(codes).numpy(), b, atol=1e-12)
+    np.testing.assert_allclose(decode_boxes(codes, "sincos").numpy(), b, atol=1e-12)
     # hand value: yaw 0 box of size 1 x 0.5 x 2
-    c = encode_boxes(torch.tensor([[1.0, 2.0, 3.0, 1.0, 0.5, 2.0, 0.0]], dtype=torch.float64))
+    c = encode_boxes(torch.tensor([[1.0, 2.0, 3.0, 1.0, 0.5, 2.0, 0.0]], dtype=torch.float64), "sincos")
     np.testing.assert_allclose(c[0].numpy(), [1, 2, 3, 0, np.log(0.5), np.log(2), 0, 1])
 
 

@@ -91,15 +91,16 @@ def test_criterion_terms_and_weights():
 def test_perfect_predictions_have_zero_box_loss_and_are_recovered_by_postprocess():
     boxes = torch.tensor([[1.0, 2.0, -0.5, 1.2, 0.6, 0.8, 0.3], [-2.0, 0.5, 0.0, 0.9, 0.9, 1.5, -1.0]])
     codes = torch.zeros(1, 5, 8)
-    codes[0, [3, 1]] = encode_boxes(boxes)
+    codes[0, [3, 1]] = encode_boxes(boxes, "sincos")
     logits = torch.full((1, 5, 17), -8.0)
     logits[0, 3, 4] = logits[0, 1, 7] = 8.0
     crit, _ = build_criterion(DetConfig())
     terms = crit(
-        {"logits": logits[None], "codes": codes[None]}, [{"labels": torch.tensor([4, 7]), "codes": encode_boxes(boxes)}]
+        {"logits": logits[None], "codes": codes[None]},
+        [{"labels": torch.tensor([4, 7]), "codes": encode_boxes(boxes, "sincos")}],
     )
     assert float(terms["loss_bbox"]) < 1e-6
-    det = postprocess(logits, codes, topk=2)[0]
+    det = postprocess(logits, codes, topk=2, yaw_code="sincos")[0]
     assert sorted(det.labels.tolist()) == [4, 7]
     np.testing.assert_allclose(det.boxes[np.argsort(det.labels)], boxes.numpy(), atol=1e-6)
 
@@ -107,7 +108,7 @@ def test_perfect_predictions_have_zero_box_loss_and_are_recovered_by_postprocess
 @pytest.mark.parametrize("k", [1, 20])
 def test_postprocess_topk_is_sorted(k):
     logits, codes, _ = random_problem(B=2)
-    dets = postprocess(logits, codes, topk=k)
+    dets = postprocess(logits, codes, topk=k, yaw_code="sincos")
     for d in dets:
         assert len(d.scores) == k and np.all(np.diff(d.scores) <= 0)
         assert np.all(d.boxes[:, 3] >= d.boxes[:, 4]) and np.all(

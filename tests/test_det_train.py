@@ -42,11 +42,11 @@ def test_overfit_recovers_the_boxes(tmp_path):
     curve = losses(tmp_path)
     assert curve[-1][1] < 0.1 * curve[0][1]
     model, cfg = load_model(tmp_path / "last.pt")
-    ds = DetectionDataset(reader, reader.keys("train"), cfg.data.image_size)
+    ds = DetectionDataset(reader, reader.keys("train"), cfg.data.image_size, cfg.model.yaw_code)
     batch = collate([ds[i] for i in range(len(ds))])
     with torch.no_grad():
         out = model(batch["K"], batch["cam2ego"], images=batch["images"])
-    for det, target in zip(postprocess(out["logits"][-1], out["codes"][-1], 12), batch["targets"]):
+    for det, target in zip(postprocess(out["logits"][-1], out["codes"][-1], 12, cfg.model.yaw_code), batch["targets"]):
         confident = det.scores > 0.3
         assert confident.sum() == len(target["labels"])  # one confident detection per box, no extras
         for label, box in zip(target["labels"].numpy(), target["boxes"].numpy()):

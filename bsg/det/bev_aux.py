@@ -42,7 +42,7 @@ def bev_targets(
     x_range: tuple[float, float],
     y_range: tuple[float, float],
     num_classes: int,
-    yaw_code: str = "sincos",
+    yaw_code: str,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Targets of one viewpoint: boxes (n, 7) ego frame, labels (n,). Returns ``cls`` (Q, C) in {0, 1},
     ``codes`` (Q, 8) (the centre as the offset from the cell centre, metres) and ``has`` (Q,) bool (cells

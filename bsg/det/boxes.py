@@ -23,7 +23,7 @@ MIN_SIZE = 1e-3  # metres; sizes are clamped before the log
 YAW_CODES = {"sincos": 1.0, "sincos2": 2.0}  # name -> angle multiplier
 
 
-def encode_boxes(boxes: torch.Tensor, yaw_code: str = "sincos") -> torch.Tensor:
+def encode_boxes(boxes: torch.Tensor, yaw_code: str) -> torch.Tensor:
     """(..., 7) boxes -> (..., 8) encodings ``(cx, cy, cz, log dx, log dy, log dz, sin k yaw, cos k yaw)``
     with ``k`` = 1 (``sincos``) or 2 (``sincos2``)."""
     k = YAW_CODES[yaw_code]
@@ -31,7 +31,7 @@ def encode_boxes(boxes: torch.Tensor, yaw_code: str = "sincos") -> torch.Tensor:
     return torch.cat([centre, size.clamp_min(MIN_SIZE).log(), (k * yaw).sin(), (k * yaw).cos()], dim=-1)
 
 
-def decode_boxes(codes: torch.Tensor, yaw_code: str = "sincos") -> torch.Tensor:
+def decode_boxes(codes: torch.Tensor, yaw_code: str) -> torch.Tensor:
     """(..., 8) encodings -> (..., 7) boxes; yaw = atan2(sin, cos) / k (the pair need not be unit length)."""
     k = YAW_CODES[yaw_code]
     centre, log_size, sin, cos = codes[..., 0:3], codes[..., 3:6], codes[..., 6:7], codes[..., 7:8]

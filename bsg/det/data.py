@@ -65,9 +65,9 @@ class DetectionDataset(Dataset):
         reader,
         keys,
         image_size: tuple[int, int],
+        yaw_code: str,
         box_mode: str = "obb",
         bev_range=None,
-        yaw_code: str = "sincos",
         augment: GeometricAugment | None = None,
     ):
         self.reader, self.keys = reader, list(keys)
@@ -119,9 +119,9 @@ def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool 
         reader,
         keys,
         d.image_size,
+        m.yaw_code,
         m.box_mode,
         (*m.x_range, *m.y_range) if keep_in_range else None,
-        m.yaw_code,
         augment,
     )
 

@@ -202,7 +202,7 @@ def train(
         echo(f"git {revision}  world {info.world}  device {device}  train {len(train_keys)}  val {len(val_keys)}")
         echo(f"precision: {'bfloat16 autocast' if amp else 'float32'} ({amp_reason}); config: {out / 'config.yaml'}")
         if evaluator is None:
-            echo("validation: m3d2 eval unavailable, best.pt is chosen by validation loss")
+            echo("validation: no m3d2 evaluator, best.pt is chosen by validation loss")
     summary = trainer.fit(stop_after)
     shutdown(info)
     return summary

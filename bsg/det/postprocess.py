@@ -21,10 +21,11 @@ class Detections:
 
 
 @torch.no_grad()
-def postprocess(logits: torch.Tensor, codes: torch.Tensor, topk: int, yaw_code: str = "sincos") -> list[Detections]:
+def postprocess(logits: torch.Tensor, codes: torch.Tensor, topk: int, yaw_code: str) -> list[Detections]:
     """logits (B, Q, C) and codes (B, Q, 8) of the last decoder layer (yaw encoded as ``yaw_code``, see
-    :mod:`bsg.det.boxes`) -> one :class:`Detections` per viewpoint, the ``topk`` highest sigmoid scores over
-    all (query, class) pairs (a query may appear with several classes, as DETR3D's post-processing)."""
+    :mod:`bsg.det.boxes`; the model's ``model.yaw_code``, no default) -> one :class:`Detections` per
+    viewpoint, the ``topk`` highest sigmoid scores over all (query, class) pairs (a query may appear with
+    several classes, as DETR3D's post-processing)."""
     B, Q, C = logits.shape
     scores = logits.float().sigmoid().flatten(1)  # (B, Q*C)
     top, flat = scores.topk(min(topk, Q * C), dim=1)  # (B, k)

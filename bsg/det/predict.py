@@ -1,8 +1,9 @@
 """``bsg predict``: detections of a split in the predictions table that ``m3d2 eval`` reads.
 
-Table (Parquet): one row per detection, columns ``scan, viewpoint, class_name`` (str), ``score`` (float64 in
-[0, 1]), ``cx, cy, cz, dx, dy, dz, yaw`` (float64; ego frame, gravity centre, full extents, canonical
-``dx >= dy``, ``yaw in [-pi/2, pi/2)``). Rows are ordered by key, then by descending score.
+Table (Parquet, :data:`m3d2.eval.predictions.PREDICTION_SCHEMA`): one row per detection, columns ``scan,
+viewpoint, class_name`` (str), ``score`` (float64 in [0, 1]), ``cx, cy, cz, dx, dy, dz, yaw`` (float64; ego
+frame, gravity centre, full extents, canonical ``dx >= dy``, ``yaw in [-pi/2, pi/2)``). Rows are ordered by
+key, then by descending score.
 """
 
 from __future__ import annotations
@@ -24,36 +25,34 @@ from bsg.det.postprocess import Detections, postprocess
 from bsg.runtime.distributed import resolve_device
 from m3d2.annotations import SPLITS, class_names
 from m3d2.errors import InputError
+from m3d2.eval import predictions as m3d2_predictions
 from m3d2.io.atomic import atomic_write
-
-BOX_COLUMNS = ("cx", "cy", "cz", "dx", "dy", "dz", "yaw")
+from m3d2.shards.schema import BOX_COLUMNS
 
 
 def predictions_table(results: list[tuple[tuple[str, str], Detections]], min_score: float = 0.0) -> pa.Table:
-    """Rows of every viewpoint's detections with ``score >= min_score`` (schema in the module docstring)."""
+    """Rows of every viewpoint's detections with ``score >= min_score``, built by
+    :func:`m3d2.eval.predictions.predictions_table` (schema in the module docstring)."""
     names = np.asarray(class_names())
-    cols: dict[str, list] = {"scan": [], "viewpoint": [], "class_name": [], "score": [], "boxes": []}
-    for (scan, vp), det in sorted(results, key=lambda r: r[0]):
+    scan: list[str] = []
+    viewpoint: list[str] = []
+    class_name: list[str] = []
+    scores, boxes = [np.zeros(0)], [np.zeros((0, len(BOX_COLUMNS)))]
+    for (s, vp), det in sorted(results, key=lambda r: r[0]):
         keep = det.scores >= min_score
         n = int(keep.sum())
-        cols["scan"] += [scan] * n
-        cols["viewpoint"] += [vp] * n
-        cols["class_name"] += names[det.labels[keep]].tolist()
-        cols["score"].append(det.scores[keep])
-        cols["boxes"].append(det.boxes[keep])
-    scores = np.concatenate(cols["score"]) if cols["score"] else np.zeros(0)
-    boxes = np.concatenate(cols["boxes"]) if cols["boxes"] else np.zeros((0, 7))
-    arrays = {
-        "scan": pa.array(cols["scan"], pa.string()),
-        "viewpoint": pa.array(cols["viewpoint"], pa.string()),
-        "class_name": pa.array(cols["class_name"], pa.string()),
-        "score": pa.array(scores.astype(np.float64)),
-    }
-    arrays.update({c: pa.array(boxes[:, i].astype(np.float64)) for i, c in enumerate(BOX_COLUMNS)})
-    return pa.table(arrays)
+        scan += [s] * n
+        viewpoint += [vp] * n
+        class_name += names[det.labels[keep]].tolist()
+        scores.append(det.scores[keep])
+        boxes.append(det.boxes[keep])
+    return m3d2_predictions.predictions_table(
+        scan, viewpoint, class_name, np.concatenate(scores), np.concatenate(boxes)
+    )
 
 
 def write_predictions(table: pa.Table, path: str | os.PathLike) -> None:
+    """Write ``table`` atomically as Parquet (whatever the suffix of ``path``)."""
     with atomic_write(path, "wb") as f:
         pq.write_table(table, f)
 
@@ -67,9 +66,9 @@ def to_device(batch: dict, device: torch.device) -> dict:
 
 
 @torch.no_grad()
-def predict(model, loader, device: torch.device, topk: int, progress: bool = True, yaw_code: str = "sincos") -> list:
-    """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode; ``yaw_code`` the model's
-    ``model.yaw_code``)."""
+def predict(model, loader, device: torch.device, topk: int, yaw_code: str, progress: bool = True) -> list:
+    """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode; ``yaw_code`` the
+    ``model.yaw_code`` of the checkpoint's config: no default, a wrong one gives wrong yaws)."""
     model.eval()
     results = []
     for batch in tqdm(loader, desc="predict", disable=not progress, leave=False):
@@ -109,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         model, cfg = load_model(args.ckpt, device)
         ds = build_dataset(cfg, reader, keys, filter_to_range=False)
         loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)
-        results = predict(model, loader, device, args.topk or cfg.model.topk, yaw_code=cfg.model.yaw_code)
+        results = predict(model, loader, device, args.topk or cfg.model.topk, cfg.model.yaw_code)
     table = predictions_table(results, args.min_score)
     write_predictions(table, args.out)
     print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split} to {args.out}")

@@ -23,6 +23,7 @@ from m3d2.errors import InputError  # noqa: E402
 from m3d2.geometry import box_corners  # noqa: E402
 from m3d2.io.atomic import write_bytes_atomic  # noqa: E402
 from m3d2.shards.render import project_edges  # noqa: E402
+from m3d2.shards.schema import BOX_COLUMNS  # noqa: E402
 
 
 def bev_extent(boxes: list[np.ndarray], bev_range: float = 5.0, margin: float = 0.5) -> float:
@@ -91,7 +92,7 @@ def predictions_from_table(path, scan: str, viewpoint: str, min_score: float):
     table = table.filter(pc.greater_equal(table["score"], min_score))
     by_name = class_by_name()
     labels = np.array([by_name[n].class_id for n in table["class_name"].to_pylist()], dtype=np.int64)
-    boxes = np.column_stack([table[c].to_numpy() for c in ("cx", "cy", "cz", "dx", "dy", "dz", "yaw")]).reshape(-1, 7)
+    boxes = np.column_stack([table[c].to_numpy() for c in BOX_COLUMNS]).reshape(-1, len(BOX_COLUMNS))
     return boxes, labels, table["score"].to_numpy()
 
 

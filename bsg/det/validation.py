@@ -13,18 +13,16 @@ from collections.abc import Callable
 
 import pyarrow as pa
 
+from m3d2.errors import InputError
+from m3d2.eval import evaluate_loaded, load_config
+from m3d2.eval.ground_truth import load_ground_truth
+from m3d2.eval.predictions import predictions_from_table
+
 
 def m3d2_evaluator(shards_root: str | os.PathLike, split: str) -> Callable[[pa.Table], dict[str, float]] | None:
-    """A function scoring a predictions table against ``split`` of the build, or None when ``m3d2.eval`` is not
-    installed or the split has no viewpoints (the engine then chooses best.pt by validation loss, and says so)."""
-    try:
-        from m3d2.eval import evaluate_loaded, load_config
-        from m3d2.eval.ground_truth import load_ground_truth
-        from m3d2.eval.predictions import predictions_from_table
-    except ImportError:
-        return None
-    from m3d2.errors import InputError
-
+    """A function scoring a predictions table against ``split`` of the build, or None when the split has no
+    viewpoints (the engine then chooses best.pt by validation loss, and says so). ``m3d2.eval`` ships with
+    ``bsg``: an error importing it is a bug and is raised, never turned into loss-based selection."""
     try:
         gt = load_ground_truth(shards_root, split)
     except InputError:

@@ -19,8 +19,7 @@ import pyarrow.dataset as ds
 from m3d2.annotations import class_names
 from m3d2.errors import FormatError, InputError
 from m3d2.eval.checksums import checksum_record
-
-BOX_COLUMNS = ("cx", "cy", "cz", "dx", "dy", "dz", "yaw")
+from m3d2.shards.schema import BOX_COLUMNS
 
 
 @dataclass(frozen=True, eq=False)

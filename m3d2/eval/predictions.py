@@ -26,14 +26,16 @@ import pyarrow.parquet as pq
 from m3d2.annotations import class_names
 from m3d2.errors import FormatError, InputError
 from m3d2.eval.checksums import checksum_record
-from m3d2.eval.ground_truth import BOX_COLUMNS, GroundTruth
+from m3d2.eval.ground_truth import GroundTruth
 from m3d2.geometry import canonical_boxes
 from m3d2.io.atomic import write_bytes_atomic, write_text_atomic
+from m3d2.shards.schema import BOX_COLUMNS
 
 STRING_COLUMNS = ("scan", "viewpoint", "class_name")
 NUMBER_COLUMNS = ("score", *BOX_COLUMNS)
 PREDICTION_COLUMNS = (*STRING_COLUMNS, *NUMBER_COLUMNS)
 
+# The one schema of a written prediction table: :func:`predictions_table` here and ``bsg predict`` build with it.
 PREDICTION_SCHEMA = pa.schema(
     [(c, pa.string()) for c in STRING_COLUMNS] + [(c, pa.float64()) for c in NUMBER_COLUMNS]
 )
@@ -235,11 +237,11 @@ def oracle_predictions(gt: GroundTruth) -> Predictions:
 
 
 def predictions_table(scan, viewpoint, class_name, score, boxes) -> pa.Table:
-    """A prediction table in the documented schema from (N,) columns and (N, 7) boxes."""
-    boxes = np.asarray(boxes, np.float64).reshape(-1, 7)
+    """A prediction table in :data:`PREDICTION_SCHEMA` from (N,) columns and (N, 7) boxes."""
+    boxes = np.asarray(boxes, np.float64).reshape(-1, len(BOX_COLUMNS))
     arrays = [pa.array(list(scan), pa.string()), pa.array(list(viewpoint), pa.string()),
               pa.array(list(class_name), pa.string()), pa.array(np.asarray(score, np.float64))]
-    arrays += [pa.array(boxes[:, i]) for i in range(7)]  # fmt: skip
+    arrays += [pa.array(boxes[:, i]) for i in range(len(BOX_COLUMNS))]  # fmt: skip
     return pa.Table.from_arrays(arrays, schema=PREDICTION_SCHEMA)
 
 
