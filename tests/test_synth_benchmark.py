@@ -13,6 +13,7 @@ from m3d2.io.connectivity import nav_graph, read_connectivity, read_scans_txt
 from m3d2.io.house import read_house
 from m3d2.io.layout import WorldPaths
 from m3d2.io.tasks import read_r2r, read_reverie
+from m3d2.synth.navgraph import prune_shortcuts
 from m3d2.synth.world import PRESETS, preset_config, synth_world
 
 
@@ -61,6 +62,55 @@ def test_two_storeys_are_joined_by_the_stairs(bench_world):
     b = max(by_floor, key=by_floor.get)
     climb = [by_floor[v] for v in nx.shortest_path(g, a, b)]
     assert np.abs(np.diff(climb)).max() < 0.6 * (high - low), "the climb goes tread by tread, no edge jumps a storey"
+
+
+def test_prune_shortcuts_drops_edges_past_a_joined_viewpoint():
+    # a (0, 0) - b (2, 0) with c (1, 0.5) joined to both: |ac| = |cb| = 1.118; 1.118 * 1.1 < 2 drops a-b,
+    # 1.118 * 2 > 2 keeps it; d far off shares no edge and changes nothing.
+    pos = np.array([[0.0, 0.0, 1.5], [2.0, 0.0, 1.5], [1.0, 0.5, 1.5], [5.0, 5.0, 1.5]])
+    edges = np.zeros((4, 4), bool)
+    for i, j in [(0, 1), (0, 2), (1, 2), (2, 3)]:
+        edges[i, j] = edges[j, i] = True
+    kept = prune_shortcuts(edges, pos, 1.1)
+    expected = edges.copy()
+    expected[0, 1] = expected[1, 0] = False
+    np.testing.assert_array_equal(kept, expected)
+    np.testing.assert_array_equal(prune_shortcuts(edges, pos, 2.0), edges)
+    # An equilateral triangle has no shortcut (at a ratio above 1: its sides are equal up to rounding).
+    tri = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, np.sqrt(3) / 2, 0.0]])
+    full = ~np.eye(3, dtype=bool)
+    np.testing.assert_array_equal(prune_shortcuts(full, tri, 1.01), full)
+
+
+def test_prune_shortcuts_keeps_components():
+    rng = np.random.default_rng(3)
+    pos = np.c_[rng.uniform(0, 12, (80, 2)), np.zeros(80)]
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    edges = (dist < 2.6) & (rng.random((80, 80)) < 0.8)
+    edges = np.triu(edges, 1)
+    edges = edges | edges.T
+    kept = prune_shortcuts(edges, pos, 1.0)
+    assert kept.sum() < edges.sum() and not (kept & ~edges).any()
+    np.testing.assert_array_equal(kept, kept.T)
+
+    def components(mask):
+        return sorted(sorted(c) for c in nx.connected_components(nx.from_numpy_array(mask.astype(int))))
+
+    assert components(kept) == components(edges)
+
+
+def test_benchmark_edges_join_neighbours(bench_world):
+    """The preset prunes shortcuts: no edge a-b has a viewpoint joined to both that is nearer to each by 1.1x."""
+    w = WorldPaths(bench_world)
+    for scan in _scans(bench_world):
+        nodes = [n for n in read_connectivity(w.connectivity(scan)) if n.included]
+        pos = np.array([n.position for n in nodes])
+        g = nav_graph(read_connectivity(w.connectivity(scan)))
+        index = {n.image_id: k for k, n in enumerate(nodes)}
+        edges = np.zeros((len(nodes), len(nodes)), bool)
+        for a, b in g.edges:
+            edges[index[a], index[b]] = edges[index[b], index[a]] = True
+        np.testing.assert_array_equal(prune_shortcuts(edges, pos, 1.1), edges)
 
 
 def test_default_world_has_no_benchmark_categories(tiny_world):

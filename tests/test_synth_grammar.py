@@ -193,3 +193,13 @@ def test_synth_world_with_the_grammar(tmp_path):
     assert len(grammar) > 2 * len(templates), (len(grammar), len(templates))
     items = read_r2r(WorldPaths(tmp_path / "grammar").task("R2R", "train"))
     assert items and all(len(set(it.instructions)) == 3 for it in items)
+
+
+def test_indefinite_articles_agree(bench_world):
+    """'an office', never 'a office': every 'a' of the benchmark world's instructions precedes a consonant sound
+    ('a u-turn' is right)."""
+    w = WorldPaths(bench_world)
+    texts = [t for split in ("train", "val_seen", "val_unseen") for it in read_r2r(w.task("R2R", split))
+             for t in it.instructions]
+    wrong = [t for t in texts if re.search(r"\ba ([aeio]|u(?!-turn))", t.lower())]
+    assert texts and not wrong, wrong[:3]

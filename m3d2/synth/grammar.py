@@ -966,8 +966,9 @@ class Referrer(Describer):
             facts["level", lv] += ["upstairs"] if lv == max(self.levels) else ["downstairs"] if lv == 0 else []
         for nb in sorted(self.adjacent[room]):
             t = h.room_types[nb]
-            the = "the" if h.room_types.count(t) == 1 else "a"
-            facts["next", t] = [f"next to {the} {w}" for w in _words_for(t, ROOM_WORDS)[:2]] + [f"beside {the} {t}"]
+            one = h.room_types.count(t) == 1  # the only one of its kind, else one of several ("an office")
+            names = [f"the {w}" if one else indefinite(f"the {w}") for w in (*_words_for(t, ROOM_WORDS)[:2], t)]
+            facts["next", t] = [f"next to {n}" for n in names[:-1]] + [f"beside {names[-1]}"]
         counts: dict[str, int] = {}
         for k in self.landmark_objects(room):
             noun = head_noun(h.object_names[k])

@@ -444,10 +444,13 @@ def _viewpoints(
     spacing: float,
     fixed=(),
     clearance=(0.55, 0.4),
+    refill: float | None = None,
 ):
     """Camera positions in free space: the ``fixed`` ones (xy, room) first (on a staircase), then one on each side
     of every door, then a Poisson-disk fill per room, ``clearance`` (wall, furniture) metres from the walls and
-    the furniture."""
+    the furniture. ``refill`` (a fraction of ``spacing``): a second fill at that closer spacing closes the gaps of
+    up to twice the spacing that a random-order fill leaves, as a scan operator would (no gap wider than
+    2 * refill * spacing remains)."""
     points, owners = [np.asarray(p, dtype=np.float64) for p, _ in fixed], [r for _, r in fixed]
     blocked = {r.index: [] for r in rooms}
     for o in objects:
@@ -469,6 +472,7 @@ def _viewpoints(
             if free[room_index].contains(Point(p)) and all(np.linalg.norm(p - q) > 1.0 for q in points):
                 points.append(p)
                 owners.append(room_index)
+    grids = {}
     for r in rooms:
         region = free[r.index]
         if region.is_empty:
@@ -477,11 +481,17 @@ def _viewpoints(
         ys = np.arange(r.lo[1], r.hi[1], 0.2)
         grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
         grid = grid + rng.uniform(-0.08, 0.08, grid.shape)
-        grid = grid[shapely.contains_xy(region, grid[:, 0], grid[:, 1])]
+        grid = grids[r.index] = grid[shapely.contains_xy(region, grid[:, 0], grid[:, 1])]
         for p in grid[rng.permutation(len(grid))]:
             if all(np.linalg.norm(p - q) >= spacing for q in points):
                 points.append(p)
                 owners.append(r.index)
+    if refill is not None:
+        for index, grid in grids.items():
+            for p in grid:  # in grid order: fills a gap from one end, not at a random point of it
+                if all(np.linalg.norm(p - q) >= refill * spacing for q in points):
+                    points.append(p)
+                    owners.append(index)
     heights = rng.uniform(1.45, 1.6, len(points))
     xyz = np.c_[np.array(points).reshape(-1, 2), heights]
     return xyz, owners, heights

@@ -2,8 +2,9 @@
 
 ``visible[i][j]``: the straight line between the two camera centres is free. ``unobstructed[i][j]``:
 visible, at most ``max_edge`` metres apart, and a body could walk it (rays at knee and hip height, and
-left and right of the centre line, are free too). ``included``: the node is in the largest connected
-component of the unobstructed graph.
+left and right of the centre line, are free too) and, with ``prune``, not a shortcut past a third viewpoint
+(see :func:`prune_shortcuts`). ``included``: the node is in the largest connected component of the
+unobstructed graph.
 """
 
 from __future__ import annotations
@@ -24,8 +25,24 @@ def segment_clear(renderer: Renderer, a: np.ndarray, b: np.ndarray) -> np.ndarra
     return ~(t < 1.0 - 1e-4)
 
 
-def navigation_graph(renderer: Renderer, positions: np.ndarray, heights: np.ndarray, max_edge: float = 3.0):
-    """Returns (visible (N, N) bool, unobstructed (N, N) bool, included (N,) bool)."""
+def prune_shortcuts(edges: np.ndarray, positions: np.ndarray, ratio: float) -> np.ndarray:
+    """The (N, N) symmetric edge mask without the shortcuts: edge a-b is dropped when some viewpoint c joined to
+    both is closer to each of them than ``|ab| / ratio`` (``ratio`` = 1 is the relative neighbourhood graph's
+    lune rule restricted to existing edges). A walk a -> c -> b remains, so connected components are kept."""
+    dist = np.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=-1)
+    keep = edges.copy()
+    for a in range(len(positions)):
+        via = edges[a][:, None] & edges  # (c, b): c joined to a and to b
+        shorter = np.maximum(dist[a][:, None], dist) * ratio < dist[a][None, :]
+        keep[a] &= ~(via & shorter).any(axis=0)
+    return keep
+
+
+def navigation_graph(
+    renderer: Renderer, positions: np.ndarray, heights: np.ndarray, max_edge: float = 3.0, prune: float | None = None
+):
+    """Returns (visible (N, N) bool, unobstructed (N, N) bool, included (N,) bool). ``prune``: the ratio of
+    :func:`prune_shortcuts` (None keeps every walkable pair)."""
     n = len(positions)
     i, j = np.triu_indices(n, k=1)
     a, b = positions[i], positions[j]
@@ -44,6 +61,8 @@ def navigation_graph(renderer: Renderer, positions: np.ndarray, heights: np.ndar
     U = np.zeros((n, n), dtype=bool)
     V[i, j] = V[j, i] = visible
     U[i, j] = U[j, i] = walk
+    if prune is not None:
+        U = prune_shortcuts(U, positions, prune)
     g = nx.Graph()
     g.add_nodes_from(range(n))
     g.add_edges_from(zip(*np.nonzero(np.triu(U))))

@@ -48,6 +48,11 @@ CORRIDOR_CONTENTS = [("picture", (1, 2), 0.9), ("mirror", (1, 1), 0.2), ("ceilin
 # The shared rooms of a house: neighbours among them are often one open-plan space (a wide opening, no door), and
 # they often open onto the corridor the same way, as living areas of real houses do.
 OPEN_ROOMS = {"living room", "dining room", "kitchen", "family room", "entryway", "porch"}
+P_WIDE_ONTO_CORRIDOR = 0.5  # a shared room opens onto the corridor through a wide opening (else a door)
+P_OPEN_PLAN = 0.8  # two neighbouring shared rooms are one open-plan space (else a door, 25 %, or a wall)
+P_SIDE_DOOR = 0.25
+COLUMNS = {1: (7, 10), 2: (5, 8)}  # columns of a one- / two-storey house: [low, high)
+BAND_DEPTH = (3.6, 5.2)  # depth of the room bands either side of the corridor (m)
 
 
 @dataclass
@@ -107,7 +112,7 @@ def _storey(rng, level, base, height, xs, ys, types, stair_column, first_index) 
             if room.type == "closet" and plain and rng.random() < 0.5:  # a walk-in closet of the next room
                 door(room, neighbour, 0)
                 continue
-            wide = room.type in OPEN_ROOMS and rng.random() < 0.5
+            wide = room.type in OPEN_ROOMS and rng.random() < P_WIDE_ONTO_CORRIDOR
             opening = {"width": float(xs[i + 1] - xs[i] - 1.2), "frame": False} if wide else {}
             if low:
                 door(room, hall[i], 1, **opening)
@@ -115,9 +120,9 @@ def _storey(rng, level, base, height, xs, ys, types, stair_column, first_index) 
                 door(hall[i], room, 1, **opening)
             if neighbour is None or "stairs" in (room.type, neighbour.type):
                 continue
-            if {room.type, neighbour.type} <= OPEN_ROOMS and rng.random() < 0.8:
+            if {room.type, neighbour.type} <= OPEN_ROOMS and rng.random() < P_OPEN_PLAN:
                 door(room, neighbour, 0, width=float(depth - 1.2), frame=False)
-            elif rng.random() < 0.25:
+            elif rng.random() < P_SIDE_DOOR:
                 door(room, neighbour, 0)
     return Storey(level, base, rooms, doors)
 
@@ -184,20 +189,23 @@ class Staircase:
         return out_low, out_up
 
 
-def generate_large_layout(rng: np.random.Generator, viewpoint_spacing: float = 2.0, two_storeys: float = 0.5) -> Layout:
-    """Lay out one large house (a corridor plan, one or two storeys). All 17 classes are present."""
+def generate_large_layout(
+    rng: np.random.Generator, viewpoint_spacing: float = 2.0, two_storeys: float = 0.5, refill: float | None = None
+) -> Layout:
+    """Lay out one large house (a corridor plan, one or two storeys). All 17 classes are present. ``refill``: the
+    second viewpoint fill of :func:`m3d2.synth.layout._viewpoints`."""
     from m3d2.annotations import class_by_mpcat40
 
     needed = set(class_by_mpcat40())
     for _ in range(50):
         n_storeys = 2 if rng.random() < two_storeys else 1
-        nx = int(rng.integers(5, 8)) if n_storeys == 2 else int(rng.integers(7, 10))
+        nx = int(rng.integers(*COLUMNS[n_storeys]))
         height = float(rng.uniform(2.6, 2.9))
         rise = height + 0.1  # the slab between storeys is the lower ceiling plus the upper floor
         stair_column = int(rng.integers(nx)) if n_storeys == 2 else None
         stair_length = (int(np.ceil(rise / STEP_RISE)) - 1) * STEP_RUN
         xs = _columns(rng, nx, stair_column, stair_length)
-        ys = np.cumsum([0.0, rng.uniform(3.6, 5.2), rng.uniform(1.8, 2.3), rng.uniform(3.6, 5.2)])
+        ys = np.cumsum([0.0, rng.uniform(*BAND_DEPTH), rng.uniform(1.8, 2.3), rng.uniform(*BAND_DEPTH)])
         storeys = []
         for level in range(n_storeys):
             required, pool = (GROUND_REQUIRED, GROUND_POOL) if level == 0 else (UPPER_REQUIRED, UPPER_POOL)
@@ -234,7 +242,7 @@ def generate_large_layout(rng: np.random.Generator, viewpoint_spacing: float = 2
                 transit = room.type == "stairs" or room.lo[1] == ys[1] and room.hi[1] == ys[2]  # stair room, corridor
                 _furnish(rng, room, s.doors, mine, CORRIDOR_CONTENTS if transit else None)
             fixed_xy = [(xy, r) for xy, r, _ in fixed]
-            p, w, h = _viewpoints(rng, s.rooms, s.doors, mine, viewpoint_spacing, fixed_xy, CLEARANCE)
+            p, w, h = _viewpoints(rng, s.rooms, s.doors, mine, viewpoint_spacing, fixed_xy, CLEARANCE, refill)
             lift = np.zeros(len(p))
             lift[: len(fixed)] = [z for _, _, z in fixed]
             xyz.append(p + np.c_[np.zeros((len(p), 2)), s.base + lift])

@@ -56,7 +56,9 @@ class SynthConfig:
     aug_paths_per_house: int = 0  # extra train-only R2R paths per train house (REVERIE: half as many), own RNG stream
     val_seen_fraction: float = 0.15
     viewpoint_spacing: float = 1.7
+    viewpoint_refill: float | None = None  # large plans: a second viewpoint fill at this fraction of the spacing
     max_edge: float = 3.0
+    edge_prune: float | None = None  # drop an edge a-b when a viewpoint joined to both is nearer to each (navgraph)
     visible_fraction: float = 0.002  # of one image's pixels, summed over the 18 images, to count as seen
     plan: str = "small"  # houses: "small" (4-6 rooms, the demo's) or "large" (corridor plans, 1-2 storeys)
     two_storeys: float = 0.5  # share of the large houses with a second storey (joined by a staircase)
@@ -75,8 +77,13 @@ PRESETS: dict[str, dict] = {
         "height": 128,
         "plan": "large",
         "two_storeys": 0.6,
-        "viewpoint_spacing": 1.6,  # R2R's mean edge is about 2.25 m; this gives about 2.05 m
+        # Viewpoints about 1.8 m apart with no gap over 2.7 m; an edge joins neighbours, never across a third
+        # viewpoint: paths of R2R's 4-6 edges then cover 8.5 m (R2R 9.5) and the random and forward baselines
+        # score within 1.3x of theirs on real R2R (README, benchmark preset).
+        "viewpoint_spacing": 1.8,
+        "viewpoint_refill": 0.75,
         "max_edge": 3.2,
+        "edge_prune": 1.1,
         "language": "grammar",
         # R2R: shortest paths of 4-6 edges (5-7 viewpoints), at least 5 m (Anderson et al. 2018, section 3.2)
         "r2r_hops": (4, 6),
@@ -148,11 +155,11 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         if cfg.plan == "small":
             layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
         else:
-            layout = generate_large_layout(rng_layout, cfg.viewpoint_spacing, cfg.two_storeys)
+            layout = generate_large_layout(rng_layout, cfg.viewpoint_spacing, cfg.two_storeys, cfg.viewpoint_refill)
         mesh = assemble(layout.objects)
         renderer = Renderer(mesh)
         visible, unobstructed, included = navigation_graph(
-            renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge
+            renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge, cfg.edge_prune
         )
         if min_included <= included.sum() <= max_included:
             break
