@@ -5,12 +5,17 @@ demo's sizes (BEV 121 x 128, 18 panoramic views x 128), the nav_demo model (hidd
 and prints, per policy step (one decision for the batch):
 
 - milliseconds per step of a training rollout (forward; the backward pass is timed per optimiser step) and of
-  greedy inference, and the share spent in the environment, the feature stores, the model and the rest (map
-  updates, input assembly in Python);
+  greedy inference, and the share spent in the environment, the feature stores, the model (text, view and BEV
+  encoders, the step) and the rest ("maps and inputs"), split into the input assembly (``Agent._inputs`` less the
+  model and stores it calls: map updates, node features, distances, pooling weights) and the rollout's own
+  bookkeeping (demonstrator, losses, actions);
 - the same env steps driven by the forward baseline (the env-only cost, run in the same process) as the baseline;
 - the peak resident memory of the process (training included).
 
-Run: ``.venv/bin/python bench/bench_navigator.py [--batch 8 --rounds 3 --threads 1]``.
+One untimed warm-up rollout runs first (``--no-warmup`` to time the first one too: torch's one-time set-up then
+lands in "maps and inputs"). ``--branch pano`` / ``bsg`` times one branch (the model's ablations).
+
+Run: ``.venv/bin/python bench/bench_navigator.py [--batch 8 --rounds 3 --threads 1 --branch full]``.
 """
 
 from __future__ import annotations
@@ -50,10 +55,14 @@ def timed(name, fn):
 
 class RandomStore:
     def __init__(self, world, shape, angles=None):
-        self.cell_centres = np.stack(np.meshgrid((np.arange(11) + 0.5) / 11 * 10 - 5,
-                                                 (np.arange(11) + 0.5) / 11 * 10 - 5), -1).reshape(-1, 2)
-        self._f = {(s, v): np.random.default_rng(zlib.crc32(f"{s}{v}".encode())).normal(size=shape).astype(
-            np.float16) for s in world.scans() for v in world.graph(s).ids}
+        self.cell_centres = np.stack(
+            np.meshgrid((np.arange(11) + 0.5) / 11 * 10 - 5, (np.arange(11) + 0.5) / 11 * 10 - 5), -1
+        ).reshape(-1, 2)
+        self._f = {
+            (s, v): np.random.default_rng(zlib.crc32(f"{s}{v}".encode())).normal(size=shape).astype(np.float16)
+            for s in world.scans()
+            for v in world.graph(s).ids
+        }
         self._angles = angles
 
     def keys(self):
@@ -71,6 +80,8 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--branch", default="full", choices=("full", "pano", "bsg"))
+    parser.add_argument("--no-warmup", action="store_true", help="time the first rollout (one-time set-up) too")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as root:
@@ -82,17 +93,28 @@ def main() -> None:
         for s in (bev, pano):
             s.get = timed("stores", s.get)
         stores = Stores(bev=bev, pano=pano)
-        cfg = load_config("nav_demo")
+        cfg = load_config("nav_demo", [f"policy.branch={args.branch}"])
         tok = make_tokenizer(cfg, episodes)
         torch.manual_seed(0)
         model = build_navigator(cfg, tok.vocab_size, store_dims(stores))
-        model.step = timed("model", model.step)
-        model.encode_bev = timed("model", model.encode_bev)
-        model.encode_views = timed("model", model.encode_views)
+        for name in ("step", "encode_bev", "encode_views", "encode_text"):
+            setattr(model, name, timed("model", getattr(model, name)))
         env = NavEnv(world, max_actions=16)
         env.step, env.reset = timed("env", env.step), timed("env", env.reset)
         agent = Agent(model, cfg, env, tok, stores, torch.device("cpu"), False, 15)
+        inputs = agent._inputs
+
+        def assembly(*a, **k):  # Agent._inputs less the model and stores calls inside it
+            inner, t0 = TIMES["model"] + TIMES["stores"], time.perf_counter()
+            try:
+                return inputs(*a, **k)
+            finally:
+                TIMES["inputs"] += time.perf_counter() - t0 - (TIMES["model"] + TIMES["stores"] - inner)
+
+        agent._inputs = assembly
         batches = [episodes[i * args.batch : (i + 1) * args.batch] for i in range(args.rounds)]
+        if not args.no_warmup:
+            agent.rollout(batches[0], "sample")["loss"].backward()
 
         # baseline: the forward agent through the same env (env cost only)
         t0, steps = time.perf_counter(), 0
@@ -119,13 +141,19 @@ def main() -> None:
             ms = 1000 * total / steps
             rest = total - TIMES["env"] - TIMES["stores"] - TIMES["model"]
             label = "training (student forcing)" if mode == "sample" else "greedy inference"
-            print(f"{label}: {ms:.1f} ms per policy step of {args.batch} episodes = {ms / base_ms:.1f}x the "
-                  f"forward baseline's {base_ms:.2f} ms; env {100 * TIMES['env'] / total:.1f} %, stores "
-                  f"{100 * TIMES['stores'] / total:.1f} %, model {100 * TIMES['model'] / total:.1f} %, maps and "
-                  f"inputs {100 * rest / total:.1f} %" + (f"; backward {1000 * backward / len(batches):.0f} ms per "
-                                                          f"rollout" if backward else ""))
+            print(
+                f"{label}: {ms:.1f} ms per policy step of {args.batch} episodes = {ms / base_ms:.1f}x the "
+                f"forward baseline's {base_ms:.2f} ms; env {100 * TIMES['env'] / total:.1f} %, stores "
+                f"{100 * TIMES['stores'] / total:.1f} %, model {100 * TIMES['model'] / total:.1f} %, maps and "
+                f"inputs {100 * rest / total:.1f} % (input assembly {100 * TIMES['inputs'] / total:.1f} %, "
+                f"rollout bookkeeping {100 * (rest - TIMES['inputs']) / total:.1f} %)"
+                + (f"; backward {1000 * backward / len(batches):.0f} ms per rollout" if backward else "")
+            )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"threads {args.threads}, parameters {sum(p.numel() for p in model.parameters()):,}; peak RSS {peak:.0f} MiB")
+    print(
+        f"branch {args.branch}, threads {args.threads}, parameters {sum(p.numel() for p in model.parameters()):,}; "
+        f"peak RSS {peak:.0f} MiB"
+    )
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ COMMANDS = {
     "extract-pano": ("bsg.det.extract_pano", "write the panoramic store: 18 raw views per viewpoint, pooled backbone"),
     "extract-objects": ("bsg.det.extract_objects", "write the object store: box-pooled features of visible objects"),
     "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),
+    "pretrain": ("bsg.navigator.pretrain_cli", "pretrain the BSG navigator (MLM, MRC, SAP-PM, OG) on expert paths"),
     "train-nav": ("bsg.navigator.train", "finetune the BSG navigator (teacher + student forcing) from feature stores"),
     "navigate": ("bsg.navigator.navigate", "run a trained navigator on a split and write the official submission"),
     "show-nav": ("bsg.navigator.render", "draw the navigator's decisions step by step: map, grid scores, choice (PNG)"),

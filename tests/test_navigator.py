@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import socket
 
 import numpy as np
 import pytest
 import torch
+import torch.multiprocessing as mp
 from nav_fixtures import FakeBev, FakePano, cell_grid
+from nav_reference import ReferenceAgent
 
 from bsg.nav.data import load_episodes
 from bsg.nav.env import NavEnv
@@ -18,12 +22,24 @@ from bsg.navigator.agent import Agent, Stores, demonstrator_target, nearest_dire
 from bsg.navigator.bsg_ops import backtrack, node_embeddings, overlap_masks, pooling_weights
 from bsg.navigator.config import load_config
 from bsg.navigator.engine import build_navigator, make_tokenizer, run_policy, score, store_dims, train
+from bsg.navigator.model import NEG
 from bsg.navigator.navigate import navigate
 from bsg.navigator.topomap import TopoMap
+from bsg.runtime.checkpoint import load_checkpoint
 from m3d2.errors import InputError
 
-SMALL = ["model.hidden=32", "model.num_heads=4", "model.ffn_dim=64", "model.text_layers=1", "model.pano_layers=1",
-         "model.bsg_layers=1", "model.dropout=0.0", "train.device=cpu", "optim.lr=1e-3", "train.log_every=1"]
+SMALL = [
+    "model.hidden=32",
+    "model.num_heads=4",
+    "model.ffn_dim=64",
+    "model.text_layers=1",
+    "model.pano_layers=1",
+    "model.bsg_layers=1",
+    "model.dropout=0.0",
+    "train.device=cpu",
+    "optim.lr=1e-3",
+    "train.log_every=1",
+]
 QUIET = {"progress": False, "echo": lambda s: None}
 
 
@@ -90,6 +106,17 @@ def test_overlap_masks_are_the_shifted_grid():
     assert not a.any() and not b.any()
 
 
+def test_overlap_masks_of_a_batch_of_shifts_are_those_of_each_shift():
+    cells = cell_grid().astype(np.float64)
+    shifts = np.array([[2.0, 0.0], [-1.3, 0.7], [20.0, 0.0], [0.0, 0.0]])
+    new_in_old, old_in_new = overlap_masks(cells, shifts)
+    assert new_in_old.shape == old_in_new.shape == (4, len(cells))
+    for i, shift in enumerate(shifts):
+        a, b = overlap_masks(cells, shift)
+        np.testing.assert_array_equal(new_in_old[i], a)
+        np.testing.assert_array_equal(old_in_new[i], b)
+
+
 def test_temporal_update_attends_only_to_overlapping_cells(nav):
     world, stores = nav
     cfg = load_config(None, SMALL)
@@ -150,6 +177,69 @@ def test_batched_rollout_equals_single_episodes(nav, branch, progress):
     assert float(tf["loss"]) == pytest.approx(one, rel=1e-4)
 
 
+def _recorded_rollout(agent, episodes, mode):
+    """(every step's inputs, the rollout, the gradients of its loss) of a rollout whose policy never stops: long
+    walks with revisits, backtracking and nodes observed several times."""
+    steps, real = [], agent.model.step
+
+    def step(text, text_mask, s):
+        steps.append({k: v.detach().clone() for k, v in s.items()})
+        out = dict(real(text, text_mask, s))
+        out["logits"] = out["logits"].clone()
+        out["logits"][:, 0] = NEG
+        return out
+
+    agent.model.step = step
+    agent.model.zero_grad()
+    torch.manual_seed(1)
+    try:
+        with torch.set_grad_enabled(mode != "argmax"):
+            out = agent.rollout(episodes, mode)
+    finally:
+        del agent.model.step
+    grads = {}
+    if mode != "argmax":
+        (out["loss"] + out["branch_loss"]).backward()
+        grads = {n: p.grad.clone() for n, p in agent.model.named_parameters() if p.grad is not None}
+    return steps, out, grads
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        [],
+        ["policy.branch=bsg", "policy.pooling=uniform", "policy.node_cells=4"],
+        ["policy.branch=pano"],
+        ["policy.gaussian_unit=cell", "policy.node_cells=16", "model.hidden=24"],  # D not a multiple of 32
+    ],
+)
+def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
+    """The batched input assembly (caches, grouped node-feature means, one shortest-path call) gives the model the
+    same tensors, bit for bit, as the per-episode loops it replaced (tests/nav_reference.py), hence the same
+    actions and losses; gradients agree to float32 rounding (the backward sums in another order)."""
+    world, stores = nav
+    cfg = load_config(None, SMALL + extra)
+    agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
+    ref = ReferenceAgent(
+        agent.model, cfg, NavEnv(world, max_actions=16), agent.tok, stores, torch.device("cpu"), False, 15
+    )
+    episodes = load_episodes(world, "r2r", "val_unseen")[:4]
+    for mode in ("teacher", "sample", "argmax"):  # the first mode fills the agent's caches, the others read them
+        new, out, grads = _recorded_rollout(agent, episodes, mode)
+        old, out_ref, grads_ref = _recorded_rollout(ref, episodes, mode)
+        assert len(new) == len(old) > 1
+        for t, (a, b) in enumerate(zip(new, old)):
+            assert a.keys() == b.keys()
+            for key in a:
+                assert a[key].dtype == b[key].dtype and torch.equal(a[key], b[key]), (mode, t, key)
+        assert out["entries"] == out_ref["entries"]
+        assert out["steps"] == out_ref["steps"]
+        assert torch.equal(out["loss"], out_ref["loss"]) and torch.equal(out["branch_loss"], out_ref["branch_loss"])
+        assert grads.keys() == grads_ref.keys()
+        for name in grads:
+            torch.testing.assert_close(grads[name], grads_ref[name], rtol=1e-5, atol=1e-7)
+
+
 def test_trajectories_are_edge_walks_and_pass_eval_nav(nav, tiny_world, tmp_path):
     world, stores = nav
     cfg = load_config(None, SMALL)
@@ -169,10 +259,22 @@ def test_trajectories_are_edge_walks_and_pass_eval_nav(nav, tiny_world, tmp_path
 # -- training -----------------------------------------------------------------------------------------------------
 def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
     world, stores = nav
-    cfg = load_config(None, SMALL + ["train.max_steps=60", "train.batch_size=4", "train.eval_every=1000",
-                                     "train.ckpt_every=1000", "data.train_split=val_unseen", "data.val_episodes=4",
-                                     "data.val_split=val_unseen", "loss.tf_weight=1.0", "optim.lr=2e-3",
-                                     "train.threads=1"])
+    cfg = load_config(
+        None,
+        SMALL
+        + [
+            "train.max_steps=60",
+            "train.batch_size=4",
+            "train.eval_every=1000",
+            "train.ckpt_every=1000",
+            "data.train_split=val_unseen",
+            "data.val_episodes=4",
+            "data.val_split=val_unseen",
+            "loss.tf_weight=1.0",
+            "optim.lr=2e-3",
+            "train.threads=1",
+        ],
+    )
     # train on the first 4 instructions only (the sampler sees 4 episodes: every batch is the same 4)
     from bsg.navigator import engine
 
@@ -192,8 +294,17 @@ def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
 
 def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     world, stores = nav
-    cfg = load_config(None, SMALL + ["train.max_steps=6", "train.batch_size=2", "train.eval_every=3",
-                                     "train.ckpt_every=2", "data.val_episodes=2"])
+    cfg = load_config(
+        None,
+        SMALL
+        + [
+            "train.max_steps=6",
+            "train.batch_size=2",
+            "train.eval_every=3",
+            "train.ckpt_every=2",
+            "data.val_episodes=2",
+        ],
+    )
     train(cfg, tiny_world, "r2r", stores, tmp_path / "a", **QUIET)
     train(cfg, tiny_world, "r2r", stores, tmp_path / "b", stop_after=3, **QUIET)
     with pytest.raises(InputError, match="already holds a run"):
@@ -201,8 +312,9 @@ def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     train(cfg, tiny_world, "r2r", stores, tmp_path / "b", resume=True, **QUIET)
 
     def curve(run):
-        return [(r["step"], r["loss"]) for r in map(json.loads, (run / "log.jsonl").read_text().splitlines())
-                if "loss" in r]
+        return [
+            (r["step"], r["loss"]) for r in map(json.loads, (run / "log.jsonl").read_text().splitlines()) if "loss" in r
+        ]
 
     assert curve(tmp_path / "a") == curve(tmp_path / "b")
     # the checkpoint navigates, and its submission is what eval-nav scores
@@ -211,6 +323,98 @@ def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     assert set(summary) >= {"sr", "spl", "ndtw"}
     with pytest.raises(InputError, match="trained on r2r"):
         navigate(str(tmp_path / "b" / "best.pt"), tiny_world, "reverie", "val_unseen", stores)
+
+
+# -- DDP ----------------------------------------------------------------------------------------------------------
+# 4 steps of 4 episodes (2 processes x 2, or 1 x 4) out of 12 (a multiple of the process count, so the sampler adds
+# no wrap-around padding: both runs see the same episodes per step, with an epoch boundary after step 3); student
+# forcing still runs (and samples per process) but with weight 0, and without dropout, so both runs compute the
+# same update up to float rounding
+DDP = SMALL + [
+    "train.max_steps=4",
+    "train.eval_every=1000",
+    "train.ckpt_every=1000",
+    "data.val_episodes=2",
+    "loss.sf_weight=0.0",
+    "train.threads=1",
+]
+
+
+def _first_12_episodes(engine):
+    real = engine.training_episodes
+    engine.training_episodes = lambda w, d, c: real(w, d, c)[:12]
+    return real
+
+
+def _free_ports(n):
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _ddp_worker(rank, world, ports, root, data):
+    """One torchrun-like process: 2 steps, an interruption, a resume to step 4; saves its final weights."""
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(ports[0]), RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank)
+    )
+    torch.set_num_threads(1)
+    from bsg.navigator import engine
+
+    models = []
+    real = engine.build_navigator
+    engine.build_navigator = lambda *a: models.append(real(*a)) or models[-1]
+    _first_12_episodes(engine)
+    nav_world = NavWorld(data)
+    stores = Stores(bev=FakeBev(nav_world), pano=FakePano(nav_world))
+    cfg = load_config(None, DDP + ["train.batch_size=2"])
+    train(cfg, data, "r2r", stores, f"{root}/ddp", stop_after=2, **QUIET)
+    os.environ["MASTER_PORT"] = str(ports[1])  # a new process group for the resumed run
+    train(cfg, data, "r2r", stores, f"{root}/ddp", resume=True, **QUIET)
+    torch.save(models[-1].state_dict(), f"{root}/weights{rank}.pt")
+
+
+def test_ddp_two_processes_equal_one_process_with_the_global_batch(nav, tiny_world, tmp_path):
+    """Gloo DDP, 2 processes x 2 episodes, interrupted and resumed: every process ends with the same weights, and
+    the loss curve and weights are those of 1 process x 4 episodes (the same episodes per step, gradients averaged,
+    the loss a mean over episodes)."""
+    mp.spawn(_ddp_worker, args=(2, _free_ports(2), str(tmp_path), str(tiny_world)), nprocs=2, join=True)
+    world, stores = nav
+    from bsg.navigator import engine
+
+    real = _first_12_episodes(engine)
+    try:
+        train(load_config(None, DDP + ["train.batch_size=4"]), tiny_world, "r2r", stores, tmp_path / "one", **QUIET)
+    finally:
+        engine.training_episodes = real
+
+    def curve(run):
+        return [
+            (r["step"], r["loss"], r["grad_norm"])
+            for r in map(json.loads, (run / "log.jsonl").read_text().splitlines())
+            if "loss" in r
+        ]
+
+    ddp, one = np.array(curve(tmp_path / "ddp")), np.array(curve(tmp_path / "one"))
+    assert ddp[:, 0].tolist() == one[:, 0].tolist() == [1, 2, 3, 4]
+    np.testing.assert_allclose(ddp[:, 1], one[:, 1], rtol=1e-5)  # the loss: a mean over the 4 episodes
+    np.testing.assert_allclose(ddp[:, 2], one[:, 2], rtol=1e-5)  # the norm of the averaged (not summed) gradient
+    w0, w1 = torch.load(tmp_path / "weights0.pt"), torch.load(tmp_path / "weights1.pt")
+    assert all(torch.equal(w0[k], w1[k]) for k in w0)  # the averaged gradients: the same update everywhere
+    ckpt = load_checkpoint(tmp_path / "ddp" / "last.pt", kind="nav")
+    assert ckpt["step"] == 4 and len(ckpt["rng"]) == 2 and ckpt["world_size"] == 2
+    assert all(torch.equal(ckpt["model"][k], w0[k]) for k in w0)  # process 0 wrote the checkpoint
+    single = load_checkpoint(tmp_path / "one" / "last.pt", kind="nav")["model"]
+    # the same weights up to Adam's normalisation of rounding noise: a parameter with (almost) no gradient, e.g. an
+    # attention key bias or a score head's output bias, still moves by up to lr per step, in a noise-driven direction
+    flat = torch.cat([single[k].flatten() for k in w0])
+    assert torch.linalg.norm(torch.cat([w0[k].flatten() for k in w0]) - flat) < 1e-3 * torch.linalg.norm(flat)
+    assert json.loads((tmp_path / "ddp" / "run.json").read_text())["world_size"] == 2
+    assert any("val/sr" in json.loads(x) for x in (tmp_path / "ddp" / "log.jsonl").read_text().splitlines())
 
 
 def test_missing_store_is_a_clear_error(nav, tiny_world, tmp_path):

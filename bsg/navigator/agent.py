@@ -10,6 +10,13 @@ The demonstrator (R2R, REVERIE) picks the unvisited map node minimising d(here, 
 graph, or stop at the goal; for R4R it follows the reference path (the next reference viewpoint after the furthest
 one reached, through the map node nearest to it), since the goal alone loses path fidelity.
 At the step limit an inference rollout goes back to the visited node with the highest stop probability (DUET).
+
+A step's inputs are assembled for the whole batch at once: what depends only on the viewpoint (its BEV
+neighbourhoods and Gaussian pooling weights) or on the viewpoint and the agent's heading (the views' angle
+features, the view nearest each candidate) is computed once and cached by the agent; node features are a few
+gathers and means over the batch's observations (:func:`~bsg.navigator.topomap.node_features`), map distances one
+shortest-path call (:func:`~bsg.navigator.topomap.batch_distances`), the rest array operations over the batch.
+The values are those of the per-episode computation they replace (``tests/nav_reference.py`` keeps it).
 """
 
 from __future__ import annotations
@@ -23,10 +30,11 @@ import torch.nn.functional as F
 from bsg.nav.data import Episode
 from bsg.nav.env import NavEnv
 from bsg.nav.graph import heading_elevation, wrap_angle
-from bsg.navigator.bsg_ops import node_embeddings, overlap_masks, pooling_weights
-from bsg.navigator.topomap import TopoMap
+from bsg.navigator.bsg_ops import grid_extent, nearest_cells, overlap_masks, pooling_weights
+from bsg.navigator.topomap import FeatureBank, TopoMap, batch_distances, node_features
 
 DIST_SCALE = 10.0  # metres -> position features of order 1
+CACHE_LIMIT = 50_000  # entries of each per-viewpoint cache (emptied when full: values are recomputed identically)
 
 
 @dataclass
@@ -72,27 +80,26 @@ def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool)
         goal = graph.index[ep.goal]
         if cur == goal:
             return 0
-    best, best_d = 0, np.inf
-    for j, vp in enumerate(tmap.ids):
-        if tmap.visited[j]:
-            continue
-        g = graph.index[vp]
-        d = graph.dist[cur, g] + graph.dist[g, goal]
-        if d < best_d:
-            best, best_d = j + 1, d
-    return best
+    g = tmap.graph_indices(graph)
+    d = np.where(np.asarray(tmap.visited), np.inf, graph.dist[cur, g] + graph.dist[g, goal])
+    j = int(np.argmin(d))  # the first unvisited node of the smallest finite detour, else stop
+    return j + 1 if d[j] < np.inf else 0
 
 
 class Agent:
     """Runs ``model`` on batches of episodes; see the module docstring."""
 
-    def __init__(self, model, cfg, env: NavEnv, tokenizer, stores: Stores, device, r4r: bool = False,
-                 budget: int = 15):
+    def __init__(self, model, cfg, env: NavEnv, tokenizer, stores: Stores, device, r4r: bool = False, budget: int = 15):
         self.model, self.cfg, self.env, self.tok, self.stores = model, cfg, env, tokenizer, stores
         self.device, self.r4r, self.budget = torch.device(device), r4r, budget
         self.trace: list | None = None  # a list: every step of the batch's first episode is recorded (show-nav)
         if model.use_bsg:
             self.cells = np.asarray(stores.bev.cell_centres, dtype=np.float64)
+            self.extent = grid_extent(self.cells)
+        # per (scan, viewpoint): BEV neighbourhoods and pooling weights of the node and its candidates; per (scan,
+        # viewpoint, heading, elevation): the views' angle features and the view nearest each candidate
+        self._geometry: dict[tuple[str, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._directions: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def _t(self, x, dtype=torch.float32):
         return torch.as_tensor(np.asarray(x), dtype=dtype, device=self.device)
@@ -111,6 +118,7 @@ class Agent:
             text_all = model.encode_text(self._t(ids, torch.long), self._t(mask, torch.bool))
         text_mask_all = self._t(mask, torch.bool)
         maps = [TopoMap() for _ in range(B)]
+        banks = {"pano": FeatureBank(), "bsg": FeatureBank()}  # the batch's observed node features
         prev_bev: list = [None] * B
         prev_pos: list = [None] * B
         obj_pred: list[dict[int, int]] = [{} for _ in range(B)]
@@ -132,7 +140,7 @@ class Agent:
                             actions[b] = best
                 obs = env.step(actions)
                 continue
-            s, info = self._inputs(obs, active, maps, prev_bev, prev_pos, t, text_all, autocast)
+            s, info = self._inputs(obs, active, maps, banks, prev_bev, prev_pos, t, autocast)
             text, text_mask = text_all[active], text_mask_all[active]
             ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
             with ctx:
@@ -140,18 +148,26 @@ class Agent:
             logits = out["logits"].float()
             targets = None
             if train:
-                targets = [demonstrator_target(episodes[b], env.world.graph(episodes[b].scan), maps[b],
-                                               info["here"][i], self.r4r) for i, b in enumerate(active)]
+                targets = [
+                    demonstrator_target(
+                        episodes[b], env.world.graph(episodes[b].scan), maps[b], info["here"][i], self.r4r
+                    )
+                    for i, b in enumerate(active)
+                ]
                 tgt = torch.as_tensor(targets, device=dev)
                 nav_loss = nav_loss + F.cross_entropy(logits, tgt, reduction="sum")
                 if self.cfg.loss.branch_weight > 0 and "pano" in out and "bsg" in out:
-                    branch_loss = branch_loss + F.cross_entropy(out["pano"].float(), tgt, reduction="sum") + \
-                        F.cross_entropy(out["bsg"].float(), tgt, reduction="sum")
+                    branch_loss = (
+                        branch_loss
+                        + F.cross_entropy(out["pano"].float(), tgt, reduction="sum")
+                        + F.cross_entropy(out["bsg"].float(), tgt, reduction="sum")
+                    )
                 if "objects" in out:
                     og_t = torch.as_tensor(info["obj_target"], device=dev)
                     if (og_t >= 0).any():
-                        og_loss = og_loss + F.cross_entropy(out["objects"].float()[og_t >= 0], og_t[og_t >= 0],
-                                                            reduction="sum")
+                        og_loss = og_loss + F.cross_entropy(
+                            out["objects"].float()[og_t >= 0], og_t[og_t >= 0], reduction="sum"
+                        )
             n_steps += len(active)
             probs = torch.softmax(logits.detach(), dim=-1)
             if self.trace is not None and active[0] == 0:
@@ -163,30 +179,43 @@ class Agent:
             else:
                 choice = probs.argmax(dim=-1).tolist()
             actions = [None] * B
+            stop = probs[:, 0].tolist()
             for i, b in enumerate(active):
                 tmap = maps[b]
                 here = info["here"][i]
-                tmap.stop_scores[tmap.ids[here]] = float(probs[i, 0])
+                tmap.stop_scores[tmap.ids[here]] = stop[i]
                 if "objects" in out and info["obj_ids"][i]:
                     obj_pred[b][here] = info["obj_ids"][i][int(out["objects"][i, : len(info["obj_ids"][i])].argmax())]
                 c = int(choice[i])
                 actions[b] = None if c == 0 else tmap.ids[c - 1]
             obs = env.step(actions)
         pred = []
+        trajectories = env.trajectories()
         for b in range(B):
-            final = maps[b].index.get(env.trajectories()[b][-1][0])
+            final = maps[b].index.get(trajectories[b][-1][0])
             pred.append(obj_pred[b].get(final) if final is not None else None)
         scale = 1.0 / B
-        return {"loss": nav_loss * scale, "branch_loss": branch_loss * scale, "og_loss": og_loss * scale,
-                "steps": n_steps, "entries": env.submission(pred if self.stores.objects is not None else None),
-                "pred_objects": pred}
+        return {
+            "loss": nav_loss * scale,
+            "branch_loss": branch_loss * scale,
+            "og_loss": og_loss * scale,
+            "steps": n_steps,
+            "entries": env.submission(pred if self.stores.objects is not None else None),
+            "pred_objects": pred,
+        }
 
     def _record(self, out, s, tmap: TopoMap, obs, probs) -> None:
         """One step of episode 0 for ``bsg show-nav`` (numpy copies; first row of every batched tensor)."""
         k = int(s["cand_mask"][0].sum())
-        step = {"viewpoint": obs.viewpoints[0], "position": obs.position[0].copy(), "map_ids": list(tmap.ids),
-                "map_positions": np.stack(tmap.positions), "visited": list(tmap.visited),
-                "cand_nodes": (s["cand_node"][0, :k] - 1).tolist(), "probs": probs.cpu().numpy()}
+        step = {
+            "viewpoint": obs.viewpoints[0],
+            "position": obs.position[0].copy(),
+            "map_ids": list(tmap.ids),
+            "map_positions": np.stack(tmap.positions),
+            "visited": list(tmap.visited),
+            "cand_nodes": (s["cand_node"][0, :k] - 1).tolist(),
+            "probs": probs.cpu().numpy(),
+        }
         for key in ("logits", "pano", "bsg", "grid"):
             if key in out:
                 step[key] = out[key][0].detach().float().cpu().numpy()
@@ -194,117 +223,173 @@ class Agent:
             step["pool_idx"], step["pool_w"] = s["pool_idx"][0, :k].cpu().numpy(), s["pool_w"][0, :k].cpu().numpy()
         self.trace.append(step)
 
+    # -- per-viewpoint caches ---------------------------------------------------------------------------------------
+    def _viewpoint_geometry(self, key, position, cand_position) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(1 + k, n) nearest cells of the node and of its k candidates (Eq. 3), (k, n) pooling cells and weights
+        (Eq. 7-8) of the viewpoint ``key``: fixed by the world, computed once."""
+        geo = self._geometry.get(key)
+        if geo is None:
+            if len(self._geometry) >= CACHE_LIMIT:
+                self._geometry.clear()
+            p = self.cfg.policy
+            offsets = np.concatenate([np.zeros((1, 2)), cand_position[:, :2] - position[:2]])
+            near = nearest_cells(self.cells, offsets, p.node_cells)
+            idx = np.zeros((0, p.node_cells), dtype=np.int64)
+            w = np.zeros((0, p.node_cells), dtype=np.float32)
+            if len(cand_position):
+                idx, w = pooling_weights(
+                    self.cells, offsets[1:], p.node_cells, p.pooling, p.gaussian_var, p.gaussian_unit
+                )
+            geo = self._geometry[key] = (near, idx, np.asarray(w, dtype=np.float32))
+        return geo
+
+    def _view_directions(self, obs, b: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(V, 4) angle features of the panorama's views relative to the agent, (k,) the view nearest each candidate,
+        for episode ``b``'s viewpoint and heading: fixed by the two, computed once."""
+        key = (obs.scans[b], obs.viewpoints[b], float(obs.heading[b]), float(obs.elevation[b]))
+        hit = self._directions.get(key)
+        if hit is None:
+            if len(self._directions) >= CACHE_LIMIT:  # start headings are per episode: bound the cache
+                self._directions.clear()
+            angles = np.asarray(self.stores.pano.angles(*key[:2]), dtype=np.float64)
+            va = angle_features(wrap_angle(angles[:, 0] - obs.heading[b]), angles[:, 1])
+            cview = nearest_direction(
+                angles, obs.cand_heading[b, :k] + obs.heading[b], obs.cand_elevation[b, :k] + obs.elevation[b]
+            )
+            hit = self._directions[key] = (va, np.asarray(cview, dtype=np.int64))
+        return hit
+
     # -- inputs of one step -----------------------------------------------------------------------------------------
-    def _inputs(self, obs, active, maps, prev_bev, prev_pos, t, text_all, autocast):
+    def _inputs(self, obs, active, maps, banks, prev_bev, prev_pos, t, autocast):
+        """The model's inputs of step ``t`` for the ``active`` episodes (and the map updates of the step), assembled
+        for the batch at once; see the module docstring."""
         model, p, dev = self.model, self.cfg.policy, self.device
         A = len(active)
+        act = np.asarray(active, dtype=np.int64)
+        tmaps = [maps[b] for b in active]
         here, cand_nodes = [], []
-        for b in active:
+        for b, tmap in zip(active, tmaps):
             cands = obs.cand_viewpoints[b]
-            k = len(cands)
-            i, cn = maps[b].visit(obs.viewpoints[b], obs.position[b], t + 1, cands, obs.cand_position[b, :k])
+            i, cn = tmap.visit(obs.viewpoints[b], obs.position[b], t + 1, cands, obs.cand_position[b, : len(cands)])
             here.append(i)
-            cand_nodes.append(cn)
-        K = max(1, max(len(c) for c in cand_nodes))
-        N = max(len(maps[b]) for b in active)
-        cand_mask = np.zeros((A, K), dtype=bool)
+            cand_nodes.append(np.asarray(cn, dtype=np.int64))
+        ks = np.array([len(c) for c in cand_nodes], dtype=np.int64)
+        K = max(1, int(ks.max()))
+        cand_mask = np.arange(K)[None] < ks[:, None]
         cand_node = np.zeros((A, K), dtype=np.int64)
         cand_visited = np.zeros((A, K), dtype=bool)
-        cand_angles = np.zeros((A, K, 4), dtype=np.float32)
-        for i, b in enumerate(active):
-            k = len(cand_nodes[i])
-            cand_mask[i, :k] = True
-            cand_node[i, :k] = np.asarray(cand_nodes[i]) + 1
-            cand_visited[i, :k] = [maps[b].visited[j] for j in cand_nodes[i]]
-            cand_angles[i, :k] = angle_features(obs.cand_heading[b, :k], obs.cand_elevation[b, :k])
-        s = {"cand_mask": self._t(cand_mask, torch.bool), "cand_node": self._t(cand_node, torch.long),
-             "cand_visited": self._t(cand_visited, torch.bool), "cand_angles": self._t(cand_angles),
-             "progress": self._t(np.full((A, 1), (t + 1) / self.budget, dtype=np.float32))}
+        if cand_mask.any():  # row-major order of the mask = the episodes' candidates concatenated
+            cand_node[cand_mask] = np.concatenate(cand_nodes) + 1
+            cand_visited[cand_mask] = np.concatenate([np.asarray(m.visited)[c] for m, c in zip(tmaps, cand_nodes)])
+        heading, elevation = _columns(obs.cand_heading[act], K), _columns(obs.cand_elevation[act], K)
+        cand_angles = np.where(cand_mask[..., None], angle_features(heading, elevation), 0.0).astype(np.float32)
+        s = {
+            "cand_mask": self._t(cand_mask, torch.bool),
+            "cand_node": self._t(cand_node, torch.long),
+            "cand_visited": self._t(cand_visited, torch.bool),
+            "cand_angles": self._t(cand_angles),
+            "progress": self._t(np.full((A, 1), (t + 1) / self.budget, dtype=np.float32)),
+        }
         keys = [(obs.scans[b], obs.viewpoints[b]) for b in active]
         info = {"here": here, "obj_ids": [[] for _ in active], "obj_target": [-100] * A}
         ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
+        unvisited = cand_mask & ~cand_visited
         # panoramic views -> encoded views, node features of the panoramic branch
         if model.use_pano:
-            feats = [np.asarray(self.stores.pano.get(*k), dtype=np.float32) for k in keys]
-            angles = [np.asarray(self.stores.pano.angles(*k), dtype=np.float64) for k in keys]
-            V = max(len(f) for f in feats)
-            vf = np.zeros((A, V, feats[0].shape[1]), dtype=np.float32)
-            va = np.zeros((A, V, 4), dtype=np.float32)
-            vmask = np.zeros((A, V), dtype=bool)
+            feats = [np.asarray(self.stores.pano.get(*k)) for k in keys]
+            dirs = [self._view_directions(obs, b, k) for b, k in zip(active, ks)]
+            vs = np.array([len(f) for f in feats], dtype=np.int64)
+            V = int(vs.max())
+            vmask = np.arange(V)[None] < vs[:, None]
             cview = np.zeros((A, K), dtype=np.int64)
-            for i, b in enumerate(active):
-                v = len(feats[i])
-                vf[i, :v], vmask[i, :v] = feats[i], True
-                va[i, :v] = angle_features(wrap_angle(angles[i][:, 0] - obs.heading[b]), angles[i][:, 1])
-                k = len(cand_nodes[i])
-                cview[i, :k] = nearest_direction(angles[i], obs.cand_heading[b, :k] + obs.heading[b],
-                                                 obs.cand_elevation[b, :k] + obs.elevation[b])
+            if (vs == V).all():
+                vf, va = np.stack(feats).astype(np.float32), np.stack([d[0] for d in dirs])
+            else:
+                vf = np.zeros((A, V, feats[0].shape[1]), dtype=np.float32)
+                va = np.zeros((A, V, 4), dtype=np.float32)
+                for i in range(A):
+                    vf[i, : vs[i]], va[i, : vs[i]] = feats[i], dirs[i][0]
+            cview[cand_mask] = np.concatenate([d[1] for d in dirs])
             with ctx:
                 views = model.encode_views(self._t(vf), self._t(va))
             s.update(views=views, view_mask=self._t(vmask, torch.bool), cand_view=self._t(cview, torch.long))
-            for i, b in enumerate(active):
-                maps[b].add_feature("pano", here[i], views[i, vmask[i]].mean(0))
-                for j, node in enumerate(cand_nodes[i]):
-                    if not maps[b].visited[node]:
-                        maps[b].add_feature("pano", node, views[i, cview[i, j]])
+            if vmask.all():
+                pooled = views.mean(1)
+            else:
+                pooled = torch.stack([views[i, : vs[i]].mean(0) for i in range(A)])
+            # bank rows: the A pooled panoramas, then the A x V views; a node is observed by its pooled panorama
+            # when visited, by the view nearest it when an unvisited candidate
+            first = banks["pano"].add(torch.cat([pooled, views.reshape(A * V, -1)]))
+            rows = first + A + np.arange(A)[:, None] * V + cview
+            self._observe(tmaps, "pano", here, first + np.arange(A), cand_node - 1, rows, unvisited)
         # BEV -> updated BEV, node embeddings of the BSG branch, pooling weights
         if model.use_bsg:
-            bev = self._t(np.stack([np.asarray(self.stores.bev.get(*k), dtype=np.float32) for k in keys]))
+            bev = self._t(np.stack([np.asarray(self.stores.bev.get(*k)) for k in keys]).astype(np.float32))
             Q = bev.shape[1]
-            has_prev = [prev_bev[b] is not None for b in active]
+            has_prev = np.array([prev_bev[b] is not None for b in active])
             prev, overlap = None, None
-            if any(has_prev) and p.bev_update:
+            if has_prev.any() and p.bev_update:
                 d = self.model.cfg.model.hidden
                 prev = torch.stack([prev_bev[b] if prev_bev[b] is not None else bev.new_zeros(Q, d) for b in active])
-                ov = np.zeros((A, Q, Q), dtype=bool)
-                for i, b in enumerate(active):
-                    if has_prev[i]:
-                        new_in_old, old_in_new = overlap_masks(self.cells, obs.position[b, :2] - prev_pos[b][:2])
-                        ov[i] = new_in_old[:, None] & old_in_new[None, :]
-                overlap = self._t(ov, torch.bool)
+                shift = np.zeros((A, 2))
+                shift[has_prev] = obs.position[act[has_prev], :2] - np.stack([prev_pos[b][:2] for b in act[has_prev]])
+                new_in_old, old_in_new = overlap_masks(self.cells, shift, self.extent)
+                new_in_old &= has_prev[:, None]
+                overlap = self._t(new_in_old, torch.bool)[:, :, None] & self._t(old_in_new, torch.bool)[:, None, :]
             with ctx:
                 cells = model.encode_bev(bev, prev, overlap)
-            pool_idx = np.zeros((A, K, p.node_cells), dtype=np.int64)
-            pool_w = np.zeros((A, K, p.node_cells), dtype=np.float32)
-            for i, b in enumerate(active):
-                prev_bev[b], prev_pos[b] = cells[i], obs.position[b]
-                k = len(cand_nodes[i])
-                offsets = np.concatenate([np.zeros((1, 2)), obs.cand_position[b, :k, :2] - obs.position[b, :2]])
-                emb = node_embeddings(cells[i], self.cells, offsets, p.node_cells)
-                for j, node in enumerate([here[i]] + cand_nodes[i]):
-                    if node == here[i] or not maps[b].visited[node]:
-                        maps[b].add_feature("bsg", node, emb[j])
-                if k:
-                    idx, w = pooling_weights(self.cells, offsets[1:], p.node_cells, p.pooling, p.gaussian_var,
-                                             p.gaussian_unit)
-                    pool_idx[i, :k], pool_w[i, :k] = idx, w
+            for b, c in zip(active, cells.unbind(0)):
+                prev_bev[b], prev_pos[b] = c, obs.position[b]
+            geo = [
+                self._viewpoint_geometry(key, obs.position[b], obs.cand_position[b, :k])
+                for key, b, k in zip(keys, active, ks)
+            ]
+            n = p.node_cells
+            near = np.zeros((A, K + 1, n), dtype=np.int64)
+            pool_idx = np.zeros((A, K, n), dtype=np.int64)
+            pool_w = np.zeros((A, K, n), dtype=np.float32)
+            near[np.arange(K + 1)[None] <= ks[:, None]] = np.concatenate([g[0] for g in geo])
+            if cand_mask.any():
+                pool_idx[cand_mask] = np.concatenate([g[1] for g in geo])
+                pool_w[cand_mask] = np.concatenate([g[2] for g in geo])
+            near += np.arange(A)[:, None, None] * Q  # rows of the flattened (A * Q, D) cells
+            flat = self._t(near.ravel(), torch.long)
+            emb = cells.reshape(A * Q, -1)[flat].view(A, K + 1, n, -1).mean(dim=-2)  # Eq. 3
+            # bank rows: (A, 1 + K) embeddings; a node is observed by its own when visited or an unvisited candidate
+            first = banks["bsg"].add(emb.reshape(A * (K + 1), -1))
+            rows = first + np.arange(A)[:, None] * (K + 1)
+            self._observe(tmaps, "bsg", here, rows[:, 0], cand_node - 1, rows + 1 + np.arange(K), unvisited)
             s.update(bev=cells, pool_idx=self._t(pool_idx, torch.long), pool_w=self._t(pool_w))
         # the map: node features, position features, visited flags, pairwise distances
-        node_mask = np.zeros((A, N), dtype=bool)
+        sizes = np.array([len(m) for m in tmaps], dtype=np.int64)
+        N = int(sizes.max())
+        node_mask = np.arange(N)[None] < sizes[:, None]
+        positions = np.zeros((A, N, 3))
         visited = np.zeros((A, N), dtype=bool)
-        node_pos = np.zeros((A, N, 7), dtype=np.float32)
+        last = np.zeros((A, N), dtype=np.int64)
+        for i, m in enumerate(tmaps):
+            positions[i, : sizes[i]], visited[i, : sizes[i]], last[i, : sizes[i]] = m.positions, m.visited, m.last_step
+        dist = batch_distances(tmaps, N)
+        dist = np.where(np.isfinite(dist), dist, 3 * DIST_SCALE) / DIST_SCALE
         pair = np.zeros((A, N + 1, N + 1), dtype=np.float32)
-        for i, b in enumerate(active):
-            tmap = maps[b]
-            n = len(tmap)
-            node_mask[i, :n] = True
-            visited[i, :n] = tmap.visited
-            dist = tmap.distances()
-            dist = np.where(np.isfinite(dist), dist, 3 * DIST_SCALE) / DIST_SCALE
-            pair[i, 1 : n + 1, 1 : n + 1] = dist
-            delta = np.stack(tmap.positions) - obs.position[b]
-            h, e = heading_elevation(delta)
-            node_pos[i, :n, :4] = angle_features(wrap_angle(h - obs.heading[b]), e)
-            node_pos[i, :n, 4] = np.linalg.norm(delta, axis=1) / DIST_SCALE
-            node_pos[i, :n, 5] = dist[here[i]]
-            node_pos[i, :n, 6] = [(t + 1 - st) / DIST_SCALE if v else 0.0 for st, v in zip(tmap.last_step,
-                                                                                            tmap.visited)]
-        s.update(node_mask=self._t(node_mask, torch.bool), node_visited=self._t(visited, torch.bool),
-                 node_pos=self._t(node_pos), pair_dist=self._t(pair))
+        pair[:, 1:, 1:] = np.where(node_mask[:, :, None] & node_mask[:, None, :], dist, 0.0)
+        delta = positions - obs.position[act][:, None]
+        h, e = heading_elevation(delta)
+        node_pos = np.zeros((A, N, 7), dtype=np.float32)
+        node_pos[..., :4] = angle_features(wrap_angle(h - obs.heading[act][:, None]), e)
+        node_pos[..., 4] = np.linalg.norm(delta, axis=-1) / DIST_SCALE
+        node_pos[..., 5] = dist[np.arange(A), here]
+        node_pos[..., 6] = np.where(visited, (t + 1 - last) / DIST_SCALE, 0.0)
+        node_pos[~node_mask] = 0.0
+        s.update(
+            node_mask=self._t(node_mask, torch.bool),
+            node_visited=self._t(visited, torch.bool),
+            node_pos=self._t(node_pos),
+            pair_dist=self._t(pair),
+        )
         for branch, key in (("pano", "pano_nodes"), ("bsg", "bsg_nodes")):
             if (branch == "pano" and model.use_pano) or (branch == "bsg" and model.use_bsg):
-                rows = [maps[b].features(branch) for b in active]
-                s[key] = torch.stack([F.pad(r, (0, 0, 0, N - len(r))) for r in rows])
+                s[key] = node_features(tmaps, branch, banks[branch], N)
         # objects (REVERIE)
         if self.stores.objects is not None and hasattr(model, "obj_proj"):
             objs = [self.stores.objects.get(*k) for k in keys]
@@ -326,6 +411,23 @@ class Agent:
                     info["obj_target"][i] = info["obj_ids"][i].index(target)
             s.update(obj_feats=self._t(of), obj_angles=self._t(oa), obj_mask=self._t(om, torch.bool))
         return s, info
+
+    @staticmethod
+    def _observe(tmaps, branch, here, here_rows, cand, cand_rows, unvisited) -> None:
+        """Record each map's observations of the step: its node (bank row ``here_rows[i]``) and its unvisited
+        candidates (nodes ``cand[i]``, rows ``cand_rows[i]`` where ``unvisited[i]``)."""
+        for i, tmap in enumerate(tmaps):
+            u = unvisited[i]
+            tmap.observe(
+                branch, np.concatenate([[here[i]], cand[i, u]]), np.concatenate([[here_rows[i]], cand_rows[i, u]])
+            )
+
+
+def _columns(x: np.ndarray, k: int) -> np.ndarray:
+    """The first ``k`` columns of (A, K') ``x``, zero-padded when K' < k."""
+    if x.shape[1] >= k:
+        return x[:, :k]
+    return np.pad(x, ((0, 0), (0, k - x.shape[1])))
 
 
 def obs_episode_obj(env: NavEnv, b: int):

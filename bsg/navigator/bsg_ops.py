@@ -34,8 +34,9 @@ def node_embeddings(bev: torch.Tensor, cell_centres: np.ndarray, offsets: np.nda
     return bev[idx].mean(dim=-2)
 
 
-def pooling_weights(cell_centres: np.ndarray, offsets: np.ndarray, n: int, kind: str = "gaussian",
-                    var: float = 2.0, unit: str = "m") -> tuple[np.ndarray, np.ndarray]:
+def pooling_weights(
+    cell_centres: np.ndarray, offsets: np.ndarray, n: int, kind: str = "gaussian", var: float = 2.0, unit: str = "m"
+) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 7-8: (K, n) cell indices and (K, n) weights summing to 1 per candidate.
 
     ``kind`` gaussian: w ~ exp(-(dx^2 + dy^2) / (2 var)) over the neighbourhood (the normalised, truncated
@@ -58,20 +59,27 @@ def cell_size(cell_centres: np.ndarray) -> np.ndarray:
     return np.array([np.diff(xs).mean() if len(xs) > 1 else 1.0, np.diff(ys).mean() if len(ys) > 1 else 1.0])
 
 
-def overlap_masks(cell_centres: np.ndarray, shift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Omega^o for a move by ``shift`` (2,) metres (new viewpoint - old one): (new_in_old (Q,), old_in_new (Q,)).
-
-    The grid's extent is the union of its cells: centres +- half a cell."""
+def grid_extent(cell_centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (2,), hi (2,)) corners of the grid's extent, the union of its cells: centres +- half a cell."""
     half = cell_size(cell_centres) / 2
-    lo, hi = cell_centres.min(axis=0) - half, cell_centres.max(axis=0) + half
-    shift = np.asarray(shift, dtype=np.float64)[:2]
-    new_in_old = np.all((cell_centres + shift >= lo) & (cell_centres + shift < hi), axis=1)
-    old_in_new = np.all((cell_centres - shift >= lo) & (cell_centres - shift < hi), axis=1)
+    return cell_centres.min(axis=0) - half, cell_centres.max(axis=0) + half
+
+
+def overlap_masks(cell_centres: np.ndarray, shift: np.ndarray, extent=None) -> tuple[np.ndarray, np.ndarray]:
+    """Omega^o for a move by ``shift`` (2,) metres (new viewpoint - old one): (new_in_old (Q,), old_in_new (Q,));
+    for (..., 2) shifts, (..., Q) masks (one per shift).
+
+    The grid's extent is the union of its cells (:func:`grid_extent`; pass it as ``extent`` to reuse it)."""
+    lo, hi = grid_extent(cell_centres) if extent is None else extent
+    shift = np.asarray(shift, dtype=np.float64)[..., None, :2]  # (..., 1, 2)
+    new_in_old = np.all((cell_centres + shift >= lo) & (cell_centres + shift < hi), axis=-1)
+    old_in_new = np.all((cell_centres - shift >= lo) & (cell_centres - shift < hi), axis=-1)
     return new_in_old, old_in_new
 
 
-def backtrack(local: torch.Tensor, cand_node: torch.Tensor, cand_mask: torch.Tensor, cand_visited: torch.Tensor,
-              num_nodes: int) -> torch.Tensor:
+def backtrack(
+    local: torch.Tensor, cand_node: torch.Tensor, cand_mask: torch.Tensor, cand_visited: torch.Tensor, num_nodes: int
+) -> torch.Tensor:
     """Eq. 9 (DUET's backtracking merge): (B, 1 + K) local scores [stop, candidates] -> (B, 1 + N) map scores.
 
     ``cand_node`` (B, K) is each candidate's map node index (1-based: 0 is the stop slot), ``cand_mask`` (B, K) the

@@ -6,6 +6,19 @@ demonstrator), ``L = tf_weight * L_TF + sf_weight * L_SF (+ og_weight * L_OG on 
 ``branch_weight`` adds the branches' own scores' losses). Validation runs the greedy policy on the validation split
 and scores it with the official metrics; ``best.pt`` maximises SR + SPL (R2R, R4R) or SPL (REVERIE), as the paper
 selects.
+
+Under ``torchrun`` (gloo on the CPU, nccl on GPUs) every process runs ``train.batch_size`` episodes per step, drawn
+by the runtime's :class:`~bsg.runtime.sampler.ResumableSampler` (process ``r`` of ``W`` takes every ``W``-th episode
+of the epoch's permutation, so one step of ``W`` processes sees the episodes one process would see with a batch of
+``W x train.batch_size``, exactly so when the number of training episodes is a multiple of ``W``: otherwise the
+sampler pads each epoch by wrap-around), and :class:`~torch.nn.parallel.DistributedDataParallel` averages the
+gradients: the loss is a mean over episodes, so the update is the one of the global batch
+(``find_unused_parameters``: a branch's parameters may get no gradient in a step, e.g. the BEV update when every
+episode stops at once). Only process 0 validates, logs and writes checkpoints; every checkpoint keeps every
+process's RNG streams, so ``--resume`` with the same process count continues exactly. Student forcing samples its
+actions from each process's own stream (seed + rank), so a run over W processes follows a different random
+trajectory than one process with the global batch; with ``loss.sf_weight=0`` and no dropout the two agree to float
+rounding (tests/test_navigator.py).
 """
 
 from __future__ import annotations
@@ -17,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
 from bsg.nav.data import Episode, get_spec, load_episodes
 from bsg.nav.env import NavEnv
@@ -27,6 +42,7 @@ from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent, Stores
 from bsg.navigator.config import NavConfig, from_dict, to_dict, to_yaml
 from bsg.navigator.model import Navigator
+from bsg.navigator.warm_start import read_warm_start
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
@@ -37,8 +53,18 @@ from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
-METRIC_LABELS = {"sr": "SR", "spl": "SPL", "osr": "OSR", "ne": "NE", "tl": "TL", "ndtw": "nDTW", "sdtw": "SDTW",
-                 "cls": "CLS", "rgs": "RGS", "rgspl": "RGSPL"}
+METRIC_LABELS = {
+    "sr": "SR",
+    "spl": "SPL",
+    "osr": "OSR",
+    "ne": "NE",
+    "tl": "TL",
+    "ndtw": "nDTW",
+    "sdtw": "SDTW",
+    "cls": "CLS",
+    "rgs": "RGS",
+    "rgspl": "RGSPL",
+}
 
 
 def select_key(cfg: NavConfig, dataset: str) -> str:
@@ -61,8 +87,9 @@ def training_episodes(world: NavWorld, dataset: str, cfg: NavConfig) -> list[Epi
 
 
 def build_navigator(cfg: NavConfig, vocab_size: int, dims: dict) -> Navigator:
-    return Navigator(cfg, vocab_size, dims.get("bev", 0), dims.get("pano", 0), dims.get("objects", 0),
-                     dims.get("cells", 121))
+    return Navigator(
+        cfg, vocab_size, dims.get("bev", 0), dims.get("pano", 0), dims.get("objects", 0), dims.get("cells", 121)
+    )
 
 
 def store_dims(stores: Stores) -> dict:
@@ -105,13 +132,46 @@ def run_policy(agent: Agent, episodes: list[Episode], batch_size: int = 16) -> l
     return entries
 
 
-class NavTask:
-    """One step of finetuning (teacher + student forcing) and greedy validation; see the module docstring."""
+class NavObjective(nn.Module):
+    """The finetuning loss of one batch (teacher + student forcing rollouts, see the module docstring) as a module,
+    so that :class:`~torch.nn.parallel.DistributedDataParallel` can wrap it: its ``forward`` is where the rollouts
+    call the navigator (``model``, its only parameters)."""
 
-    def __init__(self, cfg, dataset, agent: Agent, val_agent: Agent | None, episodes, val_episodes, sampler,
-                 world):
+    def __init__(self, model: Navigator, agent: Agent, cfg: NavConfig, object_goal: bool):
+        super().__init__()
+        self.model, self.agent, self.cfg, self.object_goal = model, agent, cfg, object_goal
+
+    def forward(self, batch: list[Episode], autocast) -> tuple[torch.Tensor, dict[str, float]]:
+        lw = self.cfg.loss
+        tf = self.agent.rollout(batch, "teacher", autocast)
+        sf = self.agent.rollout(batch, "sample", autocast)
+        loss = (
+            lw.tf_weight * (tf["loss"] + lw.branch_weight * tf["branch_loss"])
+            + lw.sf_weight * (sf["loss"] + lw.branch_weight * sf["branch_loss"])
+            + lw.og_weight * (tf["og_loss"] + sf["og_loss"])
+        )
+        values = {
+            "loss": loss.item(),
+            "loss_tf": tf["loss"].item(),
+            "loss_sf": sf["loss"].item(),
+            "steps_sf": sf["steps"] / len(batch),
+        }
+        if self.object_goal:
+            values["loss_og"] = (tf["og_loss"] + sf["og_loss"]).item()
+        return loss, values
+
+
+class NavTask:
+    """One step of finetuning (teacher + student forcing) and greedy validation; see the module docstring.
+
+    ``net`` computes a batch's loss: the :class:`NavObjective` of ``agent``, or its DDP wrapper under torchrun."""
+
+    def __init__(
+        self, cfg, dataset, agent: Agent, val_agent: Agent | None, episodes, val_episodes, sampler, world, net=None
+    ):
         self.cfg, self.dataset, self.agent, self.val_agent = cfg, dataset, agent, val_agent
         self.episodes, self.val_episodes, self.sampler, self.world = episodes, val_episodes, sampler, world
+        self.net = net if net is not None else NavObjective(agent.model, agent, cfg, get_spec(dataset).object_goal)
         self.per_epoch = max(1, sampler.per_rank // cfg.train.batch_size)
         self._order, self.epoch = None, 0
 
@@ -127,18 +187,7 @@ class NavTask:
             self._order = None
 
     def train_step(self, step: int, autocast):
-        lw = self.cfg.loss
-        batch = self._batch(step)
-        tf = self.agent.rollout(batch, "teacher", autocast)
-        sf = self.agent.rollout(batch, "sample", autocast)
-        loss = (lw.tf_weight * (tf["loss"] + lw.branch_weight * tf["branch_loss"])
-                + lw.sf_weight * (sf["loss"] + lw.branch_weight * sf["branch_loss"])
-                + lw.og_weight * (tf["og_loss"] + sf["og_loss"]))
-        values = {"loss": loss.item(), "loss_tf": tf["loss"].item(), "loss_sf": sf["loss"].item(),
-                  "steps_sf": sf["steps"] / len(batch)}
-        if get_spec(self.dataset).object_goal:
-            values["loss_og"] = (tf["og_loss"] + sf["og_loss"]).item()
-        return loss, values
+        return self.net(self._batch(step), autocast)
 
     def log_fields(self) -> dict:
         return {"epoch": self.epoch}
@@ -148,8 +197,11 @@ class NavTask:
             return None
         entries = run_policy(self.val_agent, self.val_episodes)
         summary = score(self.world, self.dataset, self.val_episodes, entries)
-        return Validation({f"val/{k}": v for k, v in summary.items()}, f"val/{select_key(self.cfg, self.dataset)}",
-                          higher_is_better=True)
+        return Validation(
+            {f"val/{k}": v for k, v in summary.items()},
+            f"val/{select_key(self.cfg, self.dataset)}",
+            higher_is_better=True,
+        )
 
     def format_validation(self, record: dict[str, float]) -> str:
         parts = []
@@ -168,16 +220,38 @@ def make_tokenizer(cfg: NavConfig, episodes: list[Episode]) -> InstructionTokeni
     return build_tokenizer(cfg.model.vocab_file or None, [ep.instruction for ep in episodes], cfg.model.vocab_size)
 
 
-def train(cfg: NavConfig, data: str | os.PathLike, dataset: str, stores: Stores, out_dir, *, resume: bool = False,
-          init: str | None = None, stop_after: int | None = None, progress: bool = True, echo=print,
-          store_paths: dict | None = None) -> dict:
+def train(
+    cfg: NavConfig,
+    data: str | os.PathLike,
+    dataset: str,
+    stores: Stores,
+    out_dir,
+    *,
+    resume: bool = False,
+    init: str | None = None,
+    stop_after: int | None = None,
+    progress: bool = True,
+    echo=print,
+    store_paths: dict | None = None,
+) -> dict:
     """Finetune a navigator on ``dataset`` of the world ``data`` into ``out_dir``; returns the trainer's summary."""
     threads = torch.get_num_threads()
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     try:
-        return _train(cfg, data, dataset, stores, out_dir, resume=resume, init=init, stop_after=stop_after,
-                      progress=progress, echo=echo, store_paths=store_paths)
+        return _train(
+            cfg,
+            data,
+            dataset,
+            stores,
+            out_dir,
+            resume=resume,
+            init=init,
+            stop_after=stop_after,
+            progress=progress,
+            echo=echo,
+            store_paths=store_paths,
+        )
     finally:
         torch.set_num_threads(threads)
 
@@ -189,8 +263,6 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     if not resume and (out / "last.pt").exists():
         raise InputError(f"--out {out}: already holds a run (last.pt); pass --resume or choose another folder")
     check_stores(cfg, dataset, stores)
-    if info.world > 1:
-        raise InputError("bsg train-nav runs in one process (DDP of the navigator is not supported yet)")
     amp, amp_reason = run_amp(cfg.train.amp, device, out / "last.pt" if resume else None, kind="nav")
     cfg = replace(cfg, train=replace(cfg.train, amp=amp))
     t = cfg.train
@@ -198,11 +270,15 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     world = NavWorld(data)
     episodes = training_episodes(world, dataset, cfg)
     if len(episodes) < t.batch_size * info.world:
-        raise InputError(f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch")
+        raise InputError(
+            f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch "
+            f"({t.batch_size} x {info.world} processes)"
+        )
     val_episodes = load_episodes(world, dataset, cfg.data.val_split)
     if cfg.data.val_episodes:
         val_episodes = val_episodes[: cfg.data.val_episodes]
-    tokenizer = make_tokenizer(cfg, episodes)
+    start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
+    tokenizer = start.tokenizer if start is not None else make_tokenizer(cfg, episodes)
     if spec.object_goal and stores.objects is None:
         echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
 
@@ -211,42 +287,78 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     torch.manual_seed(t.seed)
     dims = store_dims(stores)
     model = build_navigator(cfg, tokenizer.vocab_size, dims).to(device)
-    if init:
-        ckpt = load_checkpoint(init, kind="nav")
-        missing, unexpected = model.load_state_dict(ckpt["model"], strict=False)
-        echo(f"init from {init}: {len(missing)} missing, {len(unexpected)} unexpected parameters")
+    if start is not None:  # a bsg pretrain or bsg train-nav checkpoint (bsg.navigator.warm_start)
+        echo(start.load_into(model, to_dict(cfg), dims))
     o = cfg.optim
     optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
     scheduler = warmup_cosine_scheduler(optimizer, o.warmup_steps, t.max_steps, o.min_lr_ratio)
     torch.manual_seed(t.seed + info.rank)
     revision = git_revision()
     extra = {"dataset": dataset, "vocab": tokenizer.vocab(), "dims": dims}
-    trainer = Trainer(kind="nav", model=model, net=model, optimizer=optimizer, scheduler=scheduler, task=None,
-                      schedule=Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes),
-                      out=out, info=info, config=to_dict(cfg), revision=revision, grad_clip=o.grad_clip, amp=amp,
-                      device=device, desc="train-nav", progress=progress, echo=echo, extra=extra)
+    trainer = Trainer(
+        kind="nav",
+        model=model,
+        net=None,
+        optimizer=optimizer,
+        scheduler=scheduler,
+        task=None,
+        schedule=Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes),
+        out=out,
+        info=info,
+        config=to_dict(cfg),
+        revision=revision,
+        grad_clip=o.grad_clip,
+        amp=amp,
+        device=device,
+        desc="train-nav",
+        progress=progress,
+        echo=echo,
+        extra=extra,
+    )
     if resume:
         trainer.resume(out / "last.pt")
     budget = budget_of(cfg, dataset)
-    agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
-                  budget)
-    val_agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device,
-                      dataset == "r4r", budget) if info.is_main else None
+    agent = Agent(
+        model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
+    )
+    val_agent = (
+        Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget)
+        if info.is_main
+        else None
+    )
     sampler = ResumableSampler(len(episodes), t.seed, info.rank, info.world)
-    trainer.task = NavTask(cfg, dataset, agent, val_agent, episodes, val_episodes, sampler, world)
+    net = NavObjective(model, agent, cfg, spec.object_goal)
+    if info.world > 1:  # after resume: every process starts from the same weights (DDP also broadcasts rank 0's)
+        net = DistributedDataParallel(net, find_unused_parameters=True)
+    trainer.net = net
+    trainer.task = NavTask(cfg, dataset, agent, val_agent, episodes, val_episodes, sampler, world, net)
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(out / "config.yaml", to_yaml(cfg))
         tokenizer.save(out)
-        write_json(out / "run.json", {
-            "git": revision, "device": str(device), "torch": torch.__version__, "dataset": dataset,
-            "precision": "bfloat16 autocast" if amp else "float32", "precision_reason": amp_reason,
-            "max_steps": t.max_steps, "max_minutes": t.max_minutes, "train_instructions": len(episodes),
-            "val_instructions": len(val_episodes), "stores": store_paths or {}, "init": init,
-            "parameters": sum(p.numel() for p in model.parameters()),
-        })
-        echo(f"git {revision}  device {device}  {dataset}: train {len(episodes)}  val {len(val_episodes)} "
-             f"instructions  parameters {sum(p.numel() for p in model.parameters()):,}")
+        write_json(
+            out / "run.json",
+            {
+                "git": revision,
+                "world_size": info.world,
+                "device": str(device),
+                "torch": torch.__version__,
+                "dataset": dataset,
+                "precision": "bfloat16 autocast" if amp else "float32",
+                "precision_reason": amp_reason,
+                "max_steps": t.max_steps,
+                "max_minutes": t.max_minutes,
+                "train_instructions": len(episodes),
+                "val_instructions": len(val_episodes),
+                "stores": store_paths or {},
+                "init": init,
+                "parameters": sum(p.numel() for p in model.parameters()),
+            },
+        )
+        echo(
+            f"git {revision}  world {info.world}  device {device}  {dataset}: train {len(episodes)}  "
+            f"val {len(val_episodes)} instructions  parameters {sum(p.numel() for p in model.parameters()):,}"
+        )
         echo(f"precision: {'bfloat16 autocast' if amp else 'float32'} ({amp_reason}); config: {out / 'config.yaml'}")
     summary = trainer.fit(stop_after)
     shutdown(info)

@@ -4,6 +4,13 @@ bsg train-nav --dataset r2r --data WORLD --bev BEV_STORE --pano PANO_STORE --con
 bsg train-nav ... --objects OBJECT_STORE          (REVERIE object grounding)
 bsg train-nav ... --resume                         (continue RUN exactly)
 bsg train-nav ... --init PRETRAINED.pt             (start from other weights, e.g. pretraining)
+torchrun --nproc_per_node 2 -m bsg train-nav --dataset r2r ... --out RUN   (DDP: 2 processes; gloo on a CPU)
+
+Under torchrun each process runs ``train.batch_size`` episodes per step (the global batch is that times the process
+count: ``--set train.batch_size=B/N`` over N processes keeps a one-process batch of B), the gradients are averaged,
+and only process 0 validates, logs and writes checkpoints. ``--resume`` continues exactly with the same process
+count (with another count the sampler's shards and the RNG streams change). On a CPU give each process its own
+cores: ``train.threads`` (nav_demo: 1) x processes <= cores.
 """
 
 from __future__ import annotations
@@ -35,8 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt, exactly")
     parser.add_argument("--init", help="start from the weights of this checkpoint (e.g. 'bsg pretrain')")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override a config field, type-checked (repeatable), e.g. --set policy.branch=pano")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a config field, type-checked (repeatable), e.g. --set policy.branch=pano",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -46,12 +58,23 @@ def resolve(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    """``bsg train-nav``; several processes: ``torchrun --nproc_per_node N -m bsg train-nav ...`` (every process
+    runs this; see the module docstring)."""
     cfg = resolve(args)
     stores = open_stores(args.bev, args.pano, args.objects)
     paths = {k: v for k, v in (("bev", args.bev), ("pano", args.pano), ("objects", args.objects)) if v}
     try:
-        summary = train(cfg, args.data, args.dataset, stores, args.out, resume=args.resume, init=args.init,
-                        progress=not args.no_progress, store_paths=paths)
+        summary = train(
+            cfg,
+            args.data,
+            args.dataset,
+            stores,
+            args.out,
+            resume=args.resume,
+            init=args.init,
+            progress=not args.no_progress,
+            store_paths=paths,
+        )
     except NonFiniteLoss as e:
         print(f"bsg train-nav: {e}", file=sys.stderr)
         return 1
