@@ -28,9 +28,13 @@ def add_arguments(p) -> None:
     p.add_argument("--min-vertices", type=int, default=4, help="objects with fewer mesh vertices get no box")
     p.add_argument("--min-extent", type=float, default=0.01, help="objects with an extent below this (metres) "
                    "get no box")
-    p.add_argument("--verify-images", action="store_true", help="decode every JPEG (also of scans already built) "
-                   "instead of reading only its header: catches truncated or undecodable images; about 20 ms per "
-                   "1280x1024 image, so off by default")
+    p.add_argument("--with-depth", action="store_true", help="also store each camera's depth PNG (16-bit, 0.25 mm "
+                   "units) byte for byte: in the depth table (OUT/depth/split=<split>/<scan>.parquet) and on the MCAP "
+                   "topics /camera/i1_<k>/depth; the build grows by up to twice the bytes of those PNGs (the MCAP "
+                   "holds them as they are, the table zstd-compressed)")
+    p.add_argument("--verify-images", action="store_true", help="decode every JPEG (and depth PNG with --with-depth; "
+                   "also of scans already built) instead of reading only its header: catches truncated or "
+                   "undecodable images; about 20 ms per 1280x1024 image, so off by default")
     p.add_argument("--overwrite", action="store_true", help="delete an existing build in --out and rebuild")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 

@@ -23,7 +23,9 @@ class BuildConfig:
     panoramas); ``splits`` the folder of ``<split>.txt`` lists or None (the official lists shipped in
     ``annotations/splits``). ``max_distance`` (metres, None = unlimited) drops boxes whose centre is farther from
     the panorama centre. Objects with fewer than ``min_vertices`` distinct vertices or an extent below
-    ``min_extent`` metres get no box.
+    ``min_extent`` metres get no box. ``with_depth`` also passes each camera's depth PNG through into the
+    ``depth`` table and the MCAP (see :mod:`m3d2.shards.depth`); the manifest records it only when it is on, so a
+    build without it has the bytes it had before the option existed.
     """
 
     scans: str
@@ -33,6 +35,7 @@ class BuildConfig:
     max_distance: float | None = None
     min_vertices: int = 4
     min_extent: float = 0.01
+    with_depth: bool = False
 
     def __post_init__(self):
         if self.box_source not in BOX_SOURCES:
@@ -43,9 +46,15 @@ class BuildConfig:
             raise InputError(f"--min-vertices: expected at least 3, got {self.min_vertices}")
         if not (math.isfinite(self.min_extent) and self.min_extent >= 0):
             raise InputError(f"--min-extent: expected a number of metres >= 0, got {self.min_extent}")
+        if not isinstance(self.with_depth, bool):
+            raise InputError(f"--with-depth: expected true or false, got {self.with_depth!r}")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as the manifest stores them; ``with_depth`` only when on (older builds have no such key)."""
+        data = asdict(self)
+        if not self.with_depth:
+            del data["with_depth"]
+        return data
 
     def relative_to(self, out: str | os.PathLike) -> BuildConfig:
         """The config as the manifest of the build folder ``out`` stores it: the folders relative to ``out``
@@ -74,7 +83,8 @@ class BuildConfig:
 @dataclass(frozen=True)
 class RunOptions:
     """How a build runs (not part of its content): output folder, scan selection, parallelism, progress, and
-    whether every JPEG is decoded (``verify_images``; otherwise only headers are read)."""
+    whether every JPEG (and depth PNG of a ``with_depth`` build) is decoded (``verify_images``; otherwise only
+    headers are read)."""
 
     out: str
     scan_ids: tuple[str, ...] | None = None
@@ -115,7 +125,7 @@ def build_config(args) -> tuple[BuildConfig, RunOptions]:
         folders[name] = str(folder) if folder is not None else None
     cfg = BuildConfig(scans=str(scans), connectivity=folders["connectivity"], splits=folders["splits"],
                       box_source=args.box_source, max_distance=args.max_distance, min_vertices=args.min_vertices,
-                      min_extent=args.min_extent)
+                      min_extent=args.min_extent, with_depth=getattr(args, "with_depth", False))
     run = RunOptions(out=str(Path(args.out).resolve()), scan_ids=tuple(args.scan_ids) if args.scan_ids else None,
                      workers=args.workers, executor=args.executor, overwrite=args.overwrite,
                      progress=not args.quiet, verify_images=getattr(args, "verify_images", False))

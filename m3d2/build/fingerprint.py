@@ -53,6 +53,10 @@ class HashingStream:
     def flush(self) -> None:
         self.stream.flush()
 
+    @property
+    def closed(self) -> bool:  # pyarrow's writers check it on a Python file
+        return self.stream.closed
+
     def record(self, path: str | os.PathLike, root: str | os.PathLike) -> dict:
         return {"path": Path(path).relative_to(root).as_posix(), "bytes": self.size, "sha256": self.hash.hexdigest()}
 

@@ -7,6 +7,8 @@ to viewpoint) -> ``i1_0 .. i1_5`` (OpenCV cameras). Topics:
 ``/tf``                         foxglove.FrameTransforms  world -> ego, ego -> i1_k
 ``/camera/i1_<k>/image``        foxglove.CompressedImage  the source JPEG bytes, format "jpeg", frame i1_k
 ``/camera/i1_<k>/calibration``  foxglove.CameraCalibration  K, P = [K | 0], no distortion, frame i1_k
+``/camera/i1_<k>/depth``        foxglove.CompressedImage  ``--with-depth`` only: the source depth PNG bytes (16-bit,
+                                0.25 mm units), format "png", frame i1_k (builds without it have no such topic)
 ``/boxes``                      foxglove.SceneUpdate  the viewpoint's boxes (ego frame, replaces the previous)
 ``/objects``                    foxglove.SceneUpdate  every boxed object of the scan (world frame, at t = 0)
 """
@@ -99,10 +101,11 @@ class ScanMcapWriter:
 
     def write_viewpoint(self, index: int, position: np.ndarray, K: np.ndarray, cam2ego: np.ndarray,
                         sizes: np.ndarray, jpegs: list[bytes], boxes: np.ndarray, class_ids: np.ndarray,
-                        object_ids: np.ndarray, visible_cams: np.ndarray) -> None:
+                        object_ids: np.ndarray, visible_cams: np.ndarray,
+                        depth_pngs: list[bytes] | None = None) -> None:
         """Log viewpoint ``index`` at ``index`` seconds: ``position`` (3,) world, ``K`` (6, 3, 3), ``cam2ego``
         (6, 4, 4), ``sizes`` (6, 2) (width, height), six JPEGs, ego-frame ``boxes`` (N, 7) with their classes,
-        object ids and visibility bitmasks."""
+        object ids and visibility bitmasks, and the six depth PNGs when ``depth_pngs`` is given."""
         t_ns = index * SECOND_NS
         stamp = Timestamp(seconds=index)
         transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD_FRAME, child_frame_id=EGO_FRAME,
@@ -120,6 +123,9 @@ class ScanMcapWriter:
                 P=P.ravel().tolist()), t_ns)
             self._write(f"/camera/{camera_frame(k)}/image", CompressedImage(
                 timestamp=stamp, frame_id=camera_frame(k), data=jpegs[k], format="jpeg"), t_ns)
+            if depth_pngs is not None:
+                self._write(f"/camera/{camera_frame(k)}/depth", CompressedImage(
+                    timestamp=stamp, frame_id=camera_frame(k), data=depth_pngs[k], format="png"), t_ns)
         entities = box_entities(boxes, class_ids, object_ids, EGO_FRAME, stamp, alpha=0.5,
                                 extra={"visible_cams": [format(int(b), "06b") for b in visible_cams]})
         deletion = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletion.ALL)

@@ -27,7 +27,7 @@ from m3d2.build.scan import run_scan
 from m3d2.build.task import ScanTask
 from m3d2.errors import InputError
 from m3d2.shards.manifest import read_manifest, write_manifest
-from m3d2.shards.schema import MANIFEST, MCAP_DIR, TABLES, build_temporaries
+from m3d2.shards.schema import ALL_TABLES, MANIFEST, MCAP_DIR, build_temporaries
 
 RAY_HINT = "--executor ray needs Ray, which is not installed: pip install ray (or pip install 'bsg-m3d2[ray]')"
 
@@ -67,7 +67,7 @@ def previous_entries(cfg: BuildConfig, run: RunOptions) -> dict[str, dict]:
     if not (out / MANIFEST).exists():
         return {}
     if run.overwrite:
-        for name in (*TABLES, MCAP_DIR):
+        for name in (*ALL_TABLES, MCAP_DIR):
             shutil.rmtree(out / name, ignore_errors=True)
         (out / MANIFEST).unlink()
         return {}
@@ -76,7 +76,12 @@ def previous_entries(cfg: BuildConfig, run: RunOptions) -> dict[str, dict]:
         raise InputError(f"{out} was built by m3d2 {data.get('version')}, this is {__version__}; pass --overwrite "
                          "to rebuild it, or choose another --out")
     # the manifest holds the folders relative to --out: compare them resolved, so a moved world + build resumes
-    stored = BuildConfig.from_dict(data["config"]).resolved(out).to_dict()
+    stored_config = BuildConfig.from_dict(data["config"]).resolved(out)
+    if stored_config.with_depth != cfg.with_depth:
+        made, rerun = ("with", "with") if stored_config.with_depth else ("without", "without")
+        raise InputError(f"{out} holds a build made {made} --with-depth; rerun {rerun} --with-depth to resume it, "
+                         "pass --overwrite to rebuild it, or choose another --out")
+    stored = stored_config.to_dict()
     if stored != cfg.to_dict():
         diff = _config_difference(stored, cfg.to_dict())
         raise InputError(f"{out} holds a build made with another config ({diff}); pass --overwrite to replace "

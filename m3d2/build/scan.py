@@ -1,4 +1,5 @@
-"""The per-scan task of ``m3d2 build``: boxes, visibility, Parquet tables and MCAP of one scan.
+"""The per-scan task of ``m3d2 build``: boxes, visibility, Parquet tables and MCAP of one scan (and, with
+``--with-depth``, its depth table and depth topics: :mod:`m3d2.build.depth`).
 
 :func:`run_scan` is what the executors (process pool, Ray) run: it holds one scan in memory, writes that scan's
 output files atomically and returns its manifest entry (it never raises for bad data; a failed scan comes back
@@ -8,6 +9,7 @@ matches its inputs, its outputs and the build config is not rebuilt.
 
 from __future__ import annotations
 
+import contextlib
 import traceback
 from collections import Counter
 from pathlib import Path
@@ -18,6 +20,7 @@ from tqdm import tqdm
 
 from m3d2.annotations import load_classes
 from m3d2.build.boxes import ObjectBoxes, object_boxes
+from m3d2.build.depth import DepthTable, depth_table_writer, read_depth_png
 from m3d2.build.fingerprint import HashingStream, bytes_record, file_record, images_record, sha256_bytes
 from m3d2.build.mcap_scan import ScanMcapWriter
 from m3d2.build.resume import is_up_to_date, remove_outputs
@@ -76,10 +79,14 @@ def check_mesh_objects(house: House, mesh: HouseMesh, ply_path: Path, house_path
 
 def verify_scan_images(task: ScanTask) -> None:
     """Decode every image of a scan's previous build (what ``--verify-images`` does for a reused scan)."""
-    cameras = pq.read_table(scan_outputs(task.out, task.split, task.scan)["cameras"],
-                            columns=["image", "width", "height"]).to_pydict()
+    outputs = scan_outputs(task.out, task.split, task.scan, depth=task.config.with_depth)
+    cameras = pq.read_table(outputs["cameras"], columns=["image", "width", "height"]).to_pydict()
     for image, w, h in zip(cameras["image"], cameras["width"], cameras["height"]):
         read_jpeg(Path(task.config.scans) / image, (w, h), verify=True)
+    if task.config.with_depth:
+        depth = pq.read_table(outputs["depth"], columns=["image"]).to_pydict()
+        for image, w, h in zip(depth["image"], cameras["width"], cameras["height"]):
+            read_depth_png(Path(task.config.scans) / image, (w, h), verify=True)
 
 
 def annotate(objects: ObjectBoxes, vps: ScanViewpoints, raycaster: MeshRaycaster,
@@ -95,10 +102,11 @@ def annotate(objects: ObjectBoxes, vps: ScanViewpoints, raycaster: MeshRaycaster
 
 
 def write_mcap(path: Path, scans_root: Path, objects: ObjectBoxes, vps: ScanViewpoints, visible: np.ndarray,
-               annotated: np.ndarray, progress: bool = False,
-               verify: bool = False) -> tuple[dict, list[str], list[int]]:
-    """Stream the scan's MCAP to ``path`` (atomically), reading each viewpoint's six JPEGs once. Returns the
-    MCAP's (bytes, sha256) and the sha256 digests and sizes of the images in cameras-table order."""
+               annotated: np.ndarray, progress: bool = False, verify: bool = False,
+               depth: DepthTable | None = None) -> tuple[dict, list[str], list[int]]:
+    """Stream the scan's MCAP to ``path`` (atomically), reading each viewpoint's six JPEGs once (and, when
+    ``depth`` is given, its six depth PNGs, which go both to the MCAP and to ``depth``). Returns the MCAP's
+    (bytes, sha256) and the sha256 digests and sizes of the images in cameras-table order."""
     digests, sizes = [], []
     with atomic_write(path, "wb") as f:
         stream = HashingStream(f)
@@ -108,11 +116,16 @@ def write_mcap(path: Path, scans_root: Path, objects: ObjectBoxes, vps: ScanView
             jpegs = [read_jpeg(scans_root / im, tuple(vps.sizes[v, k]), verify) for k, im in enumerate(vps.images[v])]
             digests += [sha256_bytes(j) for j in jpegs]
             sizes += [len(j) for j in jpegs]
+            pngs = None
+            if depth is not None:
+                pngs = [read_depth_png(scans_root / d, tuple(vps.sizes[v, k]), verify)
+                        for k, d in enumerate(vps.depth_images[v])]
+                depth.write_viewpoint(v, pngs)
             m = np.flatnonzero(annotated[v])
             ego = objects.boxes[m].copy()
             ego[:, :3] -= vps.positions[v]
             writer.write_viewpoint(v, vps.positions[v], vps.K[v], vps.cam2ego[v], vps.sizes[v], jpegs, ego,
-                                   objects.class_ids[m], objects.object_ids[m], visible[v, m])
+                                   objects.class_ids[m], objects.object_ids[m], visible[v, m], depth_pngs=pngs)
         writer.finish()
     return {"bytes": stream.size, "sha256": stream.hash.hexdigest()}, digests, sizes
 
@@ -135,10 +148,15 @@ def build_scan(task: ScanTask) -> dict:
     visible, annotated = annotate(objects, vps, raycaster, cfg.max_distance)
     del raycaster
 
-    outputs = scan_outputs(task.out, task.split, scan)
-    mcap, digests, sizes = write_mcap(outputs["mcap"], Path(cfg.scans), objects, vps, visible, annotated,
-                                      task.progress, task.verify_images)
+    outputs = scan_outputs(task.out, task.split, scan, depth=cfg.with_depth)
+    with contextlib.ExitStack() as stack:
+        depth = stack.enter_context(depth_table_writer(outputs["depth"], scan, vps)) if cfg.with_depth else None
+        mcap, digests, sizes = write_mcap(outputs["mcap"], Path(cfg.scans), objects, vps, visible, annotated,
+                                          task.progress, task.verify_images, depth)
     records = {"mcap": {"path": outputs["mcap"].relative_to(task.out).as_posix(), **mcap}}
+    if depth is not None:
+        records["depth"] = depth.record(outputs["depth"], task.out)
+        inputs["depth_images"] = images_record(depth.digests, depth.sizes)
     num_boxes = annotated.sum(axis=1)
     tables = {
         "viewpoints": viewpoints_table(scan, vps, num_boxes),

@@ -29,7 +29,9 @@ class ScanViewpoints:
 
     ``names`` (V,) sorted; ``positions`` (V, 3) world; ``heights`` (V,) camera height above the floor
     (NaN when unknown); ``K`` (V, 6, 3, 3); ``cam2world`` and ``cam2ego`` (V, 6, 4, 4) OpenCV cameras;
-    ``sizes`` (V, 6, 2) int64 ``(width, height)``; ``images`` (V, 6) JPEG paths relative to the scans folder.
+    ``sizes`` (V, 6, 2) int64 ``(width, height)``; ``images`` (V, 6) JPEG paths relative to the scans folder;
+    ``depth_images`` (V, 6) the depth PNG paths of the same cameras (the ``.conf`` scan lines pair them), relative
+    to the scans folder (read only by ``--with-depth`` builds).
     """
 
     names: list
@@ -40,6 +42,7 @@ class ScanViewpoints:
     cam2ego: np.ndarray
     sizes: np.ndarray
     images: list
+    depth_images: list
 
     def __len__(self) -> int:
         return len(self.names)
@@ -76,10 +79,11 @@ def scan_viewpoints(paths: ScanPaths, house: House, conf: CameraConf, nodes: lis
     K = np.zeros((V, NUM_CAMERAS, 3, 3))
     cam2world = np.zeros((V, NUM_CAMERAS, 4, 4))
     sizes = np.zeros((V, NUM_CAMERAS, 2), dtype=np.int64)
-    images = []
+    images, depth_images = [], []
     rel_color = paths.color_dir.relative_to(paths.scans_root)
+    rel_depth = paths.depth_dir.relative_to(paths.scans_root)
     for v, name in enumerate(names):
-        row = []
+        row, depth_row = [], []
         for k in range(NUM_CAMERAS):
             color = color_image_name(name, HORIZONTAL_CAMERA, k)
             scan_line = by_color.get(color)
@@ -92,9 +96,11 @@ def scan_viewpoints(paths: ScanPaths, house: House, conf: CameraConf, nodes: lis
             cam2world[v, k] = opengl_to_opencv(scan_line.cam_to_world)
             sizes[v, k] = size
             row.append((rel_color / color).as_posix())
+            depth_row.append((rel_depth / scan_line.depth_name).as_posix())
         images.append(row)
+        depth_images.append(depth_row)
     positions = np.array([position[n] for n in names], dtype=np.float64).reshape(V, 3)
     cam2ego = cam2world.copy()
     cam2ego[:, :, :3, 3] -= positions[:, None, :]
     heights = np.array([height.get(n, np.nan) for n in names], dtype=np.float64)
-    return ScanViewpoints(names, positions, heights, K, cam2world, cam2ego, sizes, images)
+    return ScanViewpoints(names, positions, heights, K, cam2world, cam2ego, sizes, images, depth_images)

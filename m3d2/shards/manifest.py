@@ -14,6 +14,8 @@ Layout (keys sorted, no timestamps, so equal builds give equal bytes)::
      "totals": {"scans_ok", "scans_failed", "viewpoints", "viewpoints_with_boxes", "boxes", "objects",
                 "skipped": {...}, "non_target": {...}}}
 
+A ``--with-depth`` build has ``"with_depth": true`` in its config (other builds have no such key), a
+``"depth_images"`` input record (like ``images``, over the depth PNGs of its depth table) and a ``"depth"`` output.
 ``complete`` is true when every scan listed is ok. Paths are relative: the config's ``scans``, ``connectivity``
 and ``splits`` folders to the build folder (so a world moved together with its build still resolves; readers
 take the scans folder as an option when only the build moved, see :func:`scans_folder`), inputs to the

@@ -3,8 +3,10 @@
 The ``viewpoints``, ``cameras`` and ``boxes`` tables are read once into numpy arrays indexed by
 ``(scan, viewpoint)``; :meth:`ShardReader.sample` is then O(1) plus the decoding of six JPEGs, which are read
 from the source ``--scans`` folder (the ``cameras.image`` paths; ``scans_root=`` when the scans are somewhere
-else than where the manifest says, e.g. after copying a build to another machine). A reader holds no open
-files, so it pickles (DataLoader workers).
+else than where the manifest says, e.g. after copying a build to another machine). A ``--with-depth`` build
+also gives each camera's depth PNG, read from the build's ``depth`` table (one Parquet row group per viewpoint,
+so O(1) too): ``sample(..., depth=True).depth_png`` and :meth:`ViewpointSample.depth_metres`. A reader holds no
+open files, so it pickles (DataLoader workers).
 """
 
 from __future__ import annotations
@@ -17,11 +19,13 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as ds
+import pyarrow.parquet as pq
 
 from m3d2.errors import FormatError, InputError
 from m3d2.io.images import read_color
+from m3d2.shards.depth import decode_depth_png
 from m3d2.shards.manifest import read_manifest, scans_folder
-from m3d2.shards.schema import BOX_COLUMNS, NUM_CAMERAS
+from m3d2.shards.schema import BOX_COLUMNS, DEPTH_TABLE, NUM_CAMERAS
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +36,9 @@ class ViewpointSample:
     uint8 RGB of cameras i1_0..i1_5 or None; ``K`` (6, 3, 3) float64 (pixels, top-left origin); ``cam2ego``
     (6, 4, 4) float64 OpenCV camera -> ego. ``boxes`` (N, 7) float64 ego frame ``(cx, cy, cz, dx, dy, dz, yaw)``
     canonical; ``class_ids`` (N,) int64 (annotations/classes.csv); ``object_ids`` (N,) int64 .house O indices;
-    ``visible_cams`` (N,) uint8 bitmask of the cameras that see each box centre.
+    ``visible_cams`` (N,) uint8 bitmask of the cameras that see each box centre. ``depth_png``: the six source
+    depth PNGs (bytes: 16-bit z-depth, 0.25 mm units, 0 = no reading) when asked for (``depth=True``, a
+    ``--with-depth`` build), else None; :meth:`depth_metres` decodes them.
     """
 
     scan: str
@@ -46,6 +52,15 @@ class ViewpointSample:
     class_ids: np.ndarray
     object_ids: np.ndarray
     visible_cams: np.ndarray
+    depth_png: tuple[bytes, ...] | None = None
+
+    def depth_metres(self) -> np.ndarray:
+        """(6, H, W) float32 z-depth in metres of cameras i1_0..i1_5 (PNG units / 4000, 0 = no reading)."""
+        if self.depth_png is None:
+            raise InputError(f"{self.scan}/{self.viewpoint}: the sample holds no depth (read it with "
+                             "sample(..., depth=True) from a build made with 'm3d2 build --with-depth')")
+        return np.stack([decode_depth_png(png, f"depth PNG of {self.scan}/{self.viewpoint} camera i1_{k}")
+                         for k, png in enumerate(self.depth_png)])
 
 
 def _read_table(root: Path, table: str) -> pa.Table:
@@ -106,6 +121,37 @@ class ShardReader:
         self._start = np.searchsorted(box_rows, np.arange(V), side="left")
         self._stop = np.searchsorted(box_rows, np.arange(V), side="right")
 
+        self.has_depth = bool(manifest["config"].get("with_depth", False))
+        self._depth_file: list[str] | None = None  # per viewpoint: its scan's depth file and row group
+        self._depth_group: np.ndarray | None = None
+        if self.has_depth:
+            self._index_depth(V)
+
+    def _index_depth(self, V: int) -> None:
+        """Find each viewpoint's row group in the depth files (row group g = the g-th viewpoint of the scan, its
+        cameras 0..5); FormatError when the depth table does not hold every viewpoint that way."""
+        folder = self.root / DEPTH_TABLE
+        if not folder.is_dir():
+            raise FormatError(folder, None, "table", "the depth table of a --with-depth build", "missing")
+        files, groups = [""] * V, np.full(V, -1, dtype=np.int64)
+        for fragment in ds.dataset(folder, format="parquet", partitioning="hive").get_fragments():
+            keys = fragment.to_table(columns=["scan", "viewpoint", "camera"])
+            rows, cams = self._rows(keys, DEPTH_TABLE), keys["camera"].to_numpy()
+            sizes = [fragment.metadata.row_group(g).num_rows for g in range(fragment.metadata.num_row_groups)]
+            starts = np.arange(len(sizes)) * NUM_CAMERAS
+            if (any(n != NUM_CAMERAS for n in sizes) or len(rows) != len(starts) * NUM_CAMERAS
+                    or not np.array_equal(cams, np.tile(np.arange(NUM_CAMERAS), len(sizes)))
+                    or not np.array_equal(rows, np.repeat(rows[starts], NUM_CAMERAS))):
+                raise FormatError(fragment.path, None, "row groups", f"one per viewpoint with its cameras "
+                                  f"0..{NUM_CAMERAS - 1}", f"{len(sizes)} row groups of {len(rows)} rows")
+            for g, v in enumerate(rows[starts].tolist()):
+                files[v], groups[v] = fragment.path, g
+        if (groups < 0).any():
+            i = int(np.argmax(groups < 0))
+            raise FormatError(folder, None, "viewpoint", "depth entries for every viewpoint",
+                              f"none for {self._scan[i]}/{self._viewpoint[i]}")
+        self._depth_file, self._depth_group = files, groups
+
     def _rows(self, table: pa.Table, name: str) -> np.ndarray:
         """Viewpoint row of every row of ``table``; FormatError for a (scan, viewpoint) not in viewpoints."""
         pairs = zip(table["scan"].to_pylist(), table["viewpoint"].to_pylist())
@@ -130,9 +176,11 @@ class ShardReader:
             mask &= self._split == split
         return [(self._scan[i], self._viewpoint[i]) for i in np.flatnonzero(mask)]
 
-    def sample(self, scan: str, viewpoint: str, images: bool = True) -> ViewpointSample:
-        """The sample of one viewpoint (see :class:`ViewpointSample`); ``images=False`` skips the JPEGs."""
+    def sample(self, scan: str, viewpoint: str, images: bool = True, depth: bool = False) -> ViewpointSample:
+        """The sample of one viewpoint (see :class:`ViewpointSample`); ``images=False`` skips the JPEGs,
+        ``depth=True`` adds the six depth PNGs (InputError on a build made without ``--with-depth``)."""
         i = self._row(scan, viewpoint)
+        depth_png = self.depth_png(scan, viewpoint) if depth else None
         sl = slice(self._start[i], self._stop[i])
         pixels = None
         if images:
@@ -147,7 +195,7 @@ class ShardReader:
             scan=scan, viewpoint=viewpoint, split=self._split[i], position=self._position[i].copy(), images=pixels,
             K=self._K[i].copy(), cam2ego=self._cam2ego[i].copy(), boxes=self._boxes[sl].copy(),
             class_ids=self._class_ids[sl].copy(), object_ids=self._object_ids[sl].copy(),
-            visible_cams=self._visible[sl].copy(),
+            visible_cams=self._visible[sl].copy(), depth_png=depth_png,
         )
 
     def _row(self, scan: str, viewpoint: str) -> int:
@@ -160,14 +208,34 @@ class ShardReader:
         """The six source JPEG paths of a viewpoint."""
         return [self.scans_root / p for p in self._images[self._row(scan, viewpoint)]]
 
+    def depth_png(self, scan: str, viewpoint: str) -> tuple[bytes, ...]:
+        """The six depth PNGs of a viewpoint (cameras i1_0..i1_5), the source files' bytes, from the build's
+        depth table; InputError when the build was made without ``--with-depth``."""
+        i = self._row(scan, viewpoint)
+        if not self.has_depth:
+            raise InputError(f"{self.root}: the build has no depth (it was made without --with-depth); rebuild it "
+                             "with 'm3d2 build --with-depth' to read depth")
+        path, group = self._depth_file[i], int(self._depth_group[i])
+        table = pq.ParquetFile(path).read_row_group(group, columns=["viewpoint", "camera", "png"])
+        expected = ([viewpoint] * NUM_CAMERAS, list(range(NUM_CAMERAS)))
+        if (table["viewpoint"].to_pylist(), table["camera"].to_pylist()) != expected:
+            raise FormatError(path, None, f"row group {group}", f"the cameras of {scan}/{viewpoint}",
+                              "other rows (the file changed after the reader opened the build)")
+        return tuple(table["png"].to_pylist())
+
+    def depth_metres(self, scan: str, viewpoint: str) -> np.ndarray:
+        """(6, H, W) float32 z-depth in metres of a viewpoint's cameras (see :meth:`ViewpointSample.depth_metres`)."""
+        return self.sample(scan, viewpoint, images=False, depth=True).depth_metres()
+
     def image_sizes(self, scan: str, viewpoint: str) -> np.ndarray:
         """(6, 2) int64 ``(width, height)`` of the six images of a viewpoint."""
         return self._sizes[self._row(scan, viewpoint)].copy()
 
-    def iter_split(self, split: str | None = None, images: bool = True) -> Iterator[ViewpointSample]:
+    def iter_split(self, split: str | None = None, images: bool = True,
+                   depth: bool = False) -> Iterator[ViewpointSample]:
         """Samples of ``split`` (all when None) in key order."""
         for scan, vp in self.keys(split):
-            yield self.sample(scan, vp, images=images)
+            yield self.sample(scan, vp, images=images, depth=depth)
 
     def __iter__(self) -> Iterator[ViewpointSample]:
         return self.iter_split(None)

@@ -4,7 +4,9 @@ Each table is a Parquet dataset folder ``OUT/<table>/`` partitioned by split in 
 scan: ``OUT/<table>/split=<split>/<scan>.parquet`` (the ``split`` column comes from the folder name, so it is
 not stored in the files). ``pyarrow.dataset.dataset(OUT/<table>, partitioning="hive")``, pandas and DuckDB
 (``read_parquet('OUT/boxes/*/*.parquet', hive_partitioning = true)``) read them. Besides the tables a build
-holds ``OUT/mcap/<scan>.mcap`` (Foxglove) and ``OUT/manifest.json``.
+holds ``OUT/mcap/<scan>.mcap`` (Foxglove) and ``OUT/manifest.json``. A ``--with-depth`` build also holds the
+companion table ``depth`` (same layout, :data:`DEPTH`), keyed like ``cameras``; builds without it have no
+``OUT/depth/`` folder and the same four tables as before.
 
 Frames and units (see :mod:`m3d2.geometry`): metres, radians; ``viewpoints`` and ``objects`` are in the world
 frame, ``boxes`` and ``cameras.cam2ego`` in the ego frame of their viewpoint (origin at the panorama centre,
@@ -70,8 +72,24 @@ OBJECTS = pa.schema(
         ("num_points", pa.int32()),  # distinct mesh vertices of the object's faces
     ]
 )
+# --with-depth only: one row per cameras row, in the same order, one Parquet row group per viewpoint (row group i
+# of a scan's file = its viewpoint of index i), so a reader fetches one viewpoint's six PNGs without the others.
+DEPTH = pa.schema(
+    [
+        ("scan", pa.string()),
+        ("viewpoint", pa.string()),
+        ("camera", pa.int32()),  # 0..5 as in cameras
+        ("image", pa.string()),  # source depth PNG, relative to the --scans folder
+        ("image_bytes", pa.int64()),
+        ("image_sha256", pa.string()),
+        ("png", pa.binary()),  # the source file's bytes: 16-bit z-depth, 0.25 mm units (/ 4000 = metres), 0 = none
+    ]
+)
 SCHEMAS = {"viewpoints": VIEWPOINTS, "cameras": CAMERAS, "boxes": BOXES, "objects": OBJECTS}
-TABLES = tuple(SCHEMAS)
+TABLES = tuple(SCHEMAS)  # the tables of every build
+DEPTH_TABLE = "depth"
+ALL_SCHEMAS = {**SCHEMAS, DEPTH_TABLE: DEPTH}
+ALL_TABLES = tuple(ALL_SCHEMAS)  # every table a build folder can hold
 MANIFEST = "manifest.json"
 MCAP_DIR = "mcap"
 
@@ -86,9 +104,9 @@ def mcap_file(root: str | Path, scan: str) -> Path:
     return Path(root) / MCAP_DIR / f"{scan}.mcap"
 
 
-def scan_outputs(root: str | Path, split: str, scan: str) -> dict[str, Path]:
-    """Every output file of one scan, keyed by table name (and ``mcap``)."""
-    out = {t: table_file(root, t, split, scan) for t in TABLES}
+def scan_outputs(root: str | Path, split: str, scan: str, depth: bool = False) -> dict[str, Path]:
+    """Every output file of one scan, keyed by table name (and ``mcap``); ``depth``: of a --with-depth build."""
+    out = {t: table_file(root, t, split, scan) for t in (ALL_TABLES if depth else TABLES)}
     out["mcap"] = mcap_file(root, scan)
     return out
 
@@ -98,5 +116,5 @@ def build_temporaries(root: str | Path) -> list[Path]:
     from m3d2.io.atomic import temporaries
 
     root = Path(root)
-    folders = [root, root / MCAP_DIR, *(d for t in TABLES for d in sorted((root / t).glob("split=*")))]
+    folders = [root, root / MCAP_DIR, *(d for t in ALL_TABLES for d in sorted((root / t).glob("split=*")))]
     return sorted(p for folder in folders for p in temporaries(folder))

@@ -6,8 +6,11 @@ references between the tables (cameras 0..5 of every viewpoint, boxes of known v
 class names and ids from ``annotations/classes.csv``, ``num_boxes`` and the manifest counts), finite values,
 canonical positive boxes, ego boxes equal to the world boxes shifted by the viewpoint, distances, visibility
 bitmasks in 1..63, rigid ``cam2ego`` and valid K; the MCAP summary (message count per viewpoint); no temporary
-file of a killed build left in the folder. With ``--inputs`` the source files are re-hashed against the manifest
-and the cameras table; with ``--deep`` every source JPEG is decoded (about 20 ms per 1280x1024 image).
+file of a killed build left in the folder. A ``--with-depth`` build's depth table is checked too: its rows are the
+cameras rows in order, one row group per viewpoint, each PNG's size and sha256 match its row and its header is a
+single-channel 16-bit PNG of the camera's size; the MCAP holds six depth messages more per viewpoint. With
+``--inputs`` the source files are re-hashed against the manifest and the cameras (and depth) table; with
+``--deep`` every source JPEG and every stored depth PNG is decoded (about 20 ms per 1280x1024 image).
 """
 
 from __future__ import annotations
@@ -20,14 +23,26 @@ import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
 from m3d2.annotations import SPLITS, load_classes
-from m3d2.build.fingerprint import file_record, record_matches
+from m3d2.build.fingerprint import file_record, record_matches, sha256_bytes
 from m3d2.errors import FormatError
 from m3d2.io.images import verify_jpeg
 from m3d2.io.text import read_bytes
+from m3d2.shards.depth import check_depth_png, decode_depth_png
 from m3d2.shards.manifest import read_manifest, scans_folder
-from m3d2.shards.schema import BOX_COLUMNS, MCAP_DIR, NUM_CAMERAS, SCHEMAS, TABLES, build_temporaries, scan_outputs
+from m3d2.shards.schema import (
+    ALL_SCHEMAS,
+    ALL_TABLES,
+    BOX_COLUMNS,
+    DEPTH_TABLE,
+    MCAP_DIR,
+    NUM_CAMERAS,
+    TABLES,
+    build_temporaries,
+    scan_outputs,
+)
 
-# Per viewpoint: /tf, six calibrations, six images, /boxes; per scan: /objects.
+# Per viewpoint: /tf, six calibrations, six images, /boxes (and six depth images with --with-depth); per scan:
+# /objects.
 MESSAGES_PER_VIEWPOINT = 2 + 2 * NUM_CAMERAS
 TOL = 1e-6
 
@@ -54,7 +69,7 @@ def _col(table, name) -> np.ndarray:
 
 def _check_schema(problems: Problems, path: Path, table: str) -> bool:
     schema = pq.read_schema(path)
-    expected = SCHEMAS[table]
+    expected = ALL_SCHEMAS[table]
     ok = True
     for field in expected:
         if field.name not in schema.names:
@@ -74,10 +89,50 @@ def _check_boxes(problems: Problems, where: Path, boxes: np.ndarray) -> None:
     problems.add(where, "not canonical (yaw outside [-pi/2, pi/2))", (yaw < -np.pi / 2) | (yaw >= np.pi / 2))
 
 
-def check_scan(problems: Problems, root: Path, scan: str, entry: dict, classes) -> dict:
-    """Checks of one ok scan's four tables; returns its counts as found in the tables."""
-    files = scan_outputs(root, entry["split"], scan)
-    if not all(_check_schema(problems, files[t], t) for t in TABLES if files[t].is_file()):
+def check_depth(problems: Problems, path: Path, scan: str, names: np.ndarray, cams, deep: bool = False) -> None:
+    """Checks of a scan's depth table against its viewpoint ``names`` and ``cams`` table (see the module
+    docstring); ``deep`` decodes every PNG. Reads one row group (viewpoint) at a time."""
+    size = {(v, int(k)): (int(w), int(h)) for v, k, w, h in zip(
+        _col(cams, "viewpoint").tolist(), _col(cams, "camera"), _col(cams, "width"), _col(cams, "height"))}
+    f = pq.ParquetFile(path)
+    groups = [f.metadata.row_group(g).num_rows for g in range(f.metadata.num_row_groups)]
+    if groups != [NUM_CAMERAS] * len(names):
+        problems.add(path, f"expected one row group of {NUM_CAMERAS} rows per viewpoint ({len(names)}), got row "
+                     f"groups of {groups[:5]}{' ...' if len(groups) > 5 else ''} rows")
+    row = 0
+    for g in range(f.metadata.num_row_groups):
+        t = f.read_row_group(g)
+        problems.add(path, f"scan column is not '{scan}'", np.flatnonzero(_col(t, "scan") != scan) + row)
+        keys = list(zip(_col(t, "viewpoint").tolist(), _col(t, "camera").tolist()))
+        expected = [(names[g], k) for k in range(NUM_CAMERAS)] if g < len(names) else []
+        if keys != expected:
+            problems.add(path, f"row group {g}: expected the cameras 0..{NUM_CAMERAS - 1} of viewpoint "
+                         f"{names[g] if g < len(names) else '(none)'}, got {keys[:2]}{' ...' if len(keys) > 2 else ''}")
+        for i, (key, png, n, digest) in enumerate(zip(keys, t["png"].to_pylist(), _col(t, "image_bytes").tolist(),
+                                                      _col(t, "image_sha256").tolist())):
+            where = f"rows {row + i}"
+            if png is None or len(png) != n or sha256_bytes(png) != digest:
+                problems.add(path, f"{where}: png bytes differ from image_bytes / image_sha256 (a corrupted entry)")
+                continue
+            try:
+                check_depth_png(where, png, size.get(key))
+                if deep:
+                    decode_depth_png(png, where)
+            except FormatError as e:
+                problems.add(path, str(e))
+        row += t.num_rows
+    cam_rows = cams.num_rows
+    if row != cam_rows:
+        problems.add(path, f"{row} rows, the cameras table has {cam_rows}")
+
+
+def check_scan(problems: Problems, root: Path, scan: str, entry: dict, classes, depth: bool = False,
+               deep: bool = False) -> dict:
+    """Checks of one ok scan's four tables (and its depth table when ``depth``; ``deep`` decodes its PNGs);
+    returns its counts as found in the tables."""
+    files = scan_outputs(root, entry["split"], scan, depth=depth)
+    tables = ALL_TABLES if depth else TABLES
+    if not all(_check_schema(problems, files[t], t) for t in tables if files[t].is_file()):
         return {}
     t = {name: pq.read_table(files[name]) for name in TABLES}
     for name, table in t.items():
@@ -114,6 +169,8 @@ def check_scan(problems: Problems, root: Path, scan: str, entry: dict, classes) 
                  | (np.abs(T[:, 3] - [0, 0, 0, 1]).max(axis=1) > 0))
     problems.add(files["cameras"], "width and height must be > 0",
                  (_col(cams, "width") <= 0) | (_col(cams, "height") <= 0))
+    if depth:
+        check_depth(problems, files[DEPTH_TABLE], scan, names, cams, deep)
 
     obj_ids = _col(objs, "object_id")
     obj_index = {int(o): i for i, o in enumerate(obj_ids.tolist())}
@@ -157,7 +214,7 @@ def check_scan(problems: Problems, root: Path, scan: str, entry: dict, classes) 
             "objects": objs.num_rows}
 
 
-def check_mcap(problems: Problems, path: Path, num_viewpoints: int) -> None:
+def check_mcap(problems: Problems, path: Path, num_viewpoints: int, depth: bool = False) -> None:
     try:
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
@@ -167,7 +224,7 @@ def check_mcap(problems: Problems, path: Path, num_viewpoints: int) -> None:
     if summary is None or summary.statistics is None:
         problems.add(path, "MCAP without a summary section")
         return
-    expected = 1 + MESSAGES_PER_VIEWPOINT * num_viewpoints
+    expected = 1 + (MESSAGES_PER_VIEWPOINT + (NUM_CAMERAS if depth else 0)) * num_viewpoints
     if summary.statistics.message_count != expected:
         problems.add(path, f"expected {expected} messages ({num_viewpoints} viewpoints), got "
                      f"{summary.statistics.message_count}")
@@ -177,7 +234,7 @@ def check_inputs(problems: Problems, root: Path, scans_root: Path, connectivity:
                  entry: dict) -> None:
     """Re-hash the source files of one scan against the manifest and the cameras table."""
     for key, record in entry["inputs"].items():
-        if key == "images" or key == "connectivity" and connectivity is None:
+        if key in ("images", "depth_images") or key == "connectivity" and connectivity is None:
             continue
         base = connectivity if key == "connectivity" else scans_root
         path = base / record["path"]
@@ -188,6 +245,14 @@ def check_inputs(problems: Problems, root: Path, scans_root: Path, connectivity:
         path = scans_root / image
         if not path.is_file() or file_record(path, scans_root)["sha256"] != digest:
             problems.add(path, "source image missing or changed since the build")
+    depth = scan_outputs(root, entry["split"], scan, depth=True)[DEPTH_TABLE]
+    if "depth_images" not in entry["inputs"] or not depth.is_file():
+        return
+    depth = pq.read_table(depth, columns=["image", "image_sha256"])
+    for image, digest in zip(_col(depth, "image").tolist(), _col(depth, "image_sha256").tolist()):
+        path = scans_root / image
+        if not path.is_file() or file_record(path, scans_root)["sha256"] != digest:
+            problems.add(path, "source depth image missing or changed since the build")
 
 
 def check_images(problems: Problems, root: Path, scans_root: Path, scan: str, entry: dict) -> None:
@@ -213,6 +278,7 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
     except FormatError as e:
         return [str(e)]
     config = manifest["config"]
+    with_depth = config.get("with_depth", False) is True
     scans_root = Path(scans_root) if scans_root is not None else scans_folder(root, manifest)
     classes = load_classes()
     listed: set[Path] = set()
@@ -224,7 +290,7 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
         if entry.get("split") not in SPLITS:
             problems.add(where, f"split must be one of {', '.join(SPLITS)}, got {entry.get('split')!r}")
             continue
-        files = scan_outputs(root, entry["split"], scan)
+        files = scan_outputs(root, entry["split"], scan, depth=with_depth)
         present = set()  # outputs that exist and have a record: their content is checked too
         for key, path in files.items():
             listed.add(path)
@@ -237,20 +303,21 @@ def validate_build(root: str | os.PathLike, inputs: bool = False, scans_root: st
                 present.add(key)
                 if not record_matches(record, path, root):
                     problems.add(path, "size or sha256 differs from the manifest")
-        if not set(TABLES) <= present:
+        if not set(files) - {"mcap"} <= present:
             continue
-        counts = check_scan(problems, root, scan, entry, classes)
+        counts = check_scan(problems, root, scan, entry, classes, depth=with_depth, deep=deep)
         for key, value in counts.items():
             if entry["counts"].get(key) != value:
                 problems.add(where, f"counts.{key} is {entry['counts'].get(key)}, the tables hold {value}")
         if counts and "mcap" in present:
-            check_mcap(problems, files["mcap"], counts["viewpoints"])
+            check_mcap(problems, files["mcap"], counts["viewpoints"], depth=with_depth)
         if inputs:
             connectivity = root.resolve() / config["connectivity"] if config.get("connectivity") else None
             check_inputs(problems, root, scans_root, connectivity, scan, entry)
         if deep:
             check_images(problems, root, scans_root, scan, entry)
-    on_disk = {p for t in TABLES for p in (root / t).glob("split=*/*.parquet")} | set((root / MCAP_DIR).glob("*.mcap"))
+    on_disk = {p for t in ALL_TABLES for p in (root / t).glob("split=*/*.parquet")}
+    on_disk |= set((root / MCAP_DIR).glob("*.mcap"))
     for path in sorted(on_disk - listed):
         problems.add(path, "not listed in the manifest (left over from another build?)")
     for path in build_temporaries(root):
@@ -263,8 +330,8 @@ def add_arguments(p) -> None:
     p.add_argument("root", metavar="DIR", help="build folder written by 'm3d2 build'")
     p.add_argument("--inputs", action="store_true", help="also re-hash the source files (house, ply, conf, "
                    "connectivity, images) against the manifest")
-    p.add_argument("--deep", action="store_true", help="also decode every source JPEG (truncated or undecodable "
-                   "images; about 20 ms per 1280x1024 image)")
+    p.add_argument("--deep", action="store_true", help="also decode every source JPEG and stored depth PNG "
+                   "(truncated or undecodable images; about 20 ms per 1280x1024 image)")
     p.add_argument("--scans-root", "--scans", dest="scans_root", metavar="DIR",
                    help="where the source scans are now (default: the --scans of the build, relative to DIR)")
 
