@@ -8,11 +8,13 @@ reading. Colour arrays are uint8 (H, W, 3) RGB with the origin at the top-left p
 
 from __future__ import annotations
 
+import collections
 import io
 import os
 import re
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -56,10 +58,15 @@ def parse_image_name(name: str | os.PathLike) -> tuple[str, str, int, int]:
     (colour, .jpg) or 'd' (depth, .png). FormatError when the name does not follow the pattern."""
     base = Path(name).name
     m = _NAME_RE.fullmatch(base)
-    if (not m or _EXTENSION[m["kind"]] != m["ext"] or int(m["camera"]) >= NUM_CAMERAS or int(m["yaw"]) >= NUM_YAWS
-            or len(m["camera"]) > 1 or len(m["yaw"]) > 1):
-        raise FormatError(name, None, "image name", "'<pano>_i<0..2>_<0..5>.jpg' or '<pano>_d<0..2>_<0..5>.png'",
-                          base)
+    if (
+        not m
+        or _EXTENSION[m["kind"]] != m["ext"]
+        or int(m["camera"]) >= NUM_CAMERAS
+        or int(m["yaw"]) >= NUM_YAWS
+        or len(m["camera"]) > 1
+        or len(m["yaw"]) > 1
+    ):
+        raise FormatError(name, None, "image name", "'<pano>_i<0..2>_<0..5>.jpg' or '<pano>_d<0..2>_<0..5>.png'", base)
     return m["pano"], m["kind"], int(m["camera"]), int(m["yaw"])
 
 
@@ -92,11 +99,16 @@ def png_size(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None 
     while pos < n:
         if pos + 8 > n:
             raise FormatError(path, None, "PNG chunk", f"a chunk header at byte {pos}", "end of file")
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        length, kind = struct.unpack(">I4s", data[pos : pos + 8])
         if length > n - pos - 12:
-            raise FormatError(path, None, f"PNG chunk {kind.decode('latin-1')!r} length",
-                              f"at most the {max(n - pos - 12, 0)} bytes left in the file", length)
-        body = data[pos + 8:pos + 8 + length]
+            raise FormatError(
+                path,
+                None,
+                f"PNG chunk {kind.decode('latin-1')!r} length",
+                f"at most the {max(n - pos - 12, 0)} bytes left in the file",
+                length,
+            )
+        body = data[pos + 8 : pos + 8 + length]
         if header is None:
             if kind != b"IHDR" or length != 13:
                 raise FormatError(path, None, "PNG IHDR", "a 13-byte IHDR chunk first", kind.decode("latin-1"))
@@ -113,8 +125,9 @@ def png_size(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None 
         raise FormatError(path, None, "PNG IHDR size", "a positive width and height", f"{width}x{height}")
     row = (width * _PNG_CHANNELS.get(colour, 4) * max(depth, 1) + 7) // 8 + 1
     if height * row > _DEFLATE_MAX_RATIO * idat + 1024:
-        raise FormatError(path, None, "PNG IDAT", f"enough compressed data for {width}x{height} pixels",
-                          f"{idat} bytes")
+        raise FormatError(
+            path, None, "PNG IDAT", f"enough compressed data for {width}x{height} pixels", f"{idat} bytes"
+        )
     if size is not None and (width, height) != tuple(size):
         raise FormatError(path, None, "image size", f"{size[0]}x{size[1]} (the .house I line)", f"{width}x{height}")
     return width, height
@@ -148,12 +161,17 @@ def depth_to_units(depth_m) -> np.ndarray:
     return np.clip(units, 0, np.iinfo(np.uint16).max).astype(np.uint16)
 
 
-def write_depth(path: str | os.PathLike, depth_m) -> None:
-    """Write a (H, W) depth in metres as a 16-bit PNG (see :func:`depth_to_units`), atomically."""
+def encode_depth(depth_m) -> bytes:
+    """16-bit PNG bytes of a (H, W) depth in metres (see :func:`depth_to_units`)."""
     ok, png = cv2.imencode(".png", depth_to_units(depth_m))
     if not ok:
-        raise InputError(f"write_depth: OpenCV could not encode a PNG for {path}")
-    write_bytes_atomic(path, png.tobytes())
+        raise InputError("encode_depth: OpenCV could not encode a PNG")
+    return png.tobytes()
+
+
+def write_depth(path: str | os.PathLike, depth_m) -> None:
+    """Write a (H, W) depth in metres as a 16-bit PNG (see :func:`depth_to_units`), atomically."""
+    write_bytes_atomic(path, encode_depth(depth_m))
 
 
 # No Matterport image is near this; a header claiming more is rejected before decoding (Pillow's own bomb limit).
@@ -226,3 +244,71 @@ def encode_jpeg(rgb, quality: int = 90) -> bytes:
 def write_color(path: str | os.PathLike, rgb, quality: int = 90) -> None:
     """Write a uint8 (H, W, 3) RGB array as a JPEG, atomically."""
     write_bytes_atomic(path, encode_jpeg(rgb, quality))
+
+
+def write_view(color_path: str | os.PathLike, rgb, depth_path: str | os.PathLike, depth_m, quality: int = 90) -> None:
+    """Write one camera's colour JPEG and depth PNG (:func:`write_color`, :func:`write_depth`)."""
+    write_color(color_path, rgb, quality)
+    write_depth(depth_path, depth_m)
+
+
+class ImageWriter:
+    """Encodes and writes colour JPEGs and depth PNGs on a background thread while the caller renders the next
+    view (OpenCV's encoders and numpy release the GIL). Each file is written by :func:`write_color` or
+    :func:`write_depth`: the same bytes, atomically. The arrays handed over must not change afterwards.
+
+    At most ``max_pending_bytes`` of images wait (at least one call's); :meth:`close` (or leaving a ``with``
+    block) waits for all of them and raises the first error; a call may raise the error of an earlier one.
+    ``threads=0`` writes synchronously.
+    """
+
+    def __init__(self, threads: int = 1, max_pending_bytes: int = 64 << 20):
+        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="image-writer") if threads > 0 else None
+        self._pending: collections.deque = collections.deque()  # (future, bytes)
+        self._pending_bytes = 0
+        self._max_pending_bytes = max_pending_bytes
+
+    def _submit(self, size: int, fn, *args) -> None:
+        if self._pool is None:
+            fn(*args)
+            return
+        while self._pending and (self._pending[0][0].done() or self._pending_bytes + size > self._max_pending_bytes):
+            self._wait_oldest()  # finished writes leave the queue (raising their error) as soon as possible
+        self._pending.append((self._pool.submit(fn, *args), size))
+        self._pending_bytes += size
+
+    def _wait_oldest(self) -> None:
+        future, size = self._pending.popleft()
+        self._pending_bytes -= size
+        future.result()
+
+    def color(self, path: str | os.PathLike, rgb, quality: int = 90) -> None:
+        """Queue :func:`write_color`."""
+        self._submit(np.asarray(rgb).nbytes, write_color, path, rgb, quality)
+
+    def depth(self, path: str | os.PathLike, depth_m) -> None:
+        """Queue :func:`write_depth`."""
+        self._submit(np.asarray(depth_m).nbytes, write_depth, path, depth_m)
+
+    def view(self, color_path: str | os.PathLike, rgb, depth_path: str | os.PathLike, depth_m, quality: int = 90):
+        """Queue :func:`write_view` (one task for both images of a camera)."""
+        size = np.asarray(rgb).nbytes + np.asarray(depth_m).nbytes
+        self._submit(size, write_view, color_path, rgb, depth_path, depth_m, quality)
+
+    def close(self) -> None:
+        """Wait for every queued image; raises the first error."""
+        try:
+            while self._pending:
+                self._wait_oldest()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> ImageWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        elif self._pool is not None:  # an error in the caller: drop what has not started, keep its exception
+            self._pool.shutdown(wait=True, cancel_futures=True)

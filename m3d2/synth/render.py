@@ -7,8 +7,10 @@ camera). Depth is the camera z-depth in metres (0 where a ray hits nothing).
 
 from __future__ import annotations
 
+import multiprocessing
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import open3d as o3d
 
@@ -95,11 +97,36 @@ def build_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.Rayca
     return scene
 
 
-class Renderer:
-    """Renders colour, z-depth and per-pixel object ids of a :class:`SceneMesh`."""
+# OpenBLAS runs a float32 matrix product on several threads once M * N * K passes 4 * 65536; the ray
+# directions are rotated in chunks below that, so a render never wakes BLAS threads (they spin, stealing
+# the core of the other house worker). Each output element is the same dot product either way.
+_BLAS_ROWS = 16384
 
-    def __init__(self, mesh: SceneMesh):
+# Rows of the per-face shading table (gathered per pixel, one contiguous plane each): the world-frame wave
+# vectors (NUM_WAVES x 3, wave-major), the wave phases, the texture amplitude and the RGB albedo.
+_K, _PHASE, _AMP, _ALBEDO = 0, 3 * NUM_WAVES, 4 * NUM_WAVES, 4 * NUM_WAVES + 1
+_TABLE_ROWS = _ALBEDO + 3
+
+
+def cast_threads() -> int:
+    """Open3D threads per ray cast for a house renderer: 1 in a worker process of a pool (the pool's
+    ``--workers`` processes already share the cores), else 0 (all cores)."""
+    return 1 if multiprocessing.parent_process() is not None else 0
+
+
+class Renderer:
+    """Renders colour, z-depth and per-pixel object ids of a :class:`SceneMesh`.
+
+    ``nthreads`` is Open3D's thread count for casting rays (0: all cores); a house worker of a process pool
+    sets it to 1 so that the workers do not oversubscribe the cores. The images do not depend on it.
+
+    Shading works on contiguous per-pixel planes (one 1-D array per quantity): the arithmetic is that of
+    the original (N, 3)-shaped formulas, op for op and in the same order, so the bytes are unchanged.
+    """
+
+    def __init__(self, mesh: SceneMesh, nthreads: int = 0):
         self.mesh = mesh
+        self.nthreads = nthreads
         self.scene = build_scene(mesh.vertices, mesh.faces)
         # Texture waves in the world frame: k . R^T (p - o) = (R k) . p - (R k) . o.
         R = rotation_z(mesh.object_yaw)  # (O, 3, 3)
@@ -110,42 +137,153 @@ class Renderer:
         )
         self._wave_amp = mesh.wave_amp.astype(np.float32)
         self._face_albedo = mesh.part_color[mesh.face_part].astype(np.float32)
+        # Per-face shading constants, one row per quantity, with one more column (index F, where a miss lands):
+        # zero waves and black albedo, so a missed pixel shades to exactly 0 (as blanking it did), object -1.
+        nf = len(mesh.faces)
+        fo = mesh.face_object
+        table = np.zeros((_TABLE_ROWS, nf + 1), np.float32)
+        table[_K : _K + 3 * NUM_WAVES, :nf] = self._wave_k[fo].reshape(nf, 3 * NUM_WAVES).T
+        table[_PHASE : _PHASE + NUM_WAVES, :nf] = self._wave_phase[fo].T
+        table[_AMP, :nf] = self._wave_amp[fo]
+        table[_ALBEDO : _ALBEDO + 3, :nf] = self._face_albedo.T
+        self._table = table
+        self._face_object_ext = np.append(fo.astype(np.int32), np.int32(-1))
+        self._num_faces = nf
         self._directions: dict = {}
 
     def cast(self, rays: np.ndarray):
         """Cast (N, 6) float32 rays. Returns t (N,) (inf on a miss), face index (N,) (-1 on a miss), normals (N, 3)."""
-        hit = self.scene.cast_rays(o3d.core.Tensor(rays))
+        hit = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
         t = hit["t_hit"].numpy()
         face = hit["primitive_ids"].numpy().astype(np.int64)
         face[~np.isfinite(t)] = -1
         return t, face, hit["primitive_normals"].numpy()
 
-    def render(self, K: np.ndarray, cam_to_world: np.ndarray, width: int, height: int):
-        """Render one OpenCV camera. Returns rgb uint8 (H, W, 3), depth float32 (H, W) metres, object id int32
-        (H, W) (-1 where nothing was hit) and the hit points float32 (H, W, 3) in the world."""
+    def _buffers(self, K: np.ndarray, width: int, height: int):
+        """Per (K, size): camera-frame directions, their inverse norms and scratch planes (reused: no page
+        faults)."""
         key = (K.tobytes(), width, height)
         if key not in self._directions:
             d = pixel_directions(K, width, height)
-            self._directions[key] = (d, 1.0 / np.linalg.norm(d, axis=1), np.empty((len(d), 6), np.float32))
-        directions, inv_norm, rays = self._directions[key]  # the ray buffer is reused (no page faults)
-        rays[:, :3] = cam_to_world[:3, 3]
-        rays[:, 3:] = directions @ cam_to_world[:3, :3].T.astype(np.float32)
-        hit = self.scene.cast_rays(o3d.core.Tensor(rays))
+            n = len(d)
+            self._directions[key] = (
+                d,
+                1.0 / np.linalg.norm(d, axis=1),
+                np.empty((n, 3), np.float32),  # world directions
+                np.empty((_TABLE_ROWS, n), np.float32),  # the gathered table
+                np.empty((NUM_WAVES, n), np.float32),  # wave phases
+                np.empty((6, n), np.float32),  # scratch
+                np.empty((n, 1, 6), np.float32),  # rays
+            )
+        return self._directions[key]
+
+    def render_view(
+        self,
+        K: np.ndarray,
+        cam_to_world: np.ndarray,
+        width: int,
+        height: int,
+        ids_out: np.ndarray,
+        points_out: np.ndarray,
+    ):
+        """Render one OpenCV camera into caller buffers. Returns rgb uint8 (H, W, 3) and depth float32 (H, W)
+        metres (0 where nothing was hit), both new arrays; writes the object ids int32 (H * W,) (-1 where nothing
+        was hit) to ``ids_out`` and the world hit points (3, H * W) float32 (the camera centre on a miss) to
+        ``points_out`` (each row contiguous), pixels row-major."""
+        directions, inv_norm, dirs, g, phase, tmp, rays = self._buffers(K, width, height)
+        n = len(directions)
+        rot = cam_to_world[:3, :3].T.astype(np.float32)
+        for s in range(0, n, _BLAS_ROWS):
+            np.matmul(directions[s : s + _BLAS_ROWS], rot, out=dirs[s : s + _BLAS_ROWS])
+        origin = cam_to_world[:3, 3].astype(np.float32)
+        d, o = tmp[:3], tmp[3:]
+        np.copyto(d, dirs.T)  # direction planes
+        for c in range(3):
+            o[c].fill(origin[c])
+        cv2.merge([p.reshape(n, 1) for p in (*o, *d)], dst=rays)  # interleaved (N, 6) rays
+        hit = self.scene.cast_rays(o3d.core.Tensor(rays.reshape(n, 6)), nthreads=self.nthreads)
         t = hit["t_hit"].numpy()
-        face = hit["primitive_ids"].numpy().astype(np.int64)
         miss = ~np.isfinite(t)
-        face[miss] = 0  # shade something harmless, blank it below
         t[miss] = 0.0
-        m = self.mesh
-        obj = m.face_object[face]
-        points = rays[:, :3] + rays[:, 3:] * t[:, None]
-        phase = np.einsum("nkd,nd->nk", self._wave_k[obj], points) + self._wave_phase[obj]  # (N, NUM_WAVES)
-        texture = 1.0 + self._wave_amp[obj] * np.sin(phase).sum(axis=1)
-        lambert = np.abs(np.einsum("nd,nd->n", hit["primitive_normals"].numpy(), rays[:, 3:])) * inv_norm
-        light = (0.35 + 0.65 * lambert) * (0.55 + 0.45 / (1.0 + 0.015 * t * t))
-        color = self._face_albedo[face] * (texture * light)[:, None]
-        color[miss] = 0.0
-        rgb = np.clip(color * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(height, width, 3)
-        obj = obj.astype(np.int32)
-        obj[miss] = -1
-        return rgb, t.reshape(height, width), obj.reshape(height, width), points.reshape(height, width, 3)
+        face = hit["primitive_ids"].numpy().astype(np.intp)
+        np.minimum(face, self._num_faces, out=face)  # a miss (INVALID_ID) -> the extra column
+        np.take(self._face_object_ext, face, out=ids_out, mode="clip")
+        for row in range(_TABLE_ROWS):
+            np.take(self._table[row], face, out=g[row], mode="clip")
+        # Hit points p = o + d t.
+        for c in range(3):
+            np.multiply(d[c], t, out=points_out[c])
+            points_out[c] += origin[c]
+        # Texture: 1 + a * sum_k sin(k_k . p + phase_k), each dot product summed in coordinate order.
+        prod = tmp[3]
+        for w in range(NUM_WAVES):
+            k = g[_K + 3 * w : _K + 3 * w + 3]
+            np.multiply(k[0], points_out[0], out=phase[w])
+            for c in (1, 2):
+                np.multiply(k[c], points_out[c], out=prod)
+                phase[w] += prod
+            phase[w] += g[_PHASE + w]
+        np.sin(phase, out=phase)
+        shade = tmp[4]
+        np.add(phase[0], phase[1], out=shade)
+        for w in range(2, NUM_WAVES):
+            shade += phase[w]
+        shade *= g[_AMP]
+        shade += 1.0
+        # Light: (0.35 + 0.65 |n . d| / |d|) (0.55 + 0.45 / (1 + 0.015 t^2)).
+        normals = hit["primitive_normals"].numpy()
+        lam = tmp[5]
+        np.multiply(normals[:, 0], d[0], out=lam)
+        for c in (1, 2):
+            np.multiply(normals[:, c], d[c], out=prod)
+            lam += prod
+        np.abs(lam, out=lam)
+        lam *= inv_norm
+        lam *= 0.65
+        lam += 0.35
+        fall = d[0]  # the direction planes are no longer needed
+        np.multiply(t, 0.015, out=fall)
+        fall *= t
+        fall += 1.0
+        np.divide(0.45, fall, out=fall)
+        fall += 0.55
+        lam *= fall
+        shade *= lam
+        # Colour: albedo x shade, to uint8 with rounding (the table rows are a gathered copy: in place).
+        channels = []
+        for c in range(3):
+            color = g[_ALBEDO + c]
+            color *= shade
+            color *= 255.0
+            color += 0.5
+            np.clip(color, 0, 255, out=color)
+            channels.append(color.astype(np.uint8).reshape(height, width))
+        return cv2.merge(channels), t.reshape(height, width)
+
+    def render(self, K: np.ndarray, cam_to_world: np.ndarray, width: int, height: int):
+        """Render one OpenCV camera. Returns rgb uint8 (H, W, 3), depth float32 (H, W) metres, object id int32
+        (H, W) (-1 where nothing was hit) and the hit points float32 (H, W, 3) in the world."""
+        ids = np.empty(width * height, np.int32)
+        points = np.empty((3, width * height), np.float32)
+        rgb, depth = self.render_view(K, cam_to_world, width, height, ids, points)
+        return rgb, depth, ids.reshape(height, width), points.T.reshape(height, width, 3)
+
+
+def pixels_by_object(ids: np.ndarray, objects) -> list[np.ndarray]:
+    """For each object id in ``objects`` (distinct, >= 0), the ascending indices ``i`` with ``ids[i] == id``
+    (int32 ``ids``, -1 = nothing): ``np.nonzero(ids == id)[0]`` for each, from one stable sort of the wanted
+    pixels instead of one pass over all pixels per object."""
+    objects = np.asarray(objects, dtype=np.int64)
+    if objects.size == 0:
+        return []
+    want = np.zeros(max(int(objects.max()), int(ids.max(initial=-1))) + 2, dtype=bool)  # index: id + 1
+    want[objects + 1] = True
+    sel = np.flatnonzero(want[ids + 1])
+    key = ids[sel]
+    if len(want) <= 1 << 16:
+        key = key.astype(np.uint16)  # numpy sorts 16-bit keys stably by radix
+    order = np.argsort(key, kind="stable")
+    sel, key = sel[order], key[order]
+    lo = np.searchsorted(key, objects, side="left")
+    hi = np.searchsorted(key, objects, side="right")
+    return [sel[a:b] for a, b in zip(lo, hi)]

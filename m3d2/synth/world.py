@@ -23,7 +23,7 @@ from m3d2.io.atomic import write_text_atomic
 from m3d2.io.conf import write_conf
 from m3d2.io.connectivity import write_connectivity, write_scans_txt
 from m3d2.io.house import write_house
-from m3d2.io.images import color_image_name, depth_image_name, write_color, write_depth
+from m3d2.io.images import ImageWriter, color_image_name, depth_image_name
 from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import write_house_ply
 from m3d2.io.tasks import BBoxEntry, write_bboxes, write_r2r, write_reverie
@@ -33,7 +33,7 @@ from m3d2.synth.layout import generate_layout
 from m3d2.synth.navgraph import connectivity_nodes, navigation_graph
 from m3d2.synth.plan import generate_large_layout
 from m3d2.synth.records import Panorama, conf_records, house_records, mesh_records
-from m3d2.synth.render import Renderer, assemble
+from m3d2.synth.render import Renderer, assemble, cast_threads, pixels_by_object
 from m3d2.synth.rig import panorama_rig, sample_intrinsics
 
 TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
@@ -174,29 +174,33 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     sp.color_dir.mkdir(parents=True, exist_ok=True)
     sp.depth_dir.mkdir(parents=True, exist_ok=True)
     bar = tqdm(range(len(names)), desc=f"{scan} viewpoints", leave=False, disable=not progress)
-    for v in bar:
-        center = layout.viewpoints[v]
-        offset, cams = panorama_rig(rng_rig, center, intrinsics)
-        panoramas.append(Panorama(names[v], layout.viewpoint_rooms[v], center, offset, cams))
-        ids, pts = [], []
-        for cam in cams:
-            rgb, depth, obj, points = renderer.render(cam.K, cam.cam_to_world, W, H)
-            write_color(sp.color_dir / color_image_name(names[v], cam.camera, cam.yaw), rgb, cfg.jpeg_quality)
-            write_depth(sp.depth_dir / depth_image_name(names[v], cam.camera, cam.yaw), depth)
-            ids.append(obj.ravel())
-            pts.append(points.reshape(-1, 3))
-        ids, pts = np.concatenate(ids), np.concatenate(pts)
-        counts = np.bincount(ids[ids >= 0], minlength=len(layout.objects))
-        entries = {}
-        for k in np.nonzero(counts >= min_pixels)[0]:
-            if k in structure:
-                continue
-            hit = np.nonzero(ids == k)[0]
-            hit = hit[:: max(1, len(hit) // 4000)]
-            pos, boxes = view_boxes(pts[hit].astype(np.float64) - center)
-            if pos:
-                entries[int(k)] = BBoxEntry(layout.objects[k].name, pos, boxes)
-        seen[v] = entries
+    # The images of a viewpoint go to one buffer (object ids, hit points as x, y, z rows); a background thread
+    # encodes and writes the files while the next view renders. In a pool worker the casts use one thread.
+    renderer.nthreads = cast_threads()
+    npix, ids, pts = W * H, None, None
+    with ImageWriter(threads=1) as writer:
+        for v in bar:
+            center = layout.viewpoints[v]
+            offset, cams = panorama_rig(rng_rig, center, intrinsics)
+            panoramas.append(Panorama(names[v], layout.viewpoint_rooms[v], center, offset, cams))
+            if ids is None or len(ids) != len(cams) * npix:
+                ids = np.empty(len(cams) * npix, np.int32)
+                pts = np.empty((3, len(cams) * npix), np.float32)
+            for i, cam in enumerate(cams):
+                view = slice(i * npix, (i + 1) * npix)
+                rgb, depth = renderer.render_view(cam.K, cam.cam_to_world, W, H, ids[view], pts[:, view])
+                color_path = sp.color_dir / color_image_name(names[v], cam.camera, cam.yaw)
+                depth_path = sp.depth_dir / depth_image_name(names[v], cam.camera, cam.yaw)
+                writer.view(color_path, rgb, depth_path, depth, cfg.jpeg_quality)
+            counts = np.bincount(ids + 1, minlength=len(layout.objects) + 1)[1:]  # id -1: nothing hit
+            wanted = [k for k in np.nonzero(counts >= min_pixels)[0] if k not in structure]
+            entries = {}
+            for k, hit in zip(wanted, pixels_by_object(ids, wanted)):
+                hit = hit[:: max(1, len(hit) // 4000)]
+                pos, boxes = view_boxes(np.ascontiguousarray(pts[:, hit].T, dtype=np.float64) - center)
+                if pos:
+                    entries[int(k)] = BBoxEntry(layout.objects[k].name, pos, boxes)
+            seen[v] = entries
 
     house = house_records(rng_records, scan, layout, mesh, panoramas, W, H)
     write_house(sp.house, house)
