@@ -335,18 +335,25 @@ VIEW_W, VIEW_H = 640, 480
 VIEW_F = (VIEW_H / 2) / np.tan(np.deg2rad(30))
 
 
+def _view_axes(ix: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) of discretised view ``ix`` (12 headings x 3 elevations, 30 degrees apart)."""
+    h = np.deg2rad((ix % 12) * 30.0)
+    e = np.deg2rad((ix // 12 - 1) * 30.0)
+    fwd = np.array([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)])
+    right = np.array([np.cos(h), -np.sin(h), 0.0])
+    return fwd, right, np.cross(right, fwd)
+
+
+VIEW_AXES = [_view_axes(ix) for ix in range(36)]  # computed once: view_boxes runs for every object of every viewpoint
+
+
 def view_boxes(directions: np.ndarray) -> tuple[list[int], list[list[float]]]:
     """For (N, 3) world directions of an object's visible pixels seen from a panorama centre, the
     discretised view indices that show it (at least 20 points inside the view) and one ``[x, y, w, h]``
     box per view."""
     d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
     visible_pos, boxes = [], []
-    for ix in range(36):
-        h = np.deg2rad((ix % 12) * 30.0)
-        e = np.deg2rad((ix // 12 - 1) * 30.0)
-        fwd = np.array([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)])
-        right = np.array([np.cos(h), -np.sin(h), 0.0])
-        up = np.cross(right, fwd)
+    for ix, (fwd, right, up) in enumerate(VIEW_AXES):
         z = d @ fwd
         ok = z > 1e-3
         if ok.sum() < 20:
