@@ -1,15 +1,22 @@
-"""Benchmark of the BEV detector's forward pass: latency per viewpoint (six images), FLOP rate, peak memory.
+"""Benchmark of the BEV detector's forward pass per view transformer: latency per viewpoint (six images), FLOPs,
+FLOP rate and peak memory, for BEVFormer's voxel sampling and LSS's depth lift-splat at 160x128 and 1280x1024.
 
 The FLOPs of one forward are counted with ``torch.utils.flop_counter.FlopCounterMode`` (matmuls and
-convolutions; ``grid_sample`` and element-wise work are not counted, so the rate is a lower bound) and the
-achieved rate is reported as a ratio of the machine's dense fp32 matmul rate, measured in the same run.
+convolutions), in total and for the view transformer alone (``encoder``); element-wise work is not counted:
+BEVFormer's ``grid_sample`` and LSS's outer product and scatter-add, whose size ``est`` gives
+(:func:`uncounted_encoder_flops`). The achieved rate is reported as a ratio of the machine's dense fp32 matmul
+rate, measured in the same run. Each forward runs in a fresh process, and its peak memory is counted from just
+before the model is built (weights, inputs and the no-grad forward's activations): on CPU the peak resident set
+over the resident set then (Linux ``/proc/self/clear_refs``), on CUDA the peak allocated over the allocated.
 
-    .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--skip-paper]
+    .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--views bevformer lss] [--skip-paper]
+        [--skip-train]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import resource
 import time
 
@@ -51,19 +58,55 @@ def inputs(image_hw, batch, device):
     return K, cam2ego, images
 
 
+def reset_peak_memory(device) -> float:
+    """Start a peak-memory window; returns the memory in use now, MiB (CUDA: allocated; CPU: resident set, with
+    Linux's peak RSS reset through ``/proc/self/clear_refs``, else the process peak so far)."""
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
+        return torch.cuda.memory_allocated(device) / 2**20
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")  # resets VmHWM to the current RSS
+        return _proc_status_mib("VmRSS")
+    except OSError:
+        return peak_memory_mib(device)
+
+
+def _proc_status_mib(field: str) -> float:
+    with open("/proc/self/status") as f:
+        line = next(x for x in f if x.startswith(field + ":"))
+    return int(line.split()[1]) / 1024  # kB
+
+
 def peak_memory_mib(device) -> float:
+    """CUDA: the peak allocated since the last reset; CPU: the peak resident set (VmHWM) since the last reset."""
     if device.type == "cuda":
         return torch.cuda.max_memory_allocated(device) / 2**20
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux; the process peak so far
+    try:
+        return _proc_status_mib("VmHWM")
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux; the process peak so far
 
 
-def bench_forward(name, cfg, device, reps, gemm):
+def uncounted_encoder_flops(cfg, feat_hw) -> float:
+    """FLOPs of the view transformer's element-wise work that ``FlopCounterMode`` does not see, per viewpoint:
+    BEVFormer's bilinear ``grid_sample`` (4 taps, a multiply and an add per channel) and the weighting of its
+    samples; LSS's outer product and scatter-add (a multiply and an add per frustum point and channel)."""
+    m, (Hf, Wf), N = cfg.model, feat_hw, 6
+    if m.view_transformer == "lss":
+        bins = round((m.depth_range[1] - m.depth_range[0]) / m.depth_step)
+        return 2.0 * N * bins * Hf * Wf * m.embed_dim
+    samples = N * m.bev_h * m.bev_w * m.num_z * m.num_offsets
+    return m.encoder_layers * samples * m.embed_dim * (8 + 2)
+
+
+def forward_stats(cfg, device_name: str, reps: int) -> dict:
+    """Latency (best of ``reps``), FLOPs and peak memory of one no-grad forward; run in a fresh process."""
+    torch.manual_seed(0)
+    device = torch.device(device_name)
+    base = reset_peak_memory(device)
     model = build_model(cfg).to(device).eval()
     K, cam2ego, images = inputs(cfg.data.image_size, 1, device)
-    counter = FlopCounterMode(display=False)  # its module tracker needs autograd on; only the forward is counted
-    with counter:
-        model(K, cam2ego, images=images)
-    flops = counter.get_total_flops()
     with torch.no_grad():
         model(K, cam2ego, images=images)  # warm-up: first-touch allocations are not latency
         times = []
@@ -73,13 +116,34 @@ def bench_forward(name, cfg, device, reps, gemm):
             model(K, cam2ego, images=images)
             sync(device)
             times.append(time.perf_counter() - t)
-    best = min(times)
-    params = sum(p.numel() for p in model.parameters()) / 1e6
+        feat_hw = tuple(model.camera_features(images, None, None)[0].shape[-2:])
+    peak = peak_memory_mib(device) - base  # read before the FLOP count, which runs with autograd on
+    counter = FlopCounterMode(display=False)  # its module tracker needs autograd on; only the forward is counted
+    with counter:
+        model(K, cam2ego, images=images)
+    by_module = counter.get_flop_counts()
+    return {
+        "latency": min(times),
+        "flops": counter.get_total_flops(),
+        "encoder_flops": sum(by_module.get("BEVDetector.encoder", {}).values()),
+        "uncounted": uncounted_encoder_flops(cfg, feat_hw),
+        "params": sum(p.numel() for p in model.parameters()) / 1e6,
+        "peak_mib": peak,
+    }
+
+
+def bench_forward(name, cfg, device, reps, gemm) -> dict:
+    """One row of the table; the forward runs in a spawned process of its own (its own peak memory)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        r = pool.apply(forward_stats, (cfg, str(device), reps))
     h, w = cfg.data.image_size
+    best, flops = r["latency"], r["flops"]
     print(
-        f"{name:<34} {w}x{h:<6} {params:6.2f}M {1e3 * best:10.1f} ms {flops / 1e9:9.2f} GFLOP "
-        f"{flops / best / 1e9:8.1f} GFLOP/s {flops / best / gemm:6.3f} {peak_memory_mib(device):9.0f} MiB"
+        f"{name:<24} {cfg.model.view_transformer:<9} {w}x{h:<6} {r['params']:6.2f}M {1e3 * best:9.1f} ms "
+        f"{flops / 1e9:8.2f} {r['encoder_flops'] / 1e9:8.3f} {r['uncounted'] / 1e9:7.3f} GFLOP "
+        f"{flops / best / 1e9:7.1f} GFLOP/s {flops / best / gemm:6.3f} {r['peak_mib']:9.0f} MiB"
     )
+    return r
 
 
 def bench_train_step(cfg, device, reps, batch):
@@ -107,36 +171,60 @@ def bench_train_step(cfg, device, reps, batch):
     h, w = cfg.data.image_size
     amp = "bf16 autocast" if cfg.train.amp else "fp32"
     print(
-        f"train step, det_demo ({amp}), batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, "
+        f"train step, det_demo {cfg.model.view_transformer} ({amp}), batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, "
         f"{1e3 * best / batch:.0f} ms/viewpoint"
     )
     return best
+
+
+VIEWS = ("bevformer", "lss")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--views", nargs="+", choices=VIEWS, default=list(VIEWS), help="view transformers to run")
     parser.add_argument("--skip-paper", action="store_true", help="skip the paper-sized model at 1280x1024")
+    parser.add_argument("--skip-train", action="store_true", help="skip the train-step timings")
     args = parser.parse_args()
     device = torch.device(args.device)
     gemm = matmul_rate(device)
     print(f"device {device}, {torch.get_num_threads()} threads; dense fp32 matmul (2048^3): {gemm / 1e9:.1f} GFLOP/s")
     print(
-        f"{'forward, one viewpoint (6 images)':<34} {'input':<10} {'params':>7} {'latency':>13} {'FLOPs':>15} "
-        f"{'rate':>16} {'/gemm':>6} {'peak mem':>13}"
+        f"{'forward, one viewpoint':<24} {'view':<9} {'input':<10} {'params':>7} {'latency':>12} {'total':>9} "
+        f"{'encoder':>8} {'+est':>7} {'FLOPs':>5} {'rate':>15} {'/gemm':>6} {'peak mem':>13}"
     )
     runs = [
-        ("det_demo (CNN, 3+3 layers, D 128)", load_config("det_demo")),
-        ("det_demo at real size", load_config("det_demo", ["data.image_size=[1024, 1280]"])),
+        ("det_demo (D 128)", "det_demo", []),
+        ("det_demo at real size", "det_demo", ["data.image_size=[1024, 1280]"]),
     ]
     if not args.skip_paper:
-        runs.append(("det_paper (CNN, 6+6 layers, D 256)", load_config("det_paper")))
-    for name, cfg in runs:
-        bench_forward(name, cfg, device, args.reps, gemm)
-    fp32 = bench_train_step(load_config("det_demo", ["train.amp=false"]), device, args.reps, batch=4)
-    amp = bench_train_step(load_config("det_demo", ["train.amp=true"]), device, args.reps, batch=4)
-    print(f"bf16 autocast / fp32 train-step time: {amp / fp32:.2f}")
+        runs.append(("det_paper (6+6, D 256)", "det_paper", []))
+    results = {}
+    for name, config, over in runs:
+        for view in args.views:
+            cfg = load_config(config, [*over, f"model.view_transformer={view}"])
+            results[name, view] = bench_forward(name, cfg, device, args.reps, gemm)
+    if set(VIEWS) <= set(args.views):
+        for name, _, _ in runs:
+            a, b = results[name, "bevformer"], results[name, "lss"]
+            enc = (b["encoder_flops"] + b["uncounted"]) / (a["encoder_flops"] + a["uncounted"])
+            print(
+                f"lss / bevformer, {name}: latency {b['latency'] / a['latency']:.2f}, total FLOPs "
+                f"{b['flops'] / a['flops']:.2f}, view-transformer FLOPs (with est) {enc:.2f}, "
+                f"peak memory {b['peak_mib'] / max(a['peak_mib'], 1e-9):.2f}"
+            )
+    if args.skip_train:
+        return
+    for view in args.views:
+        fp32 = bench_train_step(
+            load_config("det_demo", ["train.amp=false", f"model.view_transformer={view}"]), device, args.reps, batch=4
+        )
+        amp = bench_train_step(
+            load_config("det_demo", ["train.amp=true", f"model.view_transformer={view}"]), device, args.reps, batch=4
+        )
+        print(f"{view}: bf16 autocast / fp32 train-step time: {amp / fp32:.2f}")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from bsg.runtime.config import check as _check
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Backbone, BEV encoder (voxel sampling) and DETR-style head. Lengths in metres, ego frame."""
+    """Backbone, BEV encoder (voxel sampling, or LSS depth lift-splat) and DETR-style head. Lengths in metres,
+    ego frame."""
 
     backbone: str = "cnn"  # cnn (from scratch) | timm (by name) | precomputed (features given as input)
     cnn_channels: tuple[int, ...] = (32, 64, 128, 256)  # one stride-2 stage per entry
@@ -39,6 +40,10 @@ class ModelConfig:
     z_range: tuple[float, float] = (-1.0, 2.0)
     num_offsets: int = 2  # learned sampling points per height anchor (deformable attention)
     depth_eps: float = 1e-5  # a reference point with camera depth <= eps is masked
+    view_transformer: str = "bevformer"  # bevformer (voxel sampling: the paper's model) | lss (depth lift-splat,
+    #   bsg.det.lss; frustum points outside z_range are dropped, num_z / num_offsets / encoder_layers unused)
+    depth_range: tuple[float, float] = (1.0, 10.0)  # lss: camera depths (z, metres) covered by the depth bins
+    depth_step: float = 0.5  # lss: bin width, metres ((10 - 1) / 0.5 = 18 bins, centres 1.25 ... 9.75 m)
     encoder_layers: int = 6
     decoder_layers: int = 6
     num_queries: int = 100  # query_init random; grid places bev_h * bev_w * len(grid_query_z) queries instead
@@ -55,6 +60,11 @@ class ModelConfig:
 
     def __post_init__(self):
         _check(self.backbone in ("cnn", "timm", "precomputed"), "model.backbone", "cnn, timm or precomputed")
+        _check(self.view_transformer in ("bevformer", "lss"), "model.view_transformer", "bevformer or lss")
+        _check(0 < self.depth_range[0] < self.depth_range[1], "model.depth_range", "[low, high] with 0 < low < high")
+        bins = (self.depth_range[1] - self.depth_range[0]) / self.depth_step if self.depth_step > 0 else 0.0
+        _check(round(bins) >= 1 and abs(bins - round(bins)) < 1e-6, "model.depth_step",
+               "> 0 and dividing model.depth_range into a whole number of bins")
         _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
         _check(self.yaw_code in ("sincos", "sincos2"), "model.yaw_code", "sincos or sincos2")
         _check(self.query_init in ("random", "grid"), "model.query_init", "random or grid")

@@ -2,6 +2,9 @@
 
 Inputs per viewpoint are the six horizontal cameras (m3d2 shards): images, intrinsics ``K`` for the image
 size fed to the network and ``cam2ego`` (OpenCV camera -> ego frame). Outputs are in the ego frame, metres.
+The view transformer (``model.view_transformer``) is BEVFormer's voxel sampling (:mod:`bsg.det.encoder`, the
+paper's model) or LSS's depth lift-splat (:mod:`bsg.det.lss`); backbone, head and everything after the BEV
+features are the same for both.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD, build_backbone
 from bsg.det.bev_aux import BevAuxHead
 from bsg.det.encoder import BEVEncoder
 from bsg.det.head import DetectionHead
+from bsg.det.lss import LSSEncoder
 from bsg.det.perspective import PerspectiveHead
 
 
@@ -20,7 +24,7 @@ class BEVDetector(nn.Module):
     def __init__(
         self,
         backbone: nn.Module,
-        encoder: BEVEncoder,
+        encoder: BEVEncoder | LSSEncoder,
         head: DetectionHead,
         perspective: PerspectiveHead | None = None,
         bev_aux: BevAuxHead | None = None,
@@ -37,13 +41,15 @@ class BEVDetector(nn.Module):
         images K refers to.
 
         Returns ``logits`` (L, B, Q, 17) and ``codes`` (L, B, Q, 8) for the L decoder layers (the last is
-        the prediction), and ``bev`` (B, bev_h * bev_w, D); in training mode with a perspective head also
-        ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth`` (B, N, Hf, Wf) on the camera feature maps, with
-        a BEV-cell head ``bev_logits`` (B, bev_h * bev_w, 17) and ``bev_codes`` (B, bev_h * bev_w, 8).
+        the prediction), and ``bev`` (B, bev_h * bev_w, D); with the LSS view transformer also ``depth_probs``
+        (B, N, D_bins, Hf, Wf), each camera cell's depth distribution over ``encoder.depth_bins`` (metres);
+        in training mode with a perspective head also ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth``
+        (B, N, Hf, Wf) on the camera feature maps, with a BEV-cell head ``bev_logits`` (B, bev_h * bev_w, 17)
+        and ``bev_codes`` (B, bev_h * bev_w, 8).
         """
         feats, image_hw = self.camera_features(images, features, image_hw)
-        bev = self.encoder(feats, K.float(), cam2ego.float(), image_hw)
-        out = {**self.head(bev), "bev": bev}
+        bev, view_out = self.view_transform(feats, K, cam2ego, image_hw)
+        out = {**self.head(bev), "bev": bev, **view_out}
         if self.perspective is not None and self.training:
             out["persp_logits"], out["persp_depth"] = self.perspective(feats)
         if self.bev_aux is not None and self.training:
@@ -53,7 +59,15 @@ class BEVDetector(nn.Module):
     def encode_bev(self, K, cam2ego, images=None, features=None, image_hw=None) -> torch.Tensor:
         """BEV features (B, bev_h * bev_w, D) alone (what ``bsg extract-bev`` stores)."""
         feats, image_hw = self.camera_features(images, features, image_hw)
-        return self.encoder(feats, K.float(), cam2ego.float(), image_hw)
+        return self.view_transform(feats, K, cam2ego, image_hw)[0]
+
+    def view_transform(self, feats, K, cam2ego, image_hw) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """BEV features (B, bev_h * bev_w, D) and the view transformer's own outputs (LSS: ``depth_probs``;
+        BEVFormer: none)."""
+        enc = self.encoder(feats, K.float(), cam2ego.float(), image_hw)
+        if isinstance(enc, dict):
+            return enc["bev"], {k: v for k, v in enc.items() if k != "bev"}
+        return enc, {}
 
     def camera_features(self, images, features, image_hw):
         """(B, N, D, Hf, Wf) features of every camera, computed in one backbone call over B * N images."""
@@ -72,9 +86,21 @@ class BEVDetector(nn.Module):
         return f.view(B, N, *f.shape[1:]), tuple(image_hw)  # (B, N, D, Hf, Wf)
 
 
-def build_model(cfg) -> BEVDetector:
+def build_encoder(cfg) -> BEVEncoder | LSSEncoder:
+    """The view transformer named by ``cfg.model.view_transformer``."""
     m = cfg.model
-    encoder = BEVEncoder(
+    if m.view_transformer == "lss":
+        return LSSEncoder(
+            dim=m.embed_dim,
+            bev_h=m.bev_h,
+            bev_w=m.bev_w,
+            x_range=m.x_range,
+            y_range=m.y_range,
+            z_range=m.z_range,
+            depth_range=m.depth_range,
+            depth_step=m.depth_step,
+        )
+    return BEVEncoder(
         dim=m.embed_dim,
         bev_h=m.bev_h,
         bev_w=m.bev_w,
@@ -89,6 +115,11 @@ def build_model(cfg) -> BEVDetector:
         dropout=m.dropout,
         depth_eps=m.depth_eps,
     )
+
+
+def build_model(cfg) -> BEVDetector:
+    m = cfg.model
+    encoder = build_encoder(cfg)
     head = DetectionHead(
         dim=m.embed_dim,
         num_queries=m.num_queries,

@@ -1,4 +1,5 @@
-"""The BEV grid, its 3D reference points (pillars of height anchors) and their projection into the cameras.
+"""The BEV grid, its 3D reference points (pillars of height anchors) and their projection into the cameras;
+the inverse (pixels at camera depths to ego points) and the cell holding an ego point, for LSS's frustums.
 
 Frames and conventions are m3d2.geometry's: ego frame (z up, world-aligned, metres), OpenCV cameras
 (x right, y down, z forward), pixels ``(u, v)`` with origin at the top-left corner and pixel column ``c``
@@ -54,3 +55,37 @@ def project_to_cameras(
     uv = uv / torch.tensor([W, H], dtype=uv.dtype, device=uv.device)
     valid = (depth > eps) & (uv[..., 0] >= 0) & (uv[..., 0] < 1) & (uv[..., 1] >= 0) & (uv[..., 1] < 1)
     return uv, valid
+
+
+def unproject_to_ego(
+    pixels: torch.Tensor, depths: torch.Tensor, K: torch.Tensor, cam2ego: torch.Tensor
+) -> torch.Tensor:
+    """The inverse of :func:`project_to_cameras`: the ego points seen at given pixels and camera depths.
+
+    pixels: (P, 2) ``(u, v)`` in pixels of the image ``K`` refers to (not normalised); depths: (D,) camera z in
+    metres (the depth of ``m3d2.geometry.project_points``, not the distance along the ray); K: (B, N, 3, 3);
+    cam2ego: (B, N, 4, 4). Returns (B, N, D, P, 3) ego points ``cam2ego (d K^-1 (u, v, 1))``.
+    """
+    homog = torch.cat([pixels, torch.ones_like(pixels[:, :1])], dim=-1)  # (P, 3)
+    rays = torch.einsum("bnij,pj->bnpi", torch.linalg.inv(K), homog)  # (B, N, P, 3), camera z = 1
+    cam = depths[None, None, :, None, None] * rays[:, :, None]  # (B, N, D, P, 3)
+    R, t = cam2ego[..., :3, :3], cam2ego[..., :3, 3]
+    return torch.einsum("bnij,bndpj->bndpi", R, cam) + t[:, :, None, None, :]
+
+
+def bev_cell_index(
+    points: torch.Tensor,
+    bev_h: int,
+    bev_w: int,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    z_range: tuple[float, float],
+) -> torch.Tensor:
+    """(..., 3) ego points -> (...) int64 index of the BEV cell holding each point, row-major as
+    :func:`bev_cell_centres` (``h * bev_w + w``, cells half-open ``[lo, hi)``), and -1 for a point outside the
+    grid or outside ``z_range`` (``[z_lo, z_hi)``)."""
+    col = ((points[..., 0] - x_range[0]) * (bev_w / (x_range[1] - x_range[0]))).floor()
+    row = ((points[..., 1] - y_range[0]) * (bev_h / (y_range[1] - y_range[0]))).floor()
+    z = points[..., 2]
+    inside = (col >= 0) & (col < bev_w) & (row >= 0) & (row < bev_h) & (z >= z_range[0]) & (z < z_range[1])
+    return torch.where(inside, row.long() * bev_w + col.long(), torch.full_like(col, -1, dtype=torch.long))
