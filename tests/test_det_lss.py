@@ -34,7 +34,7 @@ def test_config_selects_the_view_transformer_and_checks_the_bins():
     m = DetConfig().model
     assert (m.view_transformer, m.depth_range, m.depth_step) == ("bevformer", (1.0, 10.0), 0.5)  # the paper's model
     for bad, match in [
-        ("model.view_transformer=bevdepth", "bevformer or lss"),
+        ("model.view_transformer=voxel", "bevformer, lss or bevdepth"),
         ("model.depth_step=0.4", "whole number of bins"),
         ("model.depth_step=0", "whole number of bins"),
         ("model.depth_range=[0, 10]", "0 < low < high"),

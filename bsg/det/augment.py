@@ -64,10 +64,14 @@ class GeometricAugment:
     def active(self) -> bool:
         return self.max_rotation > 0 or self.mirror_prob > 0
 
-    def __call__(self, images, K, cam2ego, boxes, epoch: int, index: int):
+    def draw(self, epoch: int, index: int) -> tuple[float, bool]:
+        """The turn (radians) and whether to mirror, for item ``index`` of epoch ``epoch``."""
         rng = np.random.default_rng([self.seed, epoch, index])
         angle = math.radians(rng.uniform(-self.max_rotation, self.max_rotation))
-        mirror = rng.random() < self.mirror_prob
+        return angle, bool(rng.random() < self.mirror_prob)
+
+    def __call__(self, images, K, cam2ego, boxes, epoch: int, index: int):
+        angle, mirror = self.draw(epoch, index)
         if self.max_rotation > 0:
             cam2ego, boxes = rotate_viewpoint(cam2ego, boxes, angle)
         if mirror:

@@ -42,8 +42,9 @@ class ModelConfig:
     depth_eps: float = 1e-5  # a reference point with camera depth <= eps is masked
     view_transformer: str = "bevformer"  # bevformer (voxel sampling: the paper's model) | lss (depth lift-splat,
     #   bsg.det.lss; frustum points outside z_range are dropped, num_z / num_offsets / encoder_layers unused)
-    depth_range: tuple[float, float] = (1.0, 10.0)  # lss: camera depths (z, metres) covered by the depth bins
-    depth_step: float = 0.5  # lss: bin width, metres ((10 - 1) / 0.5 = 18 bins, centres 1.25 ... 9.75 m)
+    #   | bevdepth (lss with a camera-aware depth net and depth supervision, bsg.det.bevdepth: loss.depth_weight)
+    depth_range: tuple[float, float] = (1.0, 10.0)  # lss, bevdepth: camera depths (z, metres) covered by the bins
+    depth_step: float = 0.5  # lss, bevdepth: bin width, metres ((10 - 1) / 0.5 = 18 bins, centres 1.25 ... 9.75 m)
     encoder_layers: int = 6
     decoder_layers: int = 6
     num_queries: int = 100  # query_init random; grid places bev_h * bev_w * len(grid_query_z) queries instead
@@ -60,7 +61,8 @@ class ModelConfig:
 
     def __post_init__(self):
         _check(self.backbone in ("cnn", "timm", "precomputed"), "model.backbone", "cnn, timm or precomputed")
-        _check(self.view_transformer in ("bevformer", "lss"), "model.view_transformer", "bevformer or lss")
+        _check(self.view_transformer in ("bevformer", "lss", "bevdepth"), "model.view_transformer",
+               "bevformer, lss or bevdepth")
         _check(0 < self.depth_range[0] < self.depth_range[1], "model.depth_range", "[low, high] with 0 < low < high")
         bins = (self.depth_range[1] - self.depth_range[0]) / self.depth_step if self.depth_step > 0 else 0.0
         _check(round(bins) >= 1 and abs(bins - round(bins)) < 1e-6, "model.depth_step",
@@ -97,6 +99,11 @@ class LossConfig:
     persp_depth_weight: float = 0.25  # perspective head: L1 on the centre depth, metres
     bev_cls_weight: float = 1.0  # BEV-cell head (model.bev_aux): focal loss on the cells holding a box centre
     bev_box_weight: float = 0.25  # BEV-cell head: L1 on the box code (centre relative to the cell), as bbox_weight
+    depth_weight: float = 3.0  # bevdepth: BCE of the depth bins against the depth images (BEVDepth's 3.0; 0: none,
+    #   and the build needs no depth); the train split reads depth ('m3d2 build --with-depth'), nothing else does
+
+    def __post_init__(self):
+        _check(self.depth_weight >= 0, "loss.depth_weight", ">= 0")
 
 
 @dataclass(frozen=True)

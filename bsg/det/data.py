@@ -17,6 +17,7 @@ from torch.utils.data import Dataset
 
 from bsg.det.augment import GeometricAugment
 from bsg.det.boxes import axis_aligned, encode_boxes
+from bsg.det.depth_loss import DepthTargets, build_depth_targets, uses_depth
 from m3d2.errors import FormatError, InputError
 
 
@@ -58,6 +59,8 @@ class DetectionDataset(Dataset):
     ``(x_lo, x_hi, y_lo, y_hi)``, when given, drops targets whose centre lies outside the BEV grid (after the
     augmentation, which moves boxes). ``augment`` (training only) draws from ``(its seed, epoch, i)``; the
     engine calls :meth:`set_epoch` before each epoch's loader iterator (worker processes copy the dataset then).
+    ``depth_targets`` (BEVDepth training) also reads the depth images and adds ``depth_target`` (6, Hf, Wf) int64
+    (:class:`bsg.det.depth_loss.DepthTargets`, mirrored with the images).
     """
 
     def __init__(
@@ -69,8 +72,9 @@ class DetectionDataset(Dataset):
         box_mode: str = "obb",
         bev_range=None,
         augment: GeometricAugment | None = None,
+        depth_targets: DepthTargets | None = None,
     ):
-        self.reader, self.keys = reader, list(keys)
+        self.reader, self.keys, self.depth_targets = reader, list(keys), depth_targets
         self.image_size, self.box_mode, self.bev_range = tuple(image_size), box_mode, bev_range
         self.yaw_code, self.augment, self.epoch = yaw_code, augment, 0
 
@@ -82,15 +86,18 @@ class DetectionDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         scan, vp = self.keys[i]
-        s = self.reader.sample(scan, vp, images=True)
+        depth = {"depth": True} if self.depth_targets is not None else {}  # readers without depth take no flag
+        s = self.reader.sample(scan, vp, images=True, **depth)
         images, K = resize_views(np.asarray(s.images), s.K, self.image_size)
         cam2ego = np.asarray(s.cam2ego, dtype=np.float64)
         boxes = np.asarray(s.boxes, dtype=np.float64).reshape(-1, 7)
         labels = np.asarray(s.class_ids, dtype=np.int64).reshape(-1)
         if not np.isfinite(boxes).all() or len(labels) != len(boxes):
             raise FormatError(f"{scan}/{vp}", None, "boxes", "finite (N, 7) boxes with N class ids")
+        mirror = False
         if self.augment is not None and self.augment.active:
             images, K, cam2ego, boxes = self.augment(images, K, cam2ego, boxes, self.epoch, i)
+            mirror = self.augment.draw(self.epoch, i)[1]
         if self.box_mode == "aabb":
             boxes = axis_aligned(boxes)
         if self.bev_range is not None:
@@ -98,7 +105,7 @@ class DetectionDataset(Dataset):
             keep = (boxes[:, 0] >= x_lo) & (boxes[:, 0] < x_hi) & (boxes[:, 1] >= y_lo) & (boxes[:, 1] < y_hi)
             boxes, labels = boxes[keep], labels[keep]
         boxes_t = torch.from_numpy(boxes).float()
-        return {
+        item = {
             "images": torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2))),  # (6, 3, H, W)
             "K": torch.from_numpy(K).float(),
             "cam2ego": torch.from_numpy(cam2ego).float(),
@@ -107,6 +114,9 @@ class DetectionDataset(Dataset):
             "labels": torch.from_numpy(labels),
             "key": (scan, vp),
         }
+        if self.depth_targets is not None:
+            item["depth_target"] = self.depth_targets(s.depth_metres(), self.image_size, mirror)
+        return item
 
 
 def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool | None = None) -> DetectionDataset:
@@ -115,6 +125,13 @@ def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool 
     d, m = cfg.data, cfg.model
     keep_in_range = d.filter_to_range if filter_to_range is None else filter_to_range
     augment = GeometricAugment(d.max_rotation, d.mirror_prob, cfg.train.seed) if train else None
+    depth_targets = None
+    if train and uses_depth(cfg):
+        if not getattr(reader, "has_depth", False):
+            raise InputError(f"--shards {getattr(reader, 'root', reader)}: the build has no depth (made without "
+                             "--with-depth), which model.view_transformer=bevdepth trains on: rebuild with 'm3d2 "
+                             "build --with-depth' or set loss.depth_weight=0")
+        depth_targets = build_depth_targets(cfg)
     return DetectionDataset(
         reader,
         keys,
@@ -123,13 +140,14 @@ def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool 
         m.box_mode,
         (*m.x_range, *m.y_range) if keep_in_range else None,
         augment,
+        depth_targets,
     )
 
 
 def collate(items: list[dict]) -> dict:
     """Stack the camera tensors to (B, 6, ...); targets stay a list of dicts with ``labels``, ``boxes``, their
     8-vector ``codes`` and the viewpoint's cameras ``K``, ``cam2ego`` and ``image_hw`` (2,) (for the
-    perspective targets)."""
+    perspective targets), and ``depth_target`` when the items have one."""
     targets = [
         {
             "labels": it["labels"],
@@ -138,6 +156,7 @@ def collate(items: list[dict]) -> dict:
             "K": it["K"],
             "cam2ego": it["cam2ego"],
             "image_hw": torch.tensor(it["images"].shape[-2:]),
+            **({"depth_target": it["depth_target"]} if "depth_target" in it else {}),
         }
         for it in items
     ]

@@ -36,7 +36,7 @@ def normaliser(counts: torch.Tensor, across_ranks: bool = True) -> torch.Tensor:
 
 class SetCriterion(torch.nn.Module):
     """The set loss, plus the terms of each ``dense`` auxiliary criterion (``bsg.det.perspective``,
-    ``bsg.det.bev_aux``) whose ``output_keys`` the outputs carry (training mode)."""
+    ``bsg.det.bev_aux``, ``bsg.det.depth_loss``) whose ``output_keys`` the outputs carry (training mode)."""
 
     def __init__(
         self,
@@ -112,6 +112,7 @@ def weighted_total(terms: dict[str, torch.Tensor], weights: dict[str, float]) ->
 
 def build_criterion(cfg) -> tuple[SetCriterion, dict[str, float]]:
     from bsg.det.bev_aux import BevAuxCriterion  # these import this module
+    from bsg.det.depth_loss import DepthCriterion, uses_depth
     from bsg.det.perspective import PerspectiveCriterion
 
     c, m = cfg.loss, cfg.model
@@ -123,6 +124,8 @@ def build_criterion(cfg) -> tuple[SetCriterion, dict[str, float]]:
         dense.append(
             BevAuxCriterion(grid, m.x_range, m.y_range, m.num_classes, c.focal_alpha, c.focal_gamma, m.yaw_code)
         )
+    if uses_depth(cfg):
+        dense.append(DepthCriterion())
     criterion = SetCriterion(build_matcher(cfg), m.num_classes, c.focal_alpha, c.focal_gamma, c.aux_loss, dense)
     weights = loss_weights(
         c.cls_weight,
@@ -131,5 +134,6 @@ def build_criterion(cfg) -> tuple[SetCriterion, dict[str, float]]:
         persp_depth=c.persp_depth_weight,
         bev_cls=c.bev_cls_weight,
         bev_box=c.bev_box_weight,
+        depth=c.depth_weight,
     )
     return criterion, weights

@@ -112,6 +112,11 @@ class LSSEncoder(nn.Module):
         depth = x[:, :D].float().softmax(dim=1).view(B, N, D, Hf, Wf)
         return depth, x[:, D:].float().view(B, N, C, Hf, Wf)
 
+    def lift_views(self, feats, K, cam2ego, image_hw) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`lift` given the cameras; LSS's depth net does not look at them (BEVDepth's does:
+        :class:`bsg.det.bevdepth.BEVDepthEncoder`)."""
+        return self.lift(feats)
+
     def splat(self, depth: torch.Tensor, context: torch.Tensor, K, cam2ego, image_hw) -> torch.Tensor:
         """Sum of the frustum points ``depth[b, n, k, i, j] * context[b, n, :, i, j]`` per BEV cell:
         (B, Q, C), zero for a cell no point reaches, NaN for a viewpoint with a non-finite calibration."""
@@ -133,7 +138,7 @@ class LSSEncoder(nn.Module):
         """feats (B, N, C, Hf, Wf); K (B, N, 3, 3) for ``image_hw``; cam2ego (B, N, 4, 4). Returns ``bev``
         (B, Q, C) and ``depth_probs`` (B, N, D, Hf, Wf), summing to 1 over D."""
         B, C = feats.shape[0], feats.shape[2]
-        depth, context = self.lift(feats)
+        depth, context = self.lift_views(feats, K, cam2ego, image_hw)
         bev = self.splat(depth, context, K, cam2ego, image_hw)  # (B, Q, C)
         grid = bev.transpose(1, 2).reshape(B, C, self.bev_h, self.bev_w)  # (B, C, bev_h, bev_w): cell h * bev_w + w
         grid = grid + self.bev_conv(grid)

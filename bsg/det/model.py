@@ -3,7 +3,8 @@
 Inputs per viewpoint are the six horizontal cameras (m3d2 shards): images, intrinsics ``K`` for the image
 size fed to the network and ``cam2ego`` (OpenCV camera -> ego frame). Outputs are in the ego frame, metres.
 The view transformer (``model.view_transformer``) is BEVFormer's voxel sampling (:mod:`bsg.det.encoder`, the
-paper's model) or LSS's depth lift-splat (:mod:`bsg.det.lss`); backbone, head and everything after the BEV
+paper's model), LSS's depth lift-splat (:mod:`bsg.det.lss`) or BEVDepth's (:mod:`bsg.det.bevdepth`, LSS with
+a camera-aware depth net); backbone, head and everything after the BEV
 features are the same for both.
 """
 
@@ -14,6 +15,7 @@ from torch import nn
 
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD, build_backbone
 from bsg.det.bev_aux import BevAuxHead
+from bsg.det.bevdepth import BEVDepthEncoder
 from bsg.det.encoder import BEVEncoder
 from bsg.det.head import DetectionHead
 from bsg.det.lss import LSSEncoder
@@ -41,9 +43,9 @@ class BEVDetector(nn.Module):
         images K refers to.
 
         Returns ``logits`` (L, B, Q, 17) and ``codes`` (L, B, Q, 8) for the L decoder layers (the last is
-        the prediction), and ``bev`` (B, bev_h * bev_w, D); with the LSS view transformer also ``depth_probs``
-        (B, N, D_bins, Hf, Wf), each camera cell's depth distribution over ``encoder.depth_bins`` (metres);
-        in training mode with a perspective head also ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth``
+        the prediction), and ``bev`` (B, bev_h * bev_w, D); with the LSS or BEVDepth view transformer also
+        ``depth_probs`` (B, N, D_bins, Hf, Wf), each camera cell's depth distribution over ``encoder.depth_bins``
+        (metres); in training mode with a perspective head also ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth``
         (B, N, Hf, Wf) on the camera feature maps, with a BEV-cell head ``bev_logits`` (B, bev_h * bev_w, 17)
         and ``bev_codes`` (B, bev_h * bev_w, 8).
         """
@@ -89,8 +91,9 @@ class BEVDetector(nn.Module):
 def build_encoder(cfg) -> BEVEncoder | LSSEncoder:
     """The view transformer named by ``cfg.model.view_transformer``."""
     m = cfg.model
-    if m.view_transformer == "lss":
-        return LSSEncoder(
+    if m.view_transformer in ("lss", "bevdepth"):
+        cls = BEVDepthEncoder if m.view_transformer == "bevdepth" else LSSEncoder
+        return cls(
             dim=m.embed_dim,
             bev_h=m.bev_h,
             bev_w=m.bev_w,
