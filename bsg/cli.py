@@ -12,6 +12,7 @@ COMMANDS = {
     "train-det": ("bsg.det.train", "train the BEV detector on Matterport3D^2 shards"),
     "predict": ("bsg.det.predict", "write detections for a split in the m3d2 predictions table format"),
     "extract-bev": ("bsg.det.extract", "write the BEV feature store of a trained detector"),
+    "det-table": ("bsg.det.table_cli", "detector ablation table: train, eval, extract variants (view, Z, targets)"),
     "extract-pano": ("bsg.det.extract_pano", "write the panoramic store: 18 raw views per viewpoint, pooled backbone"),
     "extract-objects": ("bsg.det.extract_objects", "write the object store: box-pooled features of visible objects"),
     "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),

@@ -1,0 +1,345 @@
+"""Detector ablation tables (view transformers, Z anchors, box targets) beside the paper's rows.
+
+A table is a list of :class:`Variant` (a name, ``--set`` overrides, the paper's row). Every (variant, seed) is
+one content-addressed run folder ``DIR/runs/<key>``, ``key`` the hash of the resolved detector config and the
+digest of the shards' ``manifest.json``, so the same variant in another table, or a rerun, reuses it::
+
+    DIR/runs/<key>/            train-det run folder (config.yaml, run.json, last.pt, best.pt, log.jsonl)
+    DIR/runs/<key>/predictions/<split>.parquet
+    DIR/runs/<key>/eval/<split>/metrics_summary.json, metrics_details.json (``m3d2 eval``)
+    DIR/runs/<key>/eval_aabb/<split>/  box_mode aabb only: scored on axis-aligned ground truth (the paper's '*')
+    DIR/runs/<key>/bev_store/  BEV feature store of every viewpoint (``bsg extract-bev``; meta.json marks it complete)
+    DIR/<table>.md, DIR/<table>.json, DIR/<table>.png
+
+Each step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
+``last.pt`` when it is there and not finished), predictions when the Parquet file exists (written atomically),
+the evaluation when ``metrics_details.json`` exists (written after the summary), the store when ``meta.json``
+exists (written last). Paper rows: real Matterport3D^2, IoU 0.5, mAP / mAR (``paper/bsg-iccv2023.tex``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from torch.utils.data import DataLoader
+
+from bsg.det.boxes import axis_aligned
+from bsg.det.checkpoint import load_model
+from bsg.det.config import DetConfig, to_dict
+from bsg.det.data import build_dataset, collate, open_reader
+from bsg.det.engine import train
+from bsg.det.extract import extract
+from bsg.det.predict import predict, predictions_table, write_predictions
+from bsg.det.validation import m3d2_evaluator
+from bsg.runtime.config import apply_overrides
+from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import write_json
+from m3d2.errors import InputError
+from m3d2.eval import evaluate, evaluate_loaded, write_results
+from m3d2.eval import load_config as load_eval_config
+from m3d2.eval.evaluate import DETAILS_FILE, SUMMARY_FILE
+from m3d2.eval.ground_truth import GroundTruth, load_ground_truth
+from m3d2.eval.predictions import load_predictions
+from m3d2.geometry import canonical_boxes
+from m3d2.io.atomic import write_text_atomic
+from m3d2.shards.manifest import read_manifest
+
+METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row: ``overrides`` (``section.key=value``) on the base config; ``paper`` the paper's metrics (keys of
+    :data:`METRICS`) with ``source`` / ``note``, empty when the paper has no such row; ``depth`` when the variant
+    trains on the ``--with-depth`` build."""
+
+    name: str
+    overrides: tuple[str, ...]
+    paper: dict = field(default_factory=dict)
+    depth: bool = False
+
+
+def _paper(m_ap: float, m_ar: float, source: str, note: str = "") -> dict:
+    row = {"mAP@0.50": m_ap, "mAR@0.50": m_ar, "source": source}
+    return row | ({"note": note} if note else {})
+
+
+_T9 = "Table 9 (table:bevmodels), test unseen, IoU 0.5"
+_TZ = "table:bevpoint (reference points Z), IoU 0.5"
+_TO = "table:OBB (OBB vs AABB), IoU 0.5"
+_STAR = "'*': scored on AABB annotations; ours are scored on the builder's oriented boxes"
+
+TABLES: dict[str, tuple[Variant, ...]] = {
+    "view-transformers": (
+        Variant("LSS", ("model.view_transformer=lss",), _paper(0.188, 0.270, _T9)),
+        Variant("BEVDepth", ("model.view_transformer=bevdepth",), _paper(0.252, 0.443, _T9), depth=True),
+        Variant("BEVFormer", ("model.view_transformer=bevformer",), _paper(0.299, 0.488, _T9)),
+    ),
+    "z": (
+        Variant("Z=2", ("model.num_z=2",), _paper(0.260, 0.443, _TZ)),
+        Variant("Z=4", ("model.num_z=4",), _paper(0.299, 0.488, _TZ)),
+        Variant("Z=8", ("model.num_z=8",), _paper(0.266, 0.438, _TZ)),
+    ),
+    "targets": (
+        Variant("OBB", ("model.box_mode=obb",), _paper(0.299, 0.488, _TO)),
+        Variant("AABB", ("model.box_mode=aabb",), _paper(0.266, 0.491, _TO, _STAR)),
+    ),
+}
+
+
+def shards_digest(root: str | os.PathLike) -> str:
+    """sha256 of the build's manifest (keys sorted; the manifest has no timestamps, so equal builds agree)."""
+    return hashlib.sha256(json.dumps(read_manifest(root), sort_keys=True).encode()).hexdigest()
+
+
+def run_key(cfg: DetConfig, digest: str) -> str:
+    """16 hex digits naming the run of ``cfg`` on the build with manifest ``digest``."""
+    blob = json.dumps({"config": to_dict(cfg), "shards": digest}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def variant_configs(base: DetConfig, variant: Variant, seeds: int) -> list[DetConfig]:
+    """The resolved config of each seed: ``base`` + ``variant.overrides`` + ``train.seed = base seed + i``."""
+    s0 = base.train.seed
+    return [apply_overrides(base, [*variant.overrides, f"train.seed={s0 + i}"]) for i in range(seeds)]
+
+
+def _finished(run: Path) -> bool:
+    path = run / "run.json"
+    return path.exists() and bool(json.loads(path.read_text()).get("finished"))
+
+
+def _checkpoint(run: Path) -> Path:
+    return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
+
+
+@dataclass
+class Steps:
+    """How many times each step ran (not skipped) in one :func:`run_table` call."""
+
+    trained: int = 0
+    predicted: int = 0
+    evaluated: int = 0
+    extracted: int = 0
+
+
+def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Steps, progress: bool = False) -> dict:
+    """Train, predict ``split``, evaluate and extract the BEV store into ``run``, skipping complete steps; returns
+    the evaluation's ``metrics_summary.json``."""
+    quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
+    if not _finished(run):
+        reader = open_reader(shards)
+        resume = (run / "last.pt").exists()
+        summary = train(cfg, reader, run, resume=resume, evaluator=m3d2_evaluator(shards, cfg.data.val_split), **quiet)
+        if not summary.get("finished"):
+            raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
+        steps.trained += 1
+    preds = run / "predictions" / f"{split}.parquet"
+    eval_dir = run / "eval" / split
+    aabb_dir = run / "eval_aabb" / split  # box_mode aabb only
+    store = run / "bev_store"
+    outputs = [preds, eval_dir / DETAILS_FILE, store / "meta.json"]
+    if cfg.model.box_mode == "aabb":
+        outputs.append(aabb_dir / DETAILS_FILE)
+    if not all(p.exists() for p in outputs):
+        device = resolve_device(cfg.train.device)
+        model, ckpt_cfg = load_model(_checkpoint(run), device)
+        reader = open_reader(shards)
+        if not preds.exists():
+            keys = reader.keys(split=split)
+            if not keys:
+                raise InputError(f"--split {split}: no viewpoints in {shards}")
+            ds = build_dataset(ckpt_cfg, reader, keys, filter_to_range=False)
+            loader = DataLoader(ds, ckpt_cfg.train.batch_size, shuffle=False, collate_fn=collate)
+            m = ckpt_cfg.model
+            write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress)), preds)
+            steps.predicted += 1
+        if not (eval_dir / DETAILS_FILE).exists():
+            write_results(evaluate(shards, split, preds), eval_dir)
+            steps.evaluated += 1
+        if ckpt_cfg.model.box_mode == "aabb" and not (aabb_dir / DETAILS_FILE).exists():
+            gt = aabb_ground_truth(load_ground_truth(shards, split))
+            write_results(evaluate_loaded(gt, load_predictions(preds, gt), load_eval_config()), aabb_dir)
+            steps.evaluated += 1
+        if not (store / "meta.json").exists():
+            extract(model, ckpt_cfg, reader, reader.keys(), store, float16=False,
+                    batch_size=ckpt_cfg.train.batch_size, workers=0, device=device,
+                    ckpt=str(_checkpoint(run).relative_to(run)), progress=progress)  # fmt: skip
+            steps.extracted += 1
+    summary = json.loads((eval_dir / SUMMARY_FILE).read_text())
+    if (aabb_dir / SUMMARY_FILE).exists():
+        summary["on_aabb_annotations"] = json.loads((aabb_dir / SUMMARY_FILE).read_text())
+    return summary
+
+
+def aabb_ground_truth(gt: GroundTruth) -> GroundTruth:
+    """``gt`` with every box replaced by its enclosing axis-aligned box, the annotations the paper scores its AABB
+    row on (its '*'); written canonically (``dx >= dy``), so the yaw is 0 or -pi/2."""
+    return replace(gt, boxes=canonical_boxes(axis_aligned(gt.boxes)))
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
+    a = np.asarray(values, dtype=np.float64)
+    std = float(a.std(ddof=1)) if len(a) > 1 else 0.0
+    return float(a.mean()), std
+
+
+def run_table(
+    table: str,
+    base: DetConfig,
+    shards: str,
+    out: str | os.PathLike,
+    *,
+    depth_shards: str | None = None,
+    seeds: int = 1,
+    split: str = "val_unseen",
+    only: tuple[str, ...] = (),
+    progress: bool = False,
+    echo: Callable[[str], None] = print,
+) -> tuple[dict, Steps]:
+    """Complete every run of ``table`` (variants named in ``only``, or all) under ``out`` and return the table
+    (the content of ``<table>.json``) with the step counts. Variants with ``depth`` train on ``depth_shards``."""
+    if table not in TABLES:
+        raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
+    if seeds < 1:
+        raise InputError(f"--seeds {seeds}: expected >= 1")
+    variants = [v for v in TABLES[table] if not only or v.name in only]
+    unknown = set(only) - {v.name for v in TABLES[table]}
+    if unknown:
+        raise InputError(f"--variants {', '.join(sorted(unknown))}: not in table {table}")
+    if depth_shards is None and any(v.depth for v in variants):
+        raise InputError(
+            f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
+        )
+    out, steps, rows = Path(out), Steps(), []
+    digests: dict[str, str] = {}
+    for i, v in enumerate(variants, 1):
+        root = depth_shards if v.depth else shards
+        digest = digests.setdefault(root, shards_digest(root))
+        per_seed = []
+        for cfg in variant_configs(base, v, seeds):
+            run = out / "runs" / run_key(cfg, digest)
+            summary = complete_run(cfg, root, run, split, steps, progress)
+            entry = {"seed": cfg.train.seed, "run": run.relative_to(out).as_posix()}
+            entry |= {k: float(summary[k]) for k in METRICS}
+            if "on_aabb_annotations" in summary:
+                entry["on_aabb_annotations"] = {k: float(summary["on_aabb_annotations"][k]) for k in METRICS}
+            per_seed.append(entry)
+        stats = {k: _mean_std([s[k] for s in per_seed]) for k in METRICS}
+        row = {
+            "name": v.name,
+            "overrides": list(v.overrides),
+            "shards": "depth" if v.depth else "shards",
+            "seeds": [s["seed"] for s in per_seed],
+            "runs": [s["run"] for s in per_seed],
+            "mean": {k: m for k, (m, _) in stats.items()},
+            "std": {k: s for k, (_, s) in stats.items()},
+            "per_seed": per_seed,
+            "paper": v.paper,
+        }
+        if all("on_aabb_annotations" in e for e in per_seed):
+            row["mean_on_aabb_annotations"] = {
+                k: _mean_std([e["on_aabb_annotations"][k] for e in per_seed])[0] for k in METRICS
+            }
+        rows.append(row)
+        m = row["mean"]
+        echo(f"[{i}/{len(variants)}] {table} {v.name}: mAP@0.50 {m['mAP@0.50']:.3f}  mAR@0.50 {m['mAR@0.50']:.3f}  "
+             f"({seeds} seed{'s' if seeds > 1 else ''}, {', '.join(row['runs'])})")  # fmt: skip
+    result = {
+        "table": table,
+        "split": split,
+        "metrics": list(METRICS),
+        "base_config": to_dict(base),
+        "shards": {"path": str(shards), "manifest_sha256": shards_digest(shards)},
+        "depth_shards": None if depth_shards is None else {"path": str(depth_shards),
+                                                           "manifest_sha256": shards_digest(depth_shards)},
+        "paper_note": "the paper's rows are real Matterport3D^2 at IoU 0.5; ours are this build's split",
+        "variants": rows,
+    }  # fmt: skip
+    return result, steps
+
+
+def markdown(result: dict) -> str:
+    """The table as GitHub markdown: our mean +- std per metric, the paper's IoU 0.5 row, the run folders."""
+    head = ["variant", "overrides", "seeds", *METRICS, "paper mAP@0.50", "paper mAR@0.50", "runs"]
+    lines = [f"# {result['table']} ({result['split']})", "", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]  # fmt: skip
+    notes = []
+    for r in result["variants"]:
+        ours = [f"{r['mean'][k]:.3f} ± {r['std'][k]:.3f}" for k in METRICS]
+        p = r["paper"]
+        paper = [f"{p[k]:.3f}" if k in p else "—" for k in ("mAP@0.50", "mAR@0.50")]
+        if p.get("note"):
+            paper = [x + "*" for x in paper]
+            notes.append(f"\\* {r['name']}: {p['note']}.")
+        if "mean_on_aabb_annotations" in r:
+            a = r["mean_on_aabb_annotations"]
+            notes.append(f"{r['name']} scored on AABB annotations (as the paper's '*'): "
+                         f"mAP@0.50 {a['mAP@0.50']:.3f}, mAR@0.50 {a['mAR@0.50']:.3f}.")  # fmt: skip
+        cells = [r["name"], " ".join(f"`{o}`" for o in r["overrides"]), str(len(r["seeds"])), *ours, *paper,
+                 ", ".join(r["runs"])]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    sources = sorted({r["paper"]["source"] for r in result["variants"] if r["paper"]})
+    lines += ["", f"Paper: {'; '.join(sources)}; {result['paper_note']}.", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: dict, path: str | os.PathLike) -> None:
+    """Bar chart: our mean mAP / mAR @0.50 with std error bars, the paper's value (hatched) beside each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["variants"]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(rows), 3.6))
+    w = 0.2
+    for j, (k, colour) in enumerate((("mAP@0.50", "tab:blue"), ("mAR@0.50", "tab:orange"))):
+        ours = [r["mean"][k] for r in rows]
+        err = [r["std"][k] for r in rows]
+        paper = [r["paper"].get(k, np.nan) for r in rows]
+        ax.bar(x + (2 * j - 1.5) * w, ours, w, yerr=err, capsize=3, color=colour, label=f"ours {k}")
+        ax.bar(x + (2 * j - 0.5) * w, paper, w, color="white", edgecolor=colour, hatch="//", label=f"paper {k}")
+    ax.set_xticks(x, [r["name"] for r in rows])
+    ax.set_ylim(0, 1)
+    ax.set_title(f"{result['table']} ({result['split']})")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    with open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
+    plt.close(fig)
+
+
+def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
+    """Write ``<table>.json``, ``<table>.md`` and ``<table>.png`` into ``out``; returns the paths."""
+    out = Path(out)
+    name = result["table"]
+    paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
+    write_json(paths[0], result)
+    write_text_atomic(paths[1], markdown(result))
+    plot(result, paths[2])
+    return paths
+
+
+__all__ = [
+    "METRICS",
+    "TABLES",
+    "Variant",
+    "Steps",
+    "shards_digest",
+    "run_key",
+    "variant_configs",
+    "complete_run",
+    "run_table",
+    "markdown",
+    "plot",
+    "write_table",
+]

@@ -1,0 +1,59 @@
+"""``bsg det-table``: train, evaluate and extract every variant of a detector ablation; write the table.
+
+    bsg det-table --table z --shards BUILD --config det_demo --out DIR [--seeds 3] [--set train.max_steps=2000]
+    bsg det-table --table view-transformers --shards BUILD --depth-shards DEPTH_BUILD --config det_demo --out DIR
+
+Runs are content-addressed under DIR/runs/ and every step is resumable (:mod:`bsg.det.table`); the table is
+DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from bsg.det.config import DetConfig
+from bsg.det.table import TABLES, run_table, write_table
+from bsg.runtime.config import load_config
+from m3d2.annotations import SPLITS
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--table", required=True, choices=tuple(TABLES), help="which ablation")
+    parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
+    parser.add_argument("--depth-shards", help="build written by 'm3d2 build --with-depth' (the bevdepth variant)")
+    parser.add_argument("--config", required=True, help="base YAML config, or a shipped one (det_demo, det_paper)")
+    parser.add_argument("--out", required=True, help="table folder (runs/ and the table files)")
+    parser.add_argument("--seeds", type=int, default=1, help="runs per variant: train.seed, +1, ... (default 1)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a base config field for every variant (repeatable)",
+    )
+    parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to evaluate (default val_unseen)")
+    parser.add_argument(
+        "--variants", nargs="+", default=(), metavar="NAME", help="only these variants (e.g. Z=2 Z=4; default all)"
+    )
+    parser.add_argument("--progress", action="store_true", help="show the training / prediction progress")
+
+
+def run(args: argparse.Namespace) -> int:
+    base = load_config(DetConfig, args.config, args.set)
+    result, steps = run_table(
+        args.table,
+        base,
+        args.shards,
+        args.out,
+        depth_shards=args.depth_shards,
+        seeds=args.seeds,
+        split=args.split,
+        only=tuple(args.variants),
+        progress=args.progress,
+    )
+    paths = write_table(result, args.out)
+    print(
+        f"ran: {steps.trained} trainings, {steps.predicted} predictions, {steps.evaluated} evaluations, "
+        f"{steps.extracted} BEV stores; wrote {', '.join(map(str, paths))}"
+    )
+    return 0

@@ -1,0 +1,147 @@
+"""``bsg det-table``: content-addressed runs, end to end on the tiny build, no recompute, resumed steps."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from build_fixtures import build
+
+from bsg.cli import main as bsg_main
+from bsg.det.config import load_config
+from bsg.det.data import open_reader
+from bsg.det.engine import train
+from bsg.det.table import (
+    METRICS,
+    TABLES,
+    aabb_ground_truth,
+    markdown,
+    run_key,
+    run_table,
+    shards_digest,
+    variant_configs,
+)
+from m3d2.errors import InputError
+from m3d2.eval.ground_truth import GroundTruth
+
+TINY = ["train.max_steps=2", "train.eval_every=1000", "train.ckpt_every=1000", "train.log_every=1"]
+
+
+def test_run_key_is_stable_and_differs_between_variants_seeds_and_builds():
+    base = load_config("det_tiny", TINY)
+    z2, z4 = (variant_configs(base, v, 2) for v in TABLES["z"][:2])
+    assert run_key(z2[0], "d") == run_key(variant_configs(base, TABLES["z"][0], 1)[0], "d")  # stable
+    keys = {run_key(c, "d") for c in [*z2, *z4]}
+    assert len(keys) == 4  # variants and seeds differ
+    assert run_key(z2[0], "d") != run_key(z2[0], "e")  # another build
+    assert [c.train.seed for c in z2] == [0, 1] and z2[0].model.num_z == 2 and z4[0].model.num_z == 4
+    # Z=4 is det_tiny's default: the same run as the base config, so every table shares it
+    assert run_key(z4[0], "d") == run_key(variant_configs(base, TABLES["targets"][0], 1)[0], "d")
+
+
+def test_unknown_table_or_variant_is_an_input_error(tmp_path):
+    base = load_config("det_tiny", TINY)
+    with pytest.raises(InputError, match="unknown"):
+        run_table("nope", base, "x", tmp_path)
+    with pytest.raises(InputError, match="Z=3"):
+        run_table("z", base, "x", tmp_path, only=("Z=3",))
+
+
+def _mtimes(out):
+    return {p: p.stat().st_mtime_ns for p in sorted(out.glob("runs/*/run.json"))}
+
+
+def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
+    torch.set_num_threads(1)
+    out = tmp_path / "table"
+    args = ["det-table", "--table", "z", "--shards", str(built), "--config", "det_tiny", "--out", str(out),
+            "--variants", "Z=2", "Z=4"]  # fmt: skip
+    for s in TINY:
+        args += ["--set", s]
+    assert bsg_main(args) == 0
+    result = json.loads((out / "z.json").read_text())
+    assert {"table", "split", "metrics", "base_config", "shards", "variants"} <= set(result)
+    assert [v["name"] for v in result["variants"]] == ["Z=2", "Z=4"]
+    for v in result["variants"]:
+        assert {"overrides", "seeds", "runs", "mean", "std", "per_seed", "paper"} <= set(v)
+        assert set(v["mean"]) == set(v["std"]) == set(METRICS) and v["seeds"] == [0]
+        assert all(0.0 <= v["per_seed"][0][k] <= 1.0 for k in METRICS)
+        run = out / v["runs"][0]
+        assert (run / "eval" / "val_unseen" / "metrics_summary.json").exists()
+        assert (run / "bev_store" / "meta.json").exists()
+    assert result["variants"][0]["paper"]["mAP@0.50"] == 0.260 and result["variants"][1]["paper"]["mAR@0.50"] == 0.488
+    assert "| Z=2 |" in (out / "z.md").read_text()
+    assert (out / "z.png").read_bytes()[:4] == b"\x89PNG"
+
+    before = _mtimes(out)
+    base = load_config("det_tiny", TINY)
+    again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), echo=lambda s: None)
+    assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 0, 0)
+    assert _mtimes(out) == before and again["variants"] == result["variants"]
+
+    z2 = out / result["variants"][0]["runs"][0]
+    shutil.rmtree(z2 / "eval")  # interrupted after predicting
+    shutil.rmtree(z2 / "bev_store")
+    again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), echo=lambda s: None)
+    assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 1, 1)
+    assert again["variants"] == result["variants"] and _mtimes(out) == before
+    assert again["shards"]["manifest_sha256"] == shards_digest(built)
+
+
+def test_view_transformers_without_depth_shards_fails_before_training(tmp_path):
+    with pytest.raises(InputError, match="--depth-shards"):
+        run_table("view-transformers", load_config("det_tiny", TINY), "x", tmp_path)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_interrupted_training_is_resumed(built, tmp_path):
+    torch.set_num_threads(1)
+    base = load_config("det_tiny", TINY)
+    (cfg,) = variant_configs(base, TABLES["targets"][1], 1)  # AABB
+    run = tmp_path / "runs" / run_key(cfg, shards_digest(built))
+    train(cfg, open_reader(built), run, stop_after=1, progress=False, echo=lambda s: None)
+    assert not json.loads((run / "run.json").read_text())["finished"]
+    result, steps = run_table("targets", base, str(built), tmp_path, only=("AABB",), echo=lambda s: None)
+    assert steps.trained == 1 and result["variants"][0]["runs"] == [run.relative_to(tmp_path).as_posix()]
+    assert json.loads((run / "run.json").read_text())["finished"]
+    assert (run / "eval_aabb" / "val_unseen" / "metrics_details.json").exists() and steps.evaluated == 2
+    assert set(result["variants"][0]["mean_on_aabb_annotations"]) == set(METRICS)
+    records = [json.loads(line) for line in open(run / "log.jsonl")]
+    assert [r["step"] for r in records if "loss" in r] == [1, 2]  # step 1 kept, step 2 trained on resume
+    shutil.rmtree(run / "eval_aabb")
+    _, steps = run_table("targets", base, str(built), tmp_path, only=("AABB",), echo=lambda s: None)
+    assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 1, 0)
+
+
+def test_markdown_has_mean_std_and_the_paper_rows():
+    rows = [{"name": n, "overrides": [f"model.num_z={z}"], "seeds": [0, 1], "runs": ["runs/a", "runs/b"],
+             "mean": dict.fromkeys(METRICS, 0.3), "std": dict.fromkeys(METRICS, np.std([0.2, 0.4], ddof=1)),
+             "paper": p} for n, z, p in [("Z=2", 2, TABLES["z"][0].paper), ("Z=3", 3, {})]]  # fmt: skip
+    md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
+    assert "| Z=2 | `model.num_z=2` | 2 | 0.300 ± 0.141 |" in md and "| 0.260 | 0.443 | runs/a, runs/b |" in md
+    assert "| — | — |" in md  # no paper row
+
+
+def test_aabb_ground_truth_encloses_the_oriented_boxes():
+    one = np.array(["a"])
+    boxes = np.array([[1.0, 2.0, 0.5, 2.0, 1.0, 0.8, np.pi / 4], [0.0, 0.0, 0.0, 2.0, 1.0, 1.0, np.pi / 2]])
+    gt = GroundTruth("val_unseen", one, one, np.zeros(2, np.int64), np.array(["bed", "bed"]), boxes)
+    out = aabb_ground_truth(gt).boxes
+    side = 3 / np.sqrt(2)  # (2 + 1) cos 45 deg on both axes
+    np.testing.assert_allclose(out[0], [1.0, 2.0, 0.5, side, side, 0.8, 0.0], atol=1e-12)
+    # rotated by 90 degrees: x extent 1, y extent 2; canonical form keeps dx >= dy with yaw -pi/2 (the same box)
+    np.testing.assert_allclose(out[1], [0.0, 0.0, 0.0, 2.0, 1.0, 1.0, -np.pi / 2], atol=1e-12)
+    assert gt.boxes[0, 6] == np.pi / 4  # the input is untouched
+
+
+def test_view_transformers_table_trains_bevdepth_on_the_depth_build(tiny_world, built, tmp_path):
+    torch.set_num_threads(1)
+    depth = tmp_path / "depth_build"
+    build(tiny_world, depth, with_depth=True)
+    result, steps = run_table("view-transformers", load_config("det_tiny", TINY), str(built), tmp_path / "t",
+                              depth_shards=str(depth), echo=lambda s: None)  # fmt: skip
+    assert [v["name"] for v in result["variants"]] == ["LSS", "BEVDepth", "BEVFormer"] and steps.trained == 3
+    assert [v["shards"] for v in result["variants"]] == ["shards", "depth", "shards"]
+    assert [v["paper"]["mAP@0.50"] for v in result["variants"]] == [0.188, 0.252, 0.299]
+    assert result["depth_shards"]["manifest_sha256"] == shards_digest(depth) != shards_digest(built)
