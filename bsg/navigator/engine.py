@@ -86,6 +86,33 @@ def training_episodes(world: NavWorld, dataset: str, cfg: NavConfig) -> list[Epi
     return episodes
 
 
+def run_episodes(world: NavWorld, dataset: str, cfg: NavConfig, processes: int) -> tuple[list[Episode], list[Episode]]:
+    """The training episodes (at least one batch on every process) and the validation episodes of a run."""
+    episodes = training_episodes(world, dataset, cfg)
+    if len(episodes) < cfg.train.batch_size * processes:
+        raise InputError(
+            f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch "
+            f"({cfg.train.batch_size} x {processes} processes)"
+        )
+    val_episodes = load_episodes(world, dataset, cfg.data.val_split)
+    if cfg.data.val_episodes:
+        val_episodes = val_episodes[: cfg.data.val_episodes]
+    return episodes, val_episodes
+
+
+def seed_all(seed: int) -> None:
+    """Seed Python's, numpy's legacy global and torch's generators (model initialisation draws from them)."""
+    random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 (seed the legacy global for third-party code)
+    torch.manual_seed(seed)
+
+
+def adam_with_schedule(params, o, max_steps: int):
+    """Adam with the optim section's rate and weight decay, and its warm-up + cosine schedule over ``max_steps``."""
+    optimizer = torch.optim.Adam(params, lr=o.lr, weight_decay=o.weight_decay)
+    return optimizer, warmup_cosine_scheduler(optimizer, o.warmup_steps, max_steps, o.min_lr_ratio)
+
+
 def build_navigator(cfg: NavConfig, vocab_size: int, dims: dict) -> Navigator:
     return Navigator(
         cfg, vocab_size, dims.get("bev", 0), dims.get("pano", 0), dims.get("objects", 0), dims.get("cells", 121)
@@ -268,30 +295,19 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     t = cfg.train
     spec = get_spec(dataset)
     world = NavWorld(data)
-    episodes = training_episodes(world, dataset, cfg)
-    if len(episodes) < t.batch_size * info.world:
-        raise InputError(
-            f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch "
-            f"({t.batch_size} x {info.world} processes)"
-        )
-    val_episodes = load_episodes(world, dataset, cfg.data.val_split)
-    if cfg.data.val_episodes:
-        val_episodes = val_episodes[: cfg.data.val_episodes]
+    episodes, val_episodes = run_episodes(world, dataset, cfg, info.world)
     start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
     tokenizer = start.tokenizer if start is not None else make_tokenizer(cfg, episodes)
     if spec.object_goal and stores.objects is None:
         echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
 
-    random.seed(t.seed)
-    np.random.seed(t.seed)  # noqa: NPY002 (seed the legacy global for third-party code)
-    torch.manual_seed(t.seed)
+    seed_all(t.seed)
     dims = store_dims(stores)
     model = build_navigator(cfg, tokenizer.vocab_size, dims).to(device)
     if start is not None:  # a bsg pretrain or bsg train-nav checkpoint (bsg.navigator.warm_start)
         echo(start.load_into(model, to_dict(cfg), dims))
     o = cfg.optim
-    optimizer = torch.optim.Adam(model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
-    scheduler = warmup_cosine_scheduler(optimizer, o.warmup_steps, t.max_steps, o.min_lr_ratio)
+    optimizer, scheduler = adam_with_schedule(model.parameters(), o, t.max_steps)
     torch.manual_seed(t.seed + info.rank)
     revision = git_revision()
     extra = {"dataset": dataset, "vocab": tokenizer.vocab(), "dims": dims}

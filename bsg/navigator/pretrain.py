@@ -43,7 +43,6 @@ checkpoint (kind ``pretrain``) holds the navigator under ``nav.`` and the heads 
 from __future__ import annotations
 
 import os
-import random
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -54,19 +53,21 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
-from bsg.nav.data import Episode, get_spec, load_episodes
+from bsg.nav.data import Episode, get_spec
 from bsg.nav.env import NavEnv, NavObservation
 from bsg.nav.tokenizer import MASK, SPECIAL_TOKENS, InstructionTokenizer
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent, Stores, demonstrator_target
 from bsg.navigator.engine import (
     NavTask,
+    adam_with_schedule,
     budget_of,
     build_navigator,
     check_stores,
     make_tokenizer,
+    run_episodes,
+    seed_all,
     store_dims,
-    training_episodes,
 )
 from bsg.navigator.model import Navigator
 from bsg.navigator.pretrain_config import PretrainConfig
@@ -78,7 +79,6 @@ from bsg.runtime.distributed import init_distributed, mean_over_ranks, resolve_d
 from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, write_json
 from bsg.runtime.sampler import ResumableSampler
-from bsg.runtime.schedule import warmup_cosine_scheduler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
@@ -504,29 +504,18 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
     nav_cfg = cfg.navigator()
     t = cfg.train
     world = NavWorld(data)
-    episodes = training_episodes(world, dataset, nav_cfg)
-    if len(episodes) < t.batch_size * info.world:
-        raise InputError(
-            f"{dataset} {cfg.data.train_split}: {len(episodes)} instructions, fewer than the batch "
-            f"({t.batch_size} x {info.world} processes)"
-        )
-    val_episodes = load_episodes(world, dataset, cfg.data.val_split)
-    if cfg.data.val_episodes:
-        val_episodes = val_episodes[: cfg.data.val_episodes]
+    episodes, val_episodes = run_episodes(world, dataset, nav_cfg, info.world)
     tokenizer = make_tokenizer(nav_cfg, episodes)
     tasks = resolve_tasks(
         cfg, dataset, stores.objects is not None, cfg.policy.branch != "bsg", echo if info.is_main else (lambda s: None)
     )
     ratios = list(cfg.pretrain.ratios)
 
-    random.seed(t.seed)
-    np.random.seed(t.seed)  # noqa: NPY002 (seed the legacy global for third-party code)
-    torch.manual_seed(t.seed)
+    seed_all(t.seed)
     objective = build_objective(cfg, world, dataset, stores, tokenizer, device)
     model, dims = objective.nav, store_dims(objective.agent.stores)
     o = cfg.optim
-    optimizer = torch.optim.Adam(objective.parameters(), lr=o.lr, weight_decay=o.weight_decay)
-    scheduler = warmup_cosine_scheduler(optimizer, o.warmup_steps, t.max_steps, o.min_lr_ratio)
+    optimizer, scheduler = adam_with_schedule(objective.parameters(), o, t.max_steps)
     torch.manual_seed(t.seed + info.rank)
     revision = git_revision()
     net = objective
