@@ -16,8 +16,7 @@ from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
 from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy
-from bsg.navigator.stores import open_stores
-from bsg.navigator.train import add_store_arguments
+from bsg.navigator.stores import add_store_arguments, open_stores
 from bsg.runtime.distributed import resolve_device
 from m3d2.errors import InputError
 

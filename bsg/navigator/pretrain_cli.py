@@ -19,8 +19,7 @@ from pathlib import Path
 
 from bsg.nav.data import DATASETS
 from bsg.navigator.pretrain_config import PretrainConfig
-from bsg.navigator.stores import open_stores
-from bsg.navigator.train import add_store_arguments
+from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import plot_learning_curve
 from bsg.runtime.trainer import NonFiniteLoss
@@ -57,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         PretrainConfig, args.config, args.set, args.out, args.resume, "pretrain", "pretrain_demo / pretrain_paper"
     )
     stores = open_stores(args.bev, args.pano, args.objects)
-    paths = {k: v for k, v in (("bev", args.bev), ("pano", args.pano), ("objects", args.objects)) if v}
+    paths = store_paths(args)
     try:
         summary = pretrain(
             cfg,

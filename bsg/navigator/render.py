@@ -22,8 +22,7 @@ from bsg.nav.env import NavEnv
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
 from bsg.navigator.engine import budget_of, check_stores, load_navigator
-from bsg.navigator.stores import open_stores
-from bsg.navigator.train import add_store_arguments
+from bsg.navigator.stores import add_store_arguments, open_stores
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_bytes_atomic
 

@@ -22,16 +22,10 @@ from pathlib import Path
 from bsg.nav.data import DATASETS
 from bsg.navigator.config import NavConfig
 from bsg.navigator.engine import train
-from bsg.navigator.stores import open_stores
+from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.trainer import NonFiniteLoss
-
-
-def add_store_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bev", help="BEV store folder ('bsg extract-bev'); needed by the BSG branch")
-    parser.add_argument("--pano", help="panoramic store folder ('bsg extract-pano') or a DUET .hdf5 file")
-    parser.add_argument("--objects", help="object store folder ('bsg extract-objects'; REVERIE grounding)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     runs this; see the module docstring)."""
     cfg = resolve(args)
     stores = open_stores(args.bev, args.pano, args.objects)
-    paths = {k: v for k, v in (("bev", args.bev), ("pano", args.pano), ("objects", args.objects)) if v}
+    paths = store_paths(args)
     try:
         summary = train(
             cfg,
