@@ -35,8 +35,8 @@ def cpu_model() -> str:
             for line in f:
                 if line.lower().startswith("model name"):
                     return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
+    except OSError:  # no /proc/cpuinfo (not Linux)
+        return platform.processor() or platform.machine()
     return platform.processor() or platform.machine()
 
 
