@@ -8,6 +8,18 @@ import numpy as np
 
 from bsg.nav.world import NavWorld
 
+# A navigator small enough for the tests (--set overrides of nav_demo / pretrain_demo).
+TINY_NAVIGATOR = [
+    "model.hidden=32",
+    "model.num_heads=4",
+    "model.ffn_dim=64",
+    "model.text_layers=1",
+    "model.pano_layers=1",
+    "model.bsg_layers=1",
+    "model.dropout=0.0",
+    "train.device=cpu",
+]
+
 
 def cell_grid(n: int = 11, half: float = 5.0) -> np.ndarray:
     c = (np.arange(n) + 0.5) / n * 2 * half - half

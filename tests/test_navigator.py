@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 import torch.multiprocessing as mp
-from nav_fixtures import FakeBev, FakePano, cell_grid
+from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano, cell_grid
 from nav_reference import ReferenceAgent
 
 from bsg.nav.data import load_episodes
@@ -28,18 +28,7 @@ from bsg.navigator.topomap import TopoMap
 from bsg.runtime.checkpoint import load_checkpoint
 from m3d2.errors import InputError
 
-SMALL = [
-    "model.hidden=32",
-    "model.num_heads=4",
-    "model.ffn_dim=64",
-    "model.text_layers=1",
-    "model.pano_layers=1",
-    "model.bsg_layers=1",
-    "model.dropout=0.0",
-    "train.device=cpu",
-    "optim.lr=1e-3",
-    "train.log_every=1",
-]
+SMALL = [*TINY_NAVIGATOR, "optim.lr=1e-3", "train.log_every=1"]
 QUIET = {"progress": False, "echo": lambda s: None}
 
 

@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 import torch
-from nav_fixtures import FakeBev, FakePano
+from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano
 from pretrain_fixtures import FakeObjects
 
 from bsg.nav.data import load_episodes
@@ -24,18 +24,7 @@ from bsg.navigator.pretrain_targets import IGNORE, mask_words, progress_target, 
 from bsg.runtime.checkpoint import load_checkpoint
 from m3d2.errors import InputError
 
-SMALL = [
-    "model.hidden=32",
-    "model.num_heads=4",
-    "model.ffn_dim=64",
-    "model.text_layers=1",
-    "model.pano_layers=1",
-    "model.bsg_layers=1",
-    "model.dropout=0.0",
-    "train.device=cpu",
-    "train.log_every=1",
-    "train.threads=1",
-]
+SMALL = [*TINY_NAVIGATOR, "train.log_every=1", "train.threads=1"]
 QUIET = {"progress": False, "echo": lambda s: None}
 
 
