@@ -1,25 +1,32 @@
 """Benchmark of the BEV detector's forward pass per view transformer: latency per viewpoint (six images), FLOPs,
-FLOP rate and peak memory, for BEVFormer's voxel sampling and LSS's depth lift-splat at 160x128 and 1280x1024.
+FLOP rate and peak memory, for BEVFormer's voxel sampling, LSS's depth lift-splat and BEVDepth's (LSS with a
+camera-aware depth net) at 160x128 and 1280x1024.
 
 The FLOPs of one forward are counted with ``torch.utils.flop_counter.FlopCounterMode`` (matmuls and
 convolutions), in total and for the view transformer alone (``encoder``); element-wise work is not counted:
-BEVFormer's ``grid_sample`` and LSS's outer product and scatter-add, whose size ``est`` gives
-(:func:`uncounted_encoder_flops`). The achieved rate is reported as a ratio of the machine's dense fp32 matmul
-rate, measured in the same run. Each forward runs in a fresh process, and its peak memory is counted from just
-before the model is built (weights, inputs and the no-grad forward's activations): on CPU the peak resident set
-over the resident set then (Linux ``/proc/self/clear_refs``), on CUDA the peak allocated over the allocated.
+BEVFormer's ``grid_sample``, LSS's outer product and scatter-add (and BEVDepth's channel gates), whose size
+``est`` gives (:func:`uncounted_encoder_flops`). The achieved rate is reported as a ratio of the machine's dense
+fp32 matmul rate, measured in the same run. Each forward runs in a fresh process, and its peak memory is counted
+from just before the model is built (weights, inputs and the no-grad forward's activations): on CPU the peak
+resident set over the resident set then (Linux ``/proc/self/clear_refs``), on CUDA the peak allocated over the
+allocated.
+Depth supervision (BEVDepth's, and the BEVFormer-style model's ``model.dense_depth_aux`` head) is training-only:
+the forward rows are inference; the train-step rows include its loss, on toy depth images (:class:`ToyDepthReader`).
 
-    .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--views bevformer lss] [--skip-paper]
-        [--skip-train]
+    .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--views bevformer lss bevdepth]
+        [--skip-paper] [--skip-train]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing
 import resource
 import time
 
+import cv2
+import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
@@ -29,6 +36,22 @@ from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
 from bsg.det.predict import to_device
 from bsg.det.toy import ToyReader, horizontal_rig
+
+
+class ToyDepthReader(ToyReader):
+    """:class:`bsg.det.toy.ToyReader` with depth images (16-bit PNGs, 0.25 mm units, as a ``--with-depth`` build),
+    random z-depths in [0.5, 11) m with 20 % holes: enough to time the depth loss, not to learn from."""
+
+    has_depth = True
+
+    def sample(self, scan, viewpoint, images=True, depth=False):
+        s = super().sample(scan, viewpoint, images)
+        if not depth:
+            return s
+        rng = np.random.default_rng(int(viewpoint[2:]))
+        metres = rng.uniform(0.5, 11.0, (6, self.height, self.width)) * (rng.random((6, self.height, self.width)) > 0.2)
+        pngs = tuple(cv2.imencode(".png", np.round(d * 4000).astype(np.uint16))[1].tobytes() for d in metres)
+        return dataclasses.replace(s, depth_png=pngs)
 
 
 def sync(device):
@@ -91,11 +114,13 @@ def peak_memory_mib(device) -> float:
 def uncounted_encoder_flops(cfg, feat_hw) -> float:
     """FLOPs of the view transformer's element-wise work that ``FlopCounterMode`` does not see, per viewpoint:
     BEVFormer's bilinear ``grid_sample`` (4 taps, a multiply and an add per channel) and the weighting of its
-    samples; LSS's outer product and scatter-add (a multiply and an add per frustum point and channel)."""
+    samples; LSS's outer product and scatter-add (a multiply and an add per frustum point and channel), plus
+    BEVDepth's two channel gates (a multiply per feature and gate)."""
     m, (Hf, Wf), N = cfg.model, feat_hw, 6
-    if m.view_transformer == "lss":
+    if m.view_transformer in ("lss", "bevdepth"):
         bins = round((m.depth_range[1] - m.depth_range[0]) / m.depth_step)
-        return 2.0 * N * bins * Hf * Wf * m.embed_dim
+        gates = 2.0 * N * Hf * Wf * m.embed_dim if m.view_transformer == "bevdepth" else 0.0
+        return 2.0 * N * bins * Hf * Wf * m.embed_dim + gates
     samples = N * m.bev_h * m.bev_w * m.num_z * m.num_offsets
     return m.encoder_layers * samples * m.embed_dim * (8 + 2)
 
@@ -152,7 +177,7 @@ def bench_train_step(cfg, device, reps, batch):
     model = build_model(cfg).to(device).train()
     criterion, weights = build_criterion(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    reader = ToyReader({"train": batch}, image_size=cfg.data.image_size, max_boxes=8)
+    reader = ToyDepthReader({"train": batch}, image_size=cfg.data.image_size, max_boxes=8)
     dataset = build_dataset(cfg, reader, reader.keys("train"), train=True)
     b = to_device(collate([dataset[i] for i in range(batch)]), device)
     times = []
@@ -170,14 +195,15 @@ def bench_train_step(cfg, device, reps, batch):
     best = min(times[1:])
     h, w = cfg.data.image_size
     amp = "bf16 autocast" if cfg.train.amp else "fp32"
+    view = cfg.model.view_transformer + (" + dense_depth_aux" if cfg.model.dense_depth_aux else "")
     print(
-        f"train step, det_demo {cfg.model.view_transformer} ({amp}), batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, "
+        f"train step, det_demo {view} ({amp}), batch {batch}, {w}x{h}: {1e3 * best:.0f} ms/step, "
         f"{1e3 * best / batch:.0f} ms/viewpoint"
     )
     return best
 
 
-VIEWS = ("bevformer", "lss")
+VIEWS = ("bevformer", "lss", "bevdepth")
 
 
 def main() -> None:
@@ -206,25 +232,25 @@ def main() -> None:
         for view in args.views:
             cfg = load_config(config, [*over, f"model.view_transformer={view}"])
             results[name, view] = bench_forward(name, cfg, device, args.reps, gemm)
-    if set(VIEWS) <= set(args.views):
+    others = [v for v in args.views if v != "bevformer"] if "bevformer" in args.views else []
+    for view in others:
         for name, _, _ in runs:
-            a, b = results[name, "bevformer"], results[name, "lss"]
+            a, b = results[name, "bevformer"], results[name, view]
             enc = (b["encoder_flops"] + b["uncounted"]) / (a["encoder_flops"] + a["uncounted"])
             print(
-                f"lss / bevformer, {name}: latency {b['latency'] / a['latency']:.2f}, total FLOPs "
+                f"{view} / bevformer, {name}: latency {b['latency'] / a['latency']:.2f}, total FLOPs "
                 f"{b['flops'] / a['flops']:.2f}, view-transformer FLOPs (with est) {enc:.2f}, "
                 f"peak memory {b['peak_mib'] / max(a['peak_mib'], 1e-9):.2f}"
             )
     if args.skip_train:
         return
-    for view in args.views:
-        fp32 = bench_train_step(
-            load_config("det_demo", ["train.amp=false", f"model.view_transformer={view}"]), device, args.reps, batch=4
-        )
-        amp = bench_train_step(
-            load_config("det_demo", ["train.amp=true", f"model.view_transformer={view}"]), device, args.reps, batch=4
-        )
-        print(f"{view}: bf16 autocast / fp32 train-step time: {amp / fp32:.2f}")
+    variants = [[f"model.view_transformer={view}"] for view in args.views]
+    if "bevformer" in args.views:  # the training-only depth head's cost (its forward at inference is bevformer's)
+        variants.append(["model.view_transformer=bevformer", "model.dense_depth_aux=true"])
+    for over in variants:
+        fp32 = bench_train_step(load_config("det_demo", ["train.amp=false", *over]), device, args.reps, batch=4)
+        amp = bench_train_step(load_config("det_demo", ["train.amp=true", *over]), device, args.reps, batch=4)
+        print(f"{' '.join(over)}: bf16 autocast / fp32 train-step time: {amp / fp32:.2f}")
 
 
 if __name__ == "__main__":

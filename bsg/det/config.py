@@ -58,15 +58,30 @@ class ModelConfig:
     topk: int = 50  # detections kept per viewpoint by post-processing
     perspective_aux: bool = False  # image-view head: dense class / depth targets in training (bsg.det.perspective)
     bev_aux: bool = False  # BEV-cell head: dense centre-cell class / offset targets in training (bsg.det.bev_aux)
+    dense_depth_aux: bool = False  # bevformer only: image-view depth-bin head (depth_range / depth_step bins)
+    #   supervised by the depth images in training (bsg.det.perspective.DepthAuxHead, loss.depth_weight; the train
+    #   split reads depth, 'm3d2 build --with-depth'); lss and bevdepth lift with a depth distribution of their own
 
     def __post_init__(self):
         _check(self.backbone in ("cnn", "timm", "precomputed"), "model.backbone", "cnn, timm or precomputed")
-        _check(self.view_transformer in ("bevformer", "lss", "bevdepth"), "model.view_transformer",
-               "bevformer, lss or bevdepth")
+        _check(
+            self.view_transformer in ("bevformer", "lss", "bevdepth"),
+            "model.view_transformer",
+            "bevformer, lss or bevdepth",
+        )
+        _check(
+            not self.dense_depth_aux or self.view_transformer == "bevformer",
+            "model.dense_depth_aux",
+            "false unless model.view_transformer=bevformer (lss and bevdepth lift with a depth distribution of "
+            "their own: bevdepth supervises it)",
+        )
         _check(0 < self.depth_range[0] < self.depth_range[1], "model.depth_range", "[low, high] with 0 < low < high")
         bins = (self.depth_range[1] - self.depth_range[0]) / self.depth_step if self.depth_step > 0 else 0.0
-        _check(round(bins) >= 1 and abs(bins - round(bins)) < 1e-6, "model.depth_step",
-               "> 0 and dividing model.depth_range into a whole number of bins")
+        _check(
+            round(bins) >= 1 and abs(bins - round(bins)) < 1e-6,
+            "model.depth_step",
+            "> 0 and dividing model.depth_range into a whole number of bins",
+        )
         _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
         _check(self.yaw_code in ("sincos", "sincos2"), "model.yaw_code", "sincos or sincos2")
         _check(self.query_init in ("random", "grid"), "model.query_init", "random or grid")
@@ -99,8 +114,9 @@ class LossConfig:
     persp_depth_weight: float = 0.25  # perspective head: L1 on the centre depth, metres
     bev_cls_weight: float = 1.0  # BEV-cell head (model.bev_aux): focal loss on the cells holding a box centre
     bev_box_weight: float = 0.25  # BEV-cell head: L1 on the box code (centre relative to the cell), as bbox_weight
-    depth_weight: float = 3.0  # bevdepth: BCE of the depth bins against the depth images (BEVDepth's 3.0; 0: none,
-    #   and the build needs no depth); the train split reads depth ('m3d2 build --with-depth'), nothing else does
+    depth_weight: float = 3.0  # bevdepth, model.dense_depth_aux: BCE of the depth bins against the depth images
+    #   (BEVDepth's 3.0; 0: none, and the build needs no depth; dense_depth_aux needs > 0); the train split reads
+    #   depth ('m3d2 build --with-depth'), nothing else does
 
     def __post_init__(self):
         _check(self.depth_weight >= 0, "loss.depth_weight", ">= 0")
@@ -173,6 +189,13 @@ class DetConfig:
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self):
+        _check(
+            not self.model.dense_depth_aux or self.loss.depth_weight > 0,
+            "loss.depth_weight",
+            "> 0 with model.dense_depth_aux (its depth head learns from nothing else)",
+        )
 
 
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:

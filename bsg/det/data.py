@@ -17,7 +17,7 @@ from torch.utils.data import Dataset
 
 from bsg.det.augment import GeometricAugment
 from bsg.det.boxes import axis_aligned, encode_boxes
-from bsg.det.depth_loss import DepthTargets, build_depth_targets, uses_depth
+from bsg.det.depth_loss import DepthTargets, build_depth_targets, depth_off, depth_user, uses_depth
 from m3d2.errors import FormatError, InputError
 
 
@@ -59,8 +59,8 @@ class DetectionDataset(Dataset):
     ``(x_lo, x_hi, y_lo, y_hi)``, when given, drops targets whose centre lies outside the BEV grid (after the
     augmentation, which moves boxes). ``augment`` (training only) draws from ``(its seed, epoch, i)``; the
     engine calls :meth:`set_epoch` before each epoch's loader iterator (worker processes copy the dataset then).
-    ``depth_targets`` (BEVDepth training) also reads the depth images and adds ``depth_target`` (6, Hf, Wf) int64
-    (:class:`bsg.det.depth_loss.DepthTargets`, mirrored with the images).
+    ``depth_targets`` (BEVDepth or ``model.dense_depth_aux`` training) also reads the depth images and adds
+    ``depth_target`` (6, Hf, Wf) int64 (:class:`bsg.det.depth_loss.DepthTargets`, mirrored with the images).
     """
 
     def __init__(
@@ -128,9 +128,11 @@ def build_dataset(cfg, reader, keys, train: bool = False, filter_to_range: bool 
     depth_targets = None
     if train and uses_depth(cfg):
         if not getattr(reader, "has_depth", False):
-            raise InputError(f"--shards {getattr(reader, 'root', reader)}: the build has no depth (made without "
-                             "--with-depth), which model.view_transformer=bevdepth trains on: rebuild with 'm3d2 "
-                             "build --with-depth' or set loss.depth_weight=0")
+            raise InputError(
+                f"--shards {getattr(reader, 'root', reader)}: the build has no depth (made without "
+                f"--with-depth), which {depth_user(cfg)} trains on: rebuild with 'm3d2 build "
+                f"--with-depth' or set {depth_off(cfg)}"
+            )
         depth_targets = build_depth_targets(cfg)
     return DetectionDataset(
         reader,

@@ -8,6 +8,10 @@ feature cell (image pixels ``[j s, (j + 1) s)``, :mod:`bsg.det.backbone`) takes 
 :func:`bsg.det.lss.depth_bin_centres`); a cell with no valid pixel, or whose depth lies outside
 ``[lo, hi)``, is ignored (-1).
 
+The depth distributions supervised are BEVDepth's (:mod:`bsg.det.bevdepth`) or, for the BEVFormer-style model,
+those of its training-only image-view head (``model.dense_depth_aux``, :class:`bsg.det.perspective.DepthAuxHead`);
+both are returned as ``depth_probs`` and take the same targets and loss.
+
 Loss ``loss_depth``: binary cross-entropy between the predicted bin probabilities ``depth_probs`` and the
 one-hot target bin, summed over the bins and averaged over the valid cells of the batch (0 when none is
 valid), as BEVDepth's ``get_depth_loss``.
@@ -101,9 +105,24 @@ class DepthCriterion:
         return {"loss_depth": depth_bce(probs, target, across_ranks)}
 
 
+def depth_user(cfg) -> str | None:
+    """The setting that supervises depth, as the override that turns it on (BEVDepth, or the BEVFormer-style
+    model's ``model.dense_depth_aux`` head), None when nothing does; depth needs ``loss.depth_weight > 0``."""
+    if cfg.loss.depth_weight <= 0:
+        return None
+    if cfg.model.view_transformer == "bevdepth":
+        return "model.view_transformer=bevdepth"
+    return "model.dense_depth_aux=true" if cfg.model.dense_depth_aux else None
+
+
+def depth_off(cfg) -> str:
+    """The override that turns :func:`depth_user`'s depth supervision off (for error messages)."""
+    return "model.dense_depth_aux=false" if cfg.model.dense_depth_aux else "loss.depth_weight=0"
+
+
 def uses_depth(cfg) -> bool:
-    """Whether the run supervises depth (BEVDepth with ``loss.depth_weight > 0``): the train split reads depth."""
-    return cfg.model.view_transformer == "bevdepth" and cfg.loss.depth_weight > 0
+    """Whether the run supervises depth (:func:`depth_user`): the train split reads depth."""
+    return depth_user(cfg) is not None
 
 
 def build_depth_targets(cfg) -> DepthTargets:
@@ -117,7 +136,7 @@ def build_depth_targets(cfg) -> DepthTargets:
         stride = build_backbone(cfg).stride
     else:
         raise InputError(
-            "model.backbone=precomputed: depth supervision (model.view_transformer=bevdepth with "
-            "loss.depth_weight > 0) needs the image backbone's stride; set loss.depth_weight=0"
+            f"model.backbone=precomputed: depth supervision ({depth_user(cfg)} with loss.depth_weight > 0) needs "
+            f"the image backbone's stride; set {depth_off(cfg)}"
         )
     return DepthTargets(int(stride), tuple(m.depth_range), m.depth_step)

@@ -19,7 +19,7 @@ from bsg.det.bevdepth import BEVDepthEncoder
 from bsg.det.encoder import BEVEncoder
 from bsg.det.head import DetectionHead
 from bsg.det.lss import LSSEncoder
-from bsg.det.perspective import PerspectiveHead
+from bsg.det.perspective import DepthAuxHead, PerspectiveHead
 
 
 class BEVDetector(nn.Module):
@@ -30,10 +30,11 @@ class BEVDetector(nn.Module):
         head: DetectionHead,
         perspective: PerspectiveHead | None = None,
         bev_aux: BevAuxHead | None = None,
+        depth_aux: DepthAuxHead | None = None,
     ):
         super().__init__()
         self.backbone, self.encoder, self.head = backbone, encoder, head
-        self.perspective, self.bev_aux = perspective, bev_aux
+        self.perspective, self.bev_aux, self.depth_aux = perspective, bev_aux, depth_aux  # None: no parameters
         self.register_buffer("pixel_mean", torch.tensor(PIXEL_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
         self.register_buffer("pixel_std", torch.tensor(PIXEL_STD).view(1, 3, 1, 1) * 255, persistent=False)
 
@@ -47,7 +48,7 @@ class BEVDetector(nn.Module):
         ``depth_probs`` (B, N, D_bins, Hf, Wf), each camera cell's depth distribution over ``encoder.depth_bins``
         (metres); in training mode with a perspective head also ``persp_logits`` (B, N, 17, Hf, Wf) and ``persp_depth``
         (B, N, Hf, Wf) on the camera feature maps, with a BEV-cell head ``bev_logits`` (B, bev_h * bev_w, 17)
-        and ``bev_codes`` (B, bev_h * bev_w, 8).
+        and ``bev_codes`` (B, bev_h * bev_w, 8), with a dense depth head (BEVFormer only) ``depth_probs``.
         """
         feats, image_hw = self.camera_features(images, features, image_hw)
         bev, view_out = self.view_transform(feats, K, cam2ego, image_hw)
@@ -56,6 +57,8 @@ class BEVDetector(nn.Module):
             out["persp_logits"], out["persp_depth"] = self.perspective(feats)
         if self.bev_aux is not None and self.training:
             out["bev_logits"], out["bev_codes"] = self.bev_aux(bev)
+        if self.depth_aux is not None and self.training:
+            out["depth_probs"] = self.depth_aux(feats)
         return out
 
     def encode_bev(self, K, cam2ego, images=None, features=None, image_hw=None) -> torch.Tensor:
@@ -141,4 +144,7 @@ def build_model(cfg) -> BEVDetector:
     )
     perspective = PerspectiveHead(m.embed_dim, m.num_classes) if m.perspective_aux else None
     bev_aux = BevAuxHead(m.embed_dim, m.num_classes) if m.bev_aux else None
-    return BEVDetector(build_backbone(cfg), encoder, head, perspective, bev_aux)
+    backbone = build_backbone(cfg)
+    # built last, so that switching it on leaves the initial weights of every other part unchanged
+    depth_aux = DepthAuxHead(m.embed_dim, m.depth_range, m.depth_step) if m.dense_depth_aux else None
+    return BEVDetector(backbone, encoder, head, perspective, bev_aux, depth_aux)

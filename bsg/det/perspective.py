@@ -6,6 +6,11 @@ from the same 3D boxes: each feature cell inside the projected 2D extent of a bo
 class (sigmoid focal loss), and regresses the camera depth of the box centre (L1, metres; the nearest box where
 boxes overlap). The head is used in training only; it changes no output of the detector.
 
+:class:`DepthAuxHead` (``model.dense_depth_aux``, BEVFormer-style model only) gives the same feature maps a dense
+depth target where the box head has none: per feature cell a categorical distribution over the depth bins of
+LSS / BEVDepth (:func:`bsg.det.lss.depth_bin_centres`), returned as ``depth_probs`` in training and supervised
+from the depth images with BEVDepth's targets and BCE (:mod:`bsg.det.depth_loss`, ``loss_depth``).
+
 Projection and box corners are m3d2.geometry's (OpenCV cameras, pixels from the top-left corner).
 """
 
@@ -19,6 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from bsg.det.losses import normaliser, sigmoid_focal_loss
+from bsg.det.lss import depth_bin_centres
 from m3d2.geometry import box_corners, inside_image, project_points
 
 MIN_DEPTH = 0.1  # metres; corners closer to (or behind) the camera plane do not bound the 2D extent
@@ -42,6 +48,22 @@ class PerspectiveHead(nn.Module):
         logits = self.cls(x).view(B, N, -1, Hf, Wf)
         depth = F.softplus(self.depth(x)).view(B, N, Hf, Wf)  # positive metres
         return logits, depth
+
+
+class DepthAuxHead(nn.Module):
+    """Camera features (B, N, C, Hf, Wf) -> ``depth_probs`` (B, N, D, Hf, Wf) float32, a softmax over the D bins
+    ``[lo + k step, lo + (k + 1) step)`` of ``depth_range`` (camera z, metres), as LSS's depth net."""
+
+    def __init__(self, dim: int, depth_range: tuple[float, float], depth_step: float):
+        super().__init__()
+        groups = math.gcd(8, dim)
+        self.body = nn.Sequential(nn.Conv2d(dim, dim, 3, padding=1), nn.GroupNorm(groups, dim), nn.ReLU(inplace=True))
+        self.logits = nn.Conv2d(dim, len(depth_bin_centres(depth_range, depth_step)), 1)
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        B, N, C, Hf, Wf = feats.shape
+        logits = self.logits(self.body(feats.reshape(B * N, C, Hf, Wf)))  # (B*N, D, Hf, Wf)
+        return logits.float().softmax(dim=1).view(B, N, -1, Hf, Wf)
 
 
 def perspective_targets(
