@@ -229,6 +229,47 @@ def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
             torch.testing.assert_close(grads[name], grads_ref[name], rtol=1e-5, atol=1e-7)
 
 
+def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(nav):
+    """model.object_classes: each object token gets its store class id's embedding, so objects that differ only in
+    class get different grounding scores; without the switch, identical features and angles mean identical scores."""
+    from pretrain_fixtures import FakeObjects
+
+    world, stores = nav
+    objects = FakeObjects(world)
+    for key, (ids, angles, classes) in objects._meta.items():  # every object of a viewpoint looks alike
+        objects._f[key] = np.zeros_like(objects._f[key])
+        objects._meta[key] = (ids, np.zeros_like(angles), classes)
+    stores = Stores(bev=stores.bev, pano=stores.pano, objects=objects)
+    episode = load_episodes(world, "reverie", "val_unseen")[0]
+    classes = objects.objects(episode.scan, episode.path[0])[2]
+    assert len(set(classes.tolist())) > 1
+    for on in (False, True):
+        cfg = load_config(None, SMALL + [f"model.object_classes={str(on).lower()}"])
+        agent = _agent(world, stores, cfg, load_episodes(world, "reverie", "train"))
+        assert hasattr(agent.model, "obj_class") == on
+        seen, real = [], agent.model.step
+
+        def step(text, text_mask, s, seen=seen, real=real):
+            seen.append((s, real(text, text_mask, s)))
+            return seen[-1][1]
+
+        agent.model.step = step
+        with torch.no_grad():
+            agent.rollout([episode], "argmax")
+        s, out = seen[0]
+        m = len(classes)
+        assert int(s["obj_mask"][0].sum()) == m
+        scores = out["objects"][0, :m]
+        if on:
+            assert s["obj_classes"][0, :m].tolist() == classes.tolist()
+            same = torch.as_tensor(classes[:, None] == classes[None])
+            differ = (scores[:, None] - scores[None]).abs() > 1e-6
+            assert torch.equal(differ, ~same)  # equal scores exactly where the classes are equal
+        else:
+            assert "obj_classes" not in s
+            torch.testing.assert_close(scores, scores[:1].expand(m))
+
+
 def test_trajectories_are_edge_walks_and_pass_eval_nav(nav, tiny_world, tmp_path):
     world, stores = nav
     cfg = load_config(None, SMALL)

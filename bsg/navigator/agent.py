@@ -398,18 +398,21 @@ class Agent:
             of = np.zeros((A, M, objs[0].shape[1] if len(objs[0].shape) == 2 else 1), dtype=np.float32)
             oa = np.zeros((A, M, 4), dtype=np.float32)
             om = np.zeros((A, M), dtype=bool)
+            oc = np.zeros((A, M), dtype=np.int64)
             for i, b in enumerate(active):
                 m = len(objs[i])
                 if m == 0:
                     continue
                 obj_ids, ang = meta[i][0], meta[i][1]
-                of[i, :m], om[i, :m] = objs[i], True
+                of[i, :m], om[i, :m], oc[i, :m] = objs[i], True, meta[i][2]
                 oa[i, :m] = angle_features(wrap_angle(ang[:, 0] - obs.heading[b]), ang[:, 1])
                 info["obj_ids"][i] = [int(x) for x in obj_ids]
                 target = obs_episode_obj(self.env, b)
                 if target is not None and target in info["obj_ids"][i]:
                     info["obj_target"][i] = info["obj_ids"][i].index(target)
             s.update(obj_feats=self._t(of), obj_angles=self._t(oa), obj_mask=self._t(om, torch.bool))
+            if hasattr(model, "obj_class"):
+                s["obj_classes"] = self._t(oc, torch.long)
         return s, info
 
     @staticmethod

@@ -31,6 +31,9 @@ class ModelConfig:
     vocab_size: int = 4000  # of the WordPiece vocabulary trained on the training instructions (no vocab file)
     vocab_file: str = ""  # a vocab.txt (e.g. bert-base-uncased's) instead of training one
     angle_dim: int = 4  # sin/cos heading, sin/cos elevation
+    object_classes: bool = False  # REVERIE: add a learned embedding of each candidate object's annotated class
+    #   (the object store's class_ids, the 17 classes) to its token. Not in the paper, whose ImageNet ViT features of
+    #   the annotated boxes already carry the category; a from-scratch CNN's pooled features do not (OG at chance)
 
     def __post_init__(self):
         check(self.hidden % self.num_heads == 0, "model.hidden", "a multiple of model.num_heads")

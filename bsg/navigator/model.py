@@ -25,6 +25,7 @@ from torch import nn
 
 from bsg.navigator.bsg_ops import backtrack
 from bsg.navigator.config import NavConfig
+from m3d2.annotations import load_classes
 
 NEG = -1e4  # logit of a masked entry (finite: weighted sums of masked logits stay finite)
 
@@ -124,6 +125,8 @@ class Navigator(nn.Module):
             self.progress = nn.Linear(1, d)
         if obj_dim:
             self.obj_proj = nn.Sequential(nn.Linear(obj_dim, d), nn.LayerNorm(d))
+            if m.object_classes:
+                self.obj_class = nn.Embedding(len(load_classes()), d)  # class_ids of annotations/classes.csv
         if self.use_pano:
             self.view_proj = nn.Sequential(nn.Linear(pano_dim, d), nn.LayerNorm(d))
             self.token_type = nn.Embedding(4, d)  # 0 stop, 1 candidate, 2 other view, 3 object
@@ -183,6 +186,8 @@ class Navigator(nn.Module):
         stop_add = 0.0 if extra is None else extra[:, None]
         if has_obj:
             objs = self.obj_proj(s["obj_feats"]) + self.angle(s["obj_angles"])
+            if hasattr(self, "obj_class"):
+                objs = objs + self.obj_class(s["obj_classes"])
         if self.use_pano:
             b, k = s["cand_mask"].shape
             views = s["views"]  # (B, V, D) already encoded
