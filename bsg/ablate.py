@@ -1,0 +1,839 @@
+"""The paper's navigation ablations (Tables 4-10 of ``paper/bsg-iccv2023.tex``) beside the paper's rows.
+
+A table is a list of :class:`Row` (a name, navigator ``--set`` overrides, which BEV store it reads, the paper's
+row). Every (row, seed) is one content-addressed navigator run ``DIR/runs/<key>``, ``key`` the hash of the resolved
+:class:`~bsg.navigator.config.NavConfig` (``train.threads`` left out: it does not change what is computed), the
+dataset, a digest of the world's task and connectivity files and a digest of every store the run reads (see
+:func:`store_digest`), so a row shared between tables (the full model with the default switches is row 4 of
+``components``, ``|Omega^n| = 9``, ``w/ BEV updating`` and the full decision space) is one folder, computed once::
+
+    DIR/runs/<key>/                   train-nav run folder (config.yaml, run.json, last.pt, best.pt, log.jsonl, ...)
+    DIR/runs/<key>/ablate.json        what the key hashes: config, dataset, world and store digests, store paths
+    DIR/runs/<key>/submission/<split>.json   ``bsg navigate`` with best.pt (last.pt when no validation improved)
+    DIR/runs/<key>/eval/<split>.json  ``bsg eval-nav``'s mean metrics (fractions, metres)
+    DIR/det/runs/<key>/               detector tables: a ``bsg det-table`` run (train, m3d2 eval, BEV store)
+    DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
+    DIR/<table>.md, DIR/<table>.json, DIR/<table>.png
+
+Every step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
+``last.pt`` when it is there and not finished), navigation when the submission exists, the evaluation when its JSON
+exists (each written atomically, in this order). The detector tables (``bev-models``, ``z``, ``targets``) run each
+detector variant of :mod:`bsg.det.table` (its content-addressed runs and resumable steps, under ``DIR/det``) and
+then the full navigator on that variant's BEV store; one row holds the detection mAP / mAR and the navigation scores.
+
+``w/o detection`` (Table 4, row 3): the paper's BEV encoder trained by navigation only is not possible here, because
+the navigator reads stores and never runs (or imports) the detector. The row reads the store of an *untrained*
+detector instead: the BEV encoder (and its image backbone) of the detector config at its random initialisation,
+``torch.manual_seed(train.seed)``, extracted over every viewpoint of ``--shards``: the same architecture and grid,
+no detection training. It measures what the detection objective adds to a fixed encoder, not what a jointly
+trained encoder would reach.
+
+The navigator runs in this process (``train``, ``navigate``, ``evaluate`` directly), or, with ``jobs > 1``, in a
+pool of ``jobs`` processes, each run with ``train.threads=1``. The detector steps always run in this process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bsg.nav.data import get_spec
+from bsg.navigator.config import NavConfig, apply_overrides, to_dict, to_yaml
+from bsg.navigator.engine import train as train_nav
+from bsg.navigator.navigate import navigate
+from bsg.navigator.stores import open_stores
+from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import write_json
+from m3d2.errors import InputError
+from m3d2.io.atomic import write_text_atomic
+
+DATASETS = ("r2r", "reverie")
+NAV_METRICS = {"r2r": ("sr", "spl"), "reverie": ("sr", "spl", "rgs", "rgspl")}
+DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
+LABELS = {"sr": "SR", "spl": "SPL", "rgs": "RGS", "rgspl": "RGSPL"}
+BUDGETS = {"small": ("nav_demo", "det_demo"), "paper": ("nav_paper", "det_paper")}
+DET_TABLES = {"bev-models": "view-transformers", "z": "z", "targets": "targets"}  # ours -> bsg.det.table's
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row: navigator ``overrides`` on the base config; ``bev`` which BEV store it reads (``given``: ``--bev``;
+    ``untrained``: an untrained detector's, see the module docstring; ``variant``: the detector variant ``det``'s);
+    ``paper`` the paper's numbers per dataset (fractions), with ``det`` (mAP / mAR @0.50) for detector rows."""
+
+    name: str
+    overrides: tuple[str, ...] = ()
+    paper: dict = field(default_factory=dict)
+    bev: str = "given"
+    det: object = None  # a bsg.det.table.Variant for the detector tables
+    note: str = ""
+
+
+def _paper(reverie: tuple[float, float, float], r2r: tuple[float, float], note: str = "") -> dict:
+    """The paper's row from its percentages: REVERIE (SR, SPL, RGS), R2R (SR, SPL); stored as fractions."""
+    row = {
+        "reverie": {k: round(v / 100, 6) for k, v in zip(("sr", "spl", "rgs"), reverie)},
+        "r2r": {k: round(v / 100, 6) for k, v in zip(("sr", "spl"), r2r)},
+    }
+    return row | ({"note": note} if note else {})
+
+
+_FULL = _paper((52.12, 35.59, 35.36), (73.73, 62.33))
+_BASIC = _paper((46.98, 33.73, 32.15), (71.52, 60.36))
+_STAR = (
+    "paper row 4*: uniform weights with the grid-level decision only (its check marks); the text compares it "
+    "with the full model"
+)
+_BOTH_UNIFORM = (
+    "not in the paper: uniform weights with both decision spaces, the other reading of row 4* (the "
+    "text's 'Gaussian vs uniform' compares row 4* with the full model, row 5)"
+)
+
+NAV_TABLES: dict[str, dict] = {
+    "components": {
+        "source": "Table 4 (table:Component), val unseen",
+        "rows": (
+            Row("basic agent", ("policy.branch=pano",), _BASIC),
+            Row("BSG branch only", ("policy.branch=bsg",), _paper((39.03, 25.73, 25.09), (65.56, 52.21))),
+            Row(
+                "w/o detection",
+                (),
+                _paper((49.25, 32.44, 33.21), (72.65, 60.20)),
+                bev="untrained",
+                note="the BEV store of an untrained detector (random initialisation, fixed seed): the navigator "
+                "cannot train the BEV encoder, it reads stores only",
+            ),
+            Row("full model", (), _FULL),
+        ),
+    },
+    "neighbourhood": {
+        "source": "Table 5 (table:neighborhood), val unseen",
+        "rows": (
+            Row("Omega^n=4", ("policy.node_cells=4",), _paper((51.33, 34.34, 34.86), (72.89, 62.07))),
+            Row("Omega^n=9", ("policy.node_cells=9",), _FULL),
+            Row("Omega^n=16", ("policy.node_cells=16",), _paper((51.71, 34.11, 34.54), (73.26, 61.99))),
+        ),
+    },
+    "bev-update": {
+        "source": "Table 6 (table:gridnode), val unseen",
+        "rows": (
+            Row("w/o BEV updating", ("policy.bev_update=false",), _paper((50.30, 34.05, 35.05), (72.29, 60.77))),
+            Row("w/ BEV updating", ("policy.bev_update=true",), _FULL),
+        ),
+    },
+    "decision": {
+        "source": "Table 7 (table:decisionspace), val unseen",
+        "rows": (
+            Row("basic agent", ("policy.branch=pano",), _BASIC),
+            Row("graph only", ("policy.decision=graph",), _paper((50.18, 33.94, 33.66), (73.02, 60.76))),
+            Row("grid only", ("policy.decision=grid",), _paper((48.25, 34.34, 34.02), (72.79, 61.54))),
+            Row(
+                "grid only, uniform*",
+                ("policy.decision=grid", "policy.pooling=uniform"),
+                _paper((51.27, 34.56, 35.20), (73.10, 61.88), _STAR),
+            ),
+            Row("both, uniform", ("policy.decision=both", "policy.pooling=uniform"), {}, note=_BOTH_UNIFORM),
+            Row("full model (both, gaussian)", ("policy.decision=both", "policy.pooling=gaussian"), _FULL),
+        ),
+    },
+}
+
+# The detector tables: navigation numbers per detector variant (bsg.det.table.TABLES), the detection row from there.
+_DET_NAV = {
+    "bev-models": {
+        "LSS": _paper((50.83, 34.43, 33.19), (72.25, 61.30)),
+        "BEVDepth": _paper((51.06, 34.35, 34.13), (72.77, 61.38)),
+        "BEVFormer": _FULL,
+    },
+    "z": {
+        "Z=2": _paper((51.49, 35.07, 36.27), (72.81, 60.50)),
+        "Z=4": _FULL,
+        "Z=8": _paper((50.98, 33.56, 35.34), (72.30, 60.44)),
+    },
+    "targets": {
+        "OBB": _paper((52.12, 35.59, 35.36), (74.0, 62.0), "R2R as printed: 74 / 62 (integers)"),
+        "AABB": _paper((49.25, 32.44, 34.14), (73.0, 60.0), "R2R as printed: 73 / 60 (integers)"),
+    },
+}
+_DET_SOURCE = {
+    "bev-models": "Table 8 (table:bevmodels), val unseen",
+    "z": "Table 9 (table:bevpoint), val unseen",
+    "targets": "Table 10 (table:OBB), val unseen",
+}
+TABLES = (*NAV_TABLES, *DET_TABLES)
+
+
+def table_rows(table: str) -> tuple[tuple[Row, ...], str]:
+    """The rows of ``table`` and the paper table they come from."""
+    if table in NAV_TABLES:
+        return NAV_TABLES[table]["rows"], NAV_TABLES[table]["source"]
+    if table not in DET_TABLES:
+        raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
+    from bsg.det.table import TABLES as DET_VARIANTS
+
+    rows = []
+    for v in DET_VARIANTS[DET_TABLES[table]]:
+        paper = dict(_DET_NAV[table][v.name])
+        if v.paper:
+            paper["det"] = {k: x for k, x in v.paper.items() if k in DET_METRICS}
+            if v.paper.get("note"):
+                paper["note"] = "; ".join(filter(None, [paper.get("note"), v.paper["note"]]))
+        rows.append(Row(v.name, (), paper, bev="variant", det=v))
+    return tuple(rows), _DET_SOURCE[table]
+
+
+# -- digests and keys ------------------------------------------------------------------------------------------------
+_CHUNK = 1 << 20
+
+
+def file_fingerprint(path: str | os.PathLike) -> str:
+    """sha256 of a file's size, first and last MiB (the whole file when it is at most 2 MiB): cheap for a store of
+    gigabytes, and a changed store is caught by its size, header or last rows."""
+    path = Path(path)
+    h = hashlib.sha256()
+    size = path.stat().st_size
+    h.update(str(size).encode())
+    with open(path, "rb") as f:
+        if size <= 2 * _CHUNK:
+            h.update(f.read())
+        else:
+            h.update(f.read(_CHUNK))
+            f.seek(size - _CHUNK)
+            h.update(f.read(_CHUNK))
+    return h.hexdigest()
+
+
+def store_digest(path: str | os.PathLike) -> str:
+    """A store folder: sha256 of its ``meta.json`` (what wrote it: checkpoint, config, revision) and the fingerprint
+    of ``features.npy``; a store file (a DUET ``.hdf5``): its fingerprint."""
+    path = Path(path)
+    if path.is_file():
+        return file_fingerprint(path)
+    h = hashlib.sha256((path / "meta.json").read_bytes())
+    h.update(file_fingerprint(path / "features.npy").encode())
+    return h.hexdigest()
+
+
+def world_digest(data: str | os.PathLike, dataset: str) -> str:
+    """sha256 over the dataset's task files (``tasks/<PREFIX>_*.json``, ``BBoxes.json``) and the connectivity files."""
+    root = Path(data)
+    prefix = get_spec(dataset).file_prefix
+    files = sorted((root / "tasks").glob(f"{prefix}_*.json")) + sorted((root / "connectivity").glob("*.json"))
+    if (root / "tasks" / "BBoxes.json").exists():
+        files.append(root / "tasks" / "BBoxes.json")
+    h = hashlib.sha256()
+    for p in files:
+        h.update(f"{p.relative_to(root).as_posix()}\0{file_fingerprint(p)}\0".encode())
+    return h.hexdigest()
+
+
+def key_inputs(cfg: NavConfig, dataset: str, world: str, stores: dict[str, str]) -> dict:
+    """What a navigator run's key hashes (``train.threads`` left out: an execution setting)."""
+    config = to_dict(cfg)
+    config["train"] = {k: v for k, v in config["train"].items() if k != "threads"}
+    return {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
+
+
+def nav_key(cfg: NavConfig, dataset: str, world: str, stores: dict[str, str]) -> str:
+    """16 hex digits naming the run of ``cfg`` on ``dataset`` of the world with digest ``world`` reading the stores
+    with digests ``stores`` (name -> digest)."""
+    blob = json.dumps(key_inputs(cfg, dataset, world, stores), sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def row_configs(base: NavConfig, row: Row, seeds: int) -> list[NavConfig]:
+    """The resolved config of each seed: ``base`` + ``row.overrides`` + ``train.seed = base seed + i``."""
+    s0 = base.train.seed
+    return [apply_overrides(base, [*row.overrides, f"train.seed={s0 + i}"]) for i in range(seeds)]
+
+
+def needed_stores(cfg: NavConfig, dataset: str, bev, pano, objects) -> dict[str, str]:
+    """The stores a run reads: BEV for the BSG branch, panoramic for the panoramic one, objects on REVERIE."""
+    b = cfg.policy.branch
+    stores = {
+        "bev": bev if b in ("full", "bsg") else None,
+        "pano": pano if b in ("full", "pano") else None,
+        "objects": objects if get_spec(dataset).object_goal else None,
+    }
+    return {k: str(v) for k, v in stores.items() if v}
+
+
+# -- one navigator run -----------------------------------------------------------------------------------------------
+@dataclass
+class NavSteps:
+    """How many times each step ran (not skipped): navigator trainings, navigations, evaluations; detector steps
+    (``bsg.det.table.Steps``) and untrained BEV stores."""
+
+    trained: int = 0
+    navigated: int = 0
+    evaluated: int = 0
+    det: object = None
+    untrained: int = 0
+
+    def add(self, other: NavSteps) -> None:
+        self.trained += other.trained
+        self.navigated += other.navigated
+        self.evaluated += other.evaluated
+
+
+@dataclass(frozen=True)
+class NavRun:
+    """A planned navigator run: its key, config and the stores it reads (name -> path)."""
+
+    key: str
+    cfg: NavConfig
+    stores: dict
+    inputs: dict
+
+
+def run_state(run: Path) -> str:
+    """``finished`` | ``partial`` (a last.pt to resume) | ``missing``."""
+    path = run / "run.json"
+    if path.exists() and json.loads(path.read_text()).get("finished"):
+        return "finished"
+    return "partial" if (run / "last.pt").exists() else "missing"
+
+
+def checkpoint_of(run: Path) -> Path:
+    """best.pt (selected on the validation split), else last.pt."""
+    return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
+
+
+def complete_nav_run(
+    spec: NavRun, data: str, dataset: str, out: str | os.PathLike, split: str = "val_unseen", progress: bool = False
+) -> tuple[dict, NavSteps]:
+    """Train (or resume), navigate ``split`` and score it in ``out/runs/<key>``, skipping complete steps; returns
+    eval-nav's mean metrics and the step counts."""
+    run = Path(out) / "runs" / spec.key
+    steps = NavSteps()
+    quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
+    sub = run / "submission" / f"{split}.json"
+    scores = run / "eval" / f"{split}.json"
+    if scores.exists():
+        return json.loads(scores.read_text())["summary"], steps
+    state = run_state(run)
+    if state != "finished":
+        run.mkdir(parents=True, exist_ok=True)
+        write_json(run / "ablate.json", {**spec.inputs, "store_paths": spec.stores})
+        stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
+        summary = train_nav(
+            spec.cfg, data, dataset, stores, run, resume=state == "partial", store_paths=spec.stores, **quiet
+        )
+        if not summary.get("finished"):
+            raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
+        steps.trained += 1
+    ckpt = checkpoint_of(run)
+    if not sub.exists():
+        from bsg.nav.submission import write_submission
+
+        stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
+        threads = torch.get_num_threads()
+        try:
+            entries = navigate(str(ckpt), data, dataset, split, stores, 16, resolve_device(spec.cfg.train.device))
+        finally:
+            torch.set_num_threads(threads)
+        write_submission(sub, entries)
+        steps.navigated += 1
+    from bsg.nav.evaluate import evaluate_file
+
+    summary, rows = evaluate_file(data, dataset, split, sub)
+    record = {
+        "summary": summary,
+        "instructions": len(rows),
+        "checkpoint": ckpt.name,
+        "split": split,
+        "dataset": dataset,
+    }
+    write_text_atomic(scores, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    steps.evaluated += 1
+    return summary, steps
+
+
+def _pool_run(args: tuple) -> tuple[str, dict, NavSteps]:
+    spec, data, dataset, out, split = args
+    torch.set_num_threads(1)
+    summary, steps = complete_nav_run(spec, data, dataset, out, split)
+    return spec.key, summary, steps
+
+
+def run_pending(
+    specs: list[NavRun],
+    data: str,
+    dataset: str,
+    out: Path,
+    split: str,
+    jobs: int,
+    progress: bool,
+    echo: Callable[[str], None],
+) -> tuple[dict[str, dict], NavSteps]:
+    """Complete every run of ``specs`` (distinct keys): in this process, or in ``jobs`` processes side by side."""
+    results, steps = {}, NavSteps()
+    todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{split}.json").exists()]
+    for s in specs:
+        if s not in todo:
+            results[s.key], _ = complete_nav_run(s, data, dataset, out, split)
+    if jobs > 1 and len(todo) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        one = [replace(s, cfg=replace(s.cfg, train=replace(s.cfg.train, threads=1))) for s in todo]
+        with ProcessPoolExecutor(min(jobs, len(one)), mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_pool_run, (s, data, dataset, str(out), split)) for s in one]
+            for n, fut in enumerate(as_completed(futures), 1):
+                key, summary, st = fut.result()
+                results[key] = summary
+                steps.add(st)
+                echo(f"  run {n}/{len(one)} done: runs/{key}")
+        return results, steps
+    for n, s in enumerate(todo, 1):
+        echo(f"  run {n}/{len(todo)}: runs/{s.key} ({run_state(out / 'runs' / s.key)})")
+        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress)
+        steps.add(st)
+    return results, steps
+
+
+# -- the BEV stores of the detector rows -----------------------------------------------------------------------------
+def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False) -> tuple[Path, bool]:
+    """The BEV store of ``det_cfg``'s detector at its random initialisation (``torch.manual_seed(train.seed)``) over
+    every viewpoint of ``shards``, under ``out/det/untrained/<key>``; (store path, whether it was written now)."""
+    from bsg.det.config import to_dict as det_dict
+    from bsg.det.data import open_reader
+    from bsg.det.extract import extract
+    from bsg.det.model import build_model
+    from bsg.det.table import run_key, shards_digest
+
+    folder = out / "det" / "untrained" / run_key(det_cfg, shards_digest(shards))
+    store = folder / "bev_store"
+    if (store / "meta.json").exists():
+        return store, False
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(
+        folder / "untrained.json",
+        {
+            "config": det_dict(det_cfg),
+            "shards": str(shards),
+            "seed": det_cfg.train.seed,
+            "init": "random (torch.manual_seed(seed))",
+        },
+    )
+    torch.manual_seed(det_cfg.train.seed)
+    device = resolve_device(det_cfg.train.device)
+    model = build_model(det_cfg).to(device).eval()
+    reader = open_reader(shards)
+    extract(
+        model,
+        det_cfg,
+        reader,
+        reader.keys(),
+        store,
+        float16=False,
+        batch_size=det_cfg.train.batch_size,
+        workers=0,
+        device=device,
+        ckpt=f"untrained (random initialisation, seed {det_cfg.train.seed})",
+        progress=progress,
+    )
+    return store, True
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
+    a = np.asarray(values, dtype=np.float64)
+    return float(a.mean()), (float(a.std(ddof=1)) if len(a) > 1 else 0.0)
+
+
+def _rel(path: Path, out: Path) -> str:
+    return path.relative_to(out).as_posix()
+
+
+def _check_path(option: str, path, what: str) -> None:
+    if path is None:
+        raise InputError(f"{option}: required ({what})")
+    if not Path(path).exists():
+        raise InputError(f"{option} {path}: no such store (expected {what})")
+
+
+def _estimate(out: Path, states: dict[str, str], base: NavConfig, jobs: int) -> str:
+    done = [
+        json.loads((out / "runs" / k / "run.json").read_text()).get("train_minutes")
+        for k, s in states.items()
+        if s == "finished"
+    ]
+    done = [m for m in done if m]
+    pending = sum(s != "finished" for s in states.values())
+    if not pending:
+        return "nothing to train"
+    if done:
+        per, how = float(np.mean(done)), "the mean training time of the finished runs"
+    elif base.train.max_minutes > 0:
+        per, how = base.train.max_minutes, "train.max_minutes per run, an upper bound"
+    else:
+        return "no estimate (train.max_minutes is 0 and no run has finished)"
+    return f"about {per * pending / max(1, jobs):.1f} min of training at {jobs} job{'s' if jobs > 1 else ''} ({how})"
+
+
+def run_ablation(
+    table: str,
+    base: NavConfig,
+    dataset: str,
+    data: str,
+    out: str | os.PathLike,
+    *,
+    pano: str | None = None,
+    bev: str | None = None,
+    objects: str | None = None,
+    shards: str | None = None,
+    depth_shards: str | None = None,
+    det_base=None,
+    seeds: int = 3,
+    det_seeds: int = 1,
+    jobs: int = 1,
+    only: tuple[str, ...] = (),
+    split: str = "val_unseen",
+    budget: str = "",
+    dry_run: bool = False,
+    progress: bool = False,
+    echo: Callable[[str], None] = print,
+) -> tuple[dict, NavSteps]:
+    """Complete every run of ``table`` (rows named in ``only``, or all) under ``out`` and return the table (the
+    content of ``<table>.json``) with the step counts. ``det_base`` is the detector config of the untrained store
+    (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
+    detector seed ``i mod det_seeds``. ``dry_run``: print the plan, write ``out/configs/<key>.yaml``, run nothing."""
+    rows, source = table_rows(table)
+    if dataset not in DATASETS:
+        raise InputError(f"--dataset {dataset}: expected one of {', '.join(DATASETS)}")
+    if seeds < 1 or det_seeds < 1 or jobs < 1:
+        raise InputError(f"--seeds {seeds} / --det-seeds {det_seeds} / --jobs {jobs}: expected >= 1")
+    unknown = set(only) - {r.name for r in rows}
+    if unknown:
+        raise InputError(
+            f"--rows {', '.join(sorted(unknown))}: not in table {table} (choose from {', '.join(r.name for r in rows)})"
+        )
+    rows = tuple(r for r in rows if not only or r.name in only)
+    if not Path(data, "connectivity").is_dir():
+        raise InputError(f"--data {data}: no connectivity folder (expected a world written by 'm3d2 synth')")
+    _check_path("--pano", pano, "a panoramic store written by 'bsg extract-pano', or a DUET .hdf5 file")
+    if any(r.bev == "given" and "policy.branch=pano" not in r.overrides for r in rows):
+        _check_path("--bev", bev, "a BEV store written by 'bsg extract-bev'")
+    if get_spec(dataset).object_goal:
+        _check_path("--objects", objects, "an object store written by 'bsg extract-objects', for RGS on REVERIE")
+    det_rows = [r for r in rows if r.bev in ("untrained", "variant")]
+    if det_rows:
+        names = ", ".join(r.name for r in det_rows)
+        if shards is None:
+            raise InputError(f"--table {table}: row(s) {names} need --shards (a 'm3d2 build' folder)")
+        if not Path(shards).is_dir():
+            raise InputError(f"--shards {shards}: no such build folder (expected a 'm3d2 build' output)")
+        if det_base is None:
+            raise InputError(f"--table {table}: row(s) {names} need a detector config (--det-config)")
+    if depth_shards is None and any(r.det is not None and r.det.depth for r in rows):
+        raise InputError(
+            f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
+        )
+    out = Path(out)
+    steps = NavSteps()
+    world = world_digest(data, dataset)
+    digests: dict[str, str] = {}
+
+    def digest(path: str) -> str:
+        if path not in digests:
+            digests[path] = store_digest(path)
+        return digests[path]
+
+    # the BEV store(s) of each row, per navigator seed
+    det_info: dict[str, list[dict]] = {}  # row name -> per detector seed: store, run, metrics
+    if det_rows and not dry_run:
+        from bsg.det.table import Steps, complete_run, run_key, shards_digest, variant_configs
+
+        steps.det = Steps()
+        for r in det_rows:
+            if r.bev == "untrained":
+                store, new = untrained_bev_store(det_base, shards, out, progress)
+                steps.untrained += int(new)
+                det_info[r.name] = [{"store": str(store), "det_run": _rel(store.parent, out)}]
+                continue
+            root = depth_shards if r.det.depth else shards
+            per = []
+            for cfg in variant_configs(det_base, r.det, det_seeds):
+                run = out / "det" / "runs" / run_key(cfg, shards_digest(root))
+                echo(f"detector {r.name} seed {cfg.train.seed}: {_rel(run, out)}")
+                summary = complete_run(cfg, root, run, split, steps.det, progress)
+                per.append(
+                    {
+                        "store": str(run / "bev_store"),
+                        "det_run": _rel(run, out),
+                        "det_seed": cfg.train.seed,
+                        "det": {k: float(summary[k]) for k in DET_METRICS},
+                    }
+                )
+            det_info[r.name] = per
+
+    plan: list[tuple[Row, list[NavRun], list[dict]]] = []
+    specs: dict[str, NavRun] = {}
+    for r in rows:
+        runs, infos = [], []
+        for i, cfg in enumerate(row_configs(base, r, seeds)):
+            info = {}
+            if r.bev == "given":
+                row_bev = bev
+            elif dry_run:
+                row_bev, info = None, {"store": f"<{r.bev} detector store, made when run>"}
+            else:
+                info = det_info[r.name][i % len(det_info[r.name])]
+                row_bev = info["store"]
+            paths = needed_stores(cfg, dataset, row_bev, pano, objects)
+            store_digests = {k: (digest(p) if Path(p).exists() else p) for k, p in paths.items()}
+            key = nav_key(cfg, dataset, world, store_digests)
+            spec = specs.setdefault(key, NavRun(key, cfg, paths, key_inputs(cfg, dataset, world, store_digests)))
+            runs.append(spec)
+            infos.append(info)
+        plan.append((r, runs, infos))
+
+    states = {k: run_state(out / "runs" / k) for k in specs}
+    counts = {s: sum(v == s for v in states.values()) for s in ("finished", "partial", "missing")}
+    total = sum(len(runs) for _, runs, _ in plan)
+    echo(
+        f"{table}: {len(rows)} rows x {seeds} seed{'s' if seeds > 1 else ''} = {total} navigator runs, "
+        f"{len(specs)} distinct: {counts['finished']} finished, {counts['partial']} to resume, "
+        f"{counts['missing']} to train; {_estimate(out, states, base, jobs)}"
+    )
+    if dry_run:
+        for key, spec in specs.items():
+            write_text_atomic(out / "configs" / f"{key}.yaml", to_yaml(spec.cfg))
+        echo(
+            f"dry run: wrote {len(specs)} configs to {out / 'configs'} (keys of the detector rows are final only "
+            f"once their stores exist)"
+        )
+        return {"table": table, "dry_run": True, "runs": {k: s.stores for k, s in specs.items()}}, steps
+
+    results, nav_steps = run_pending(list(specs.values()), data, dataset, out, split, jobs, progress, echo)
+    steps.add(nav_steps)
+    metrics = NAV_METRICS[dataset]
+    out_rows = []
+    for n, (r, runs, infos) in enumerate(plan, 1):
+        per_seed = []
+        for spec, info in zip(runs, infos):
+            folder = out / "runs" / spec.key
+            summary = results[spec.key]
+            entry = {
+                "seed": spec.cfg.train.seed,
+                "run": _rel(folder, out),
+                "config": _rel(folder / "config.yaml", out),
+                "checkpoint": _rel(checkpoint_of(folder), out),
+                "eval": _rel(folder / "eval" / f"{split}.json", out),
+                "metrics": {k: float(summary[k]) for k in metrics},
+            }
+            entry |= {k: v for k, v in info.items() if k in ("det_run", "det_seed", "det")}
+            if r.bev != "given":
+                entry["bev_store"] = _rel(Path(info["store"]), out)
+            per_seed.append(entry)
+        stats = {k: _mean_std([e["metrics"][k] for e in per_seed]) for k in metrics}
+        row = {
+            "name": r.name,
+            "overrides": list(r.overrides),
+            "bev": r.bev,
+            "seeds": [e["seed"] for e in per_seed],
+            "runs": [e["run"] for e in per_seed],
+            "configs": [e["config"] for e in per_seed],
+            "checkpoints": [e["checkpoint"] for e in per_seed],
+            "mean": {k: m for k, (m, _) in stats.items()},
+            "std": {k: s for k, (_, s) in stats.items()},
+            "per_seed": per_seed,
+            "paper": {**r.paper.get(dataset, {}), **({"det": r.paper["det"]} if "det" in r.paper else {})},
+            "note": "; ".join(filter(None, [r.note, r.paper.get("note", "")])),
+        }
+        if r.det is not None:
+            distinct = {e["det_run"]: e["det"] for e in per_seed}  # detector runs shared by navigator seeds count once
+            det_stats = {k: _mean_std([d[k] for d in distinct.values()]) for k in DET_METRICS}
+            row |= {
+                "det_overrides": list(r.det.overrides),
+                "det_runs": list(distinct),
+                "det_mean": {k: m for k, (m, _) in det_stats.items()},
+                "det_std": {k: s for k, (_, s) in det_stats.items()},
+            }
+        out_rows.append(row)
+        m = row["mean"]
+        echo(
+            f"[{n}/{len(plan)}] {table} {r.name}: "
+            + "  ".join(f"{LABELS[k]} {100 * m[k]:.2f}" for k in metrics)
+            + f"  ({seeds} seed{'s' if seeds > 1 else ''})"
+        )
+    result = {
+        "table": table,
+        "source": source,
+        "dataset": dataset,
+        "split": split,
+        "budget": budget,
+        "units": "rates as fractions in [0, 1] (the markdown and the PNG show percent)",
+        "metrics": list(metrics),
+        "det_metrics": list(DET_METRICS) if table in DET_TABLES else [],
+        "base_config": to_dict(base),
+        "det_base_config": None if not det_rows else _det_dict(det_base),
+        "world": {"path": str(data), "digest": world},
+        "stores": {
+            k: {"path": str(p), "digest": digest(str(p))}
+            for k, p in (("bev", bev), ("pano", pano), ("objects", objects))
+            if p
+        },
+        "shards": None if shards is None else str(shards),
+        "depth_shards": None if depth_shards is None else str(depth_shards),
+        "paper_note": "the paper's rows are real Matterport3D / R2R / REVERIE val unseen after pretraining; ours are "
+        "the procedural world's split at this budget",
+        "rows": out_rows,
+    }
+    return result, steps
+
+
+def _det_dict(cfg) -> dict:
+    from bsg.det.config import to_dict as det_dict
+
+    return det_dict(cfg)
+
+
+# -- the table files -------------------------------------------------------------------------------------------------
+def _pct(x: float | None) -> str:
+    return "—" if x is None else f"{100 * x:.2f}"
+
+
+def markdown(result: dict) -> str:
+    """The table as GitHub markdown: our mean ± std per metric (percent), the paper's row, the run folders."""
+    metrics, det = result["metrics"], result.get("det_metrics") or []
+    paper_keys = [k for k in metrics if any(k in r["paper"] for r in result["rows"])]
+    head = [
+        "row",
+        "overrides",
+        "seeds",
+        *(LABELS[k] for k in metrics),
+        *det,
+        *(f"paper {LABELS[k]}" for k in paper_keys),
+        *(f"paper {k}" for k in det if k.endswith("0.50")),
+        "runs",
+    ]
+    lines = [
+        f"# {result['table']}: {result['dataset']} {result['split']} ({result['source']})",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    notes = []
+    for r in result["rows"]:
+        ours = [f"{100 * r['mean'][k]:.2f} ± {100 * r['std'][k]:.2f}" for k in metrics]
+        dets = [f"{100 * r['det_mean'][k]:.2f} ± {100 * r['det_std'][k]:.2f}" for k in det] if det else []
+        paper = [_pct(r["paper"].get(k)) for k in paper_keys]
+        paper += [_pct(r["paper"].get("det", {}).get(k)) for k in det if k.endswith("0.50")]
+        overrides = [*r["overrides"], *r.get("det_overrides", [])]
+        cells = [
+            r["name"].replace("|", "\\|"),
+            " ".join(f"`{o}`" for o in overrides) or "(base)",
+            str(len(r["seeds"])),
+            *ours,
+            *dets,
+            *paper,
+            ", ".join(dict.fromkeys(r["runs"])),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+        if r.get("note"):
+            notes.append(f"- {r['name']}: {r['note']}.")
+    lines += ["", f"Percent; mean ± sample std over seeds. Paper: {result['source']}; {result['paper_note']}.", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: dict, path: str | os.PathLike) -> None:
+    """Bar charts, one per metric: our mean with std error bars, the paper's value (hatched) beside each row."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["rows"]
+    panels = [
+        (
+            k,
+            LABELS[k],
+            [r["mean"][k] for r in rows],
+            [r["std"][k] for r in rows],
+            [r["paper"].get(k, np.nan) for r in rows],
+        )
+        for k in result["metrics"]
+    ]
+    for k in result.get("det_metrics") or []:
+        if k.endswith("0.50"):
+            panels.append(
+                (
+                    k,
+                    k,
+                    [r["det_mean"][k] for r in rows],
+                    [r["det_std"][k] for r in rows],
+                    [r["paper"].get("det", {}).get(k, np.nan) for r in rows],
+                )
+            )
+    x = np.arange(len(rows))
+    fig, axes = plt.subplots(1, len(panels), figsize=(1.2 + (0.9 * len(rows) + 0.6) * len(panels), 3.8), squeeze=False)
+    w = 0.38
+    for ax, (_, label, ours, err, paper) in zip(axes[0], panels):
+        ax.bar(
+            x - w / 2, 100 * np.asarray(ours), w, yerr=100 * np.asarray(err), capsize=3, color="tab:blue", label="ours"
+        )
+        ax.bar(
+            x + w / 2,
+            100 * np.asarray(paper, dtype=float),
+            w,
+            color="white",
+            edgecolor="tab:gray",
+            hatch="//",
+            label="paper",
+        )
+        ax.set_xticks(x, [r["name"] for r in rows], rotation=30, ha="right", fontsize=7)
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{label} (%)", fontsize=9)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"{result['table']}: {result['dataset']} {result['split']}", fontsize=10)
+    fig.tight_layout()
+    with open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
+    plt.close(fig)
+
+
+def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
+    """Write ``<table>.json``, ``<table>.md`` and ``<table>.png`` into ``out``; returns the paths."""
+    out = Path(out)
+    name = result["table"]
+    paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
+    write_json(paths[0], result)
+    write_text_atomic(paths[1], markdown(result))
+    plot(result, paths[2])
+    return paths
+
+
+__all__ = [
+    "TABLES",
+    "NAV_TABLES",
+    "DET_TABLES",
+    "NAV_METRICS",
+    "DET_METRICS",
+    "BUDGETS",
+    "Row",
+    "NavRun",
+    "NavSteps",
+    "table_rows",
+    "file_fingerprint",
+    "store_digest",
+    "world_digest",
+    "nav_key",
+    "row_configs",
+    "needed_stores",
+    "run_state",
+    "complete_nav_run",
+    "untrained_bev_store",
+    "run_ablation",
+    "markdown",
+    "plot",
+    "write_table",
+]

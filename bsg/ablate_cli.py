@@ -1,0 +1,120 @@
+"""``bsg ablate``: the paper's navigation ablation tables, every row trained, run and scored per seed.
+
+    bsg ablate --table components --seeds 3 --budget small --dataset r2r --data WORLD --bev BEV --pano PANO \
+        --shards BUILD --out ablate/                                   # + --objects OBJ on REVERIE
+    bsg ablate --table neighbourhood|bev-update|decision ... --out ablate/ [--jobs 2] [--set train.max_steps=200]
+    bsg ablate --table z|targets --shards BUILD ... --out ablate/      # retrain the detector per variant
+    bsg ablate --table bev-models --shards BUILD --depth-shards BUILD_DEPTH ... --out ablate/
+    bsg ablate --table decision --budget paper ... --out ablate_gpu/ --dry-run   # write the configs only
+
+``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows); ``--budget paper``: ``nav_paper`` /
+``det_paper``, the same code. Runs are content-addressed under DIR/runs/ (DIR/det/ for detectors) and every step
+is resumable (:mod:`bsg.ablate`); the table is DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from bsg.ablate import BUDGETS, DATASETS, TABLES, run_ablation, write_table
+from bsg.navigator.config import NavConfig
+from bsg.runtime.config import load_config
+from m3d2.annotations import SPLITS
+from m3d2.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--table", required=True, help=f"which ablation: {', '.join(TABLES)}")
+    parser.add_argument("--seeds", type=int, default=3, help="navigator runs per row: train.seed, +1, ... (default 3)")
+    parser.add_argument(
+        "--budget",
+        default="small",
+        choices=tuple(BUDGETS),
+        help="small: nav_demo / det_demo (CPU); paper: nav_paper / det_paper (default small)",
+    )
+    parser.add_argument("--dataset", required=True, help=f"{' or '.join(DATASETS)}")
+    parser.add_argument("--data", required=True, help="world folder holding connectivity/ and tasks/ (m3d2 synth)")
+    parser.add_argument("--bev", help="BEV store ('bsg extract-bev'): the navigator tables' BSG branch")
+    parser.add_argument("--pano", help="panoramic store ('bsg extract-pano') or a DUET .hdf5 file")
+    parser.add_argument("--objects", help="object store ('bsg extract-objects'); required on REVERIE (RGS)")
+    parser.add_argument("--shards", help="'m3d2 build' folder: the w/o detection row and the detector tables")
+    parser.add_argument("--depth-shards", help="'m3d2 build --with-depth' folder: the bev-models table's BEVDepth")
+    parser.add_argument("--config", help="navigator base config instead of the budget's (a YAML file or a name)")
+    parser.add_argument("--det-config", help="detector base config instead of the budget's (det_demo, det_paper)")
+    parser.add_argument("--out", required=True, help="table folder (runs/, det/ and the table files)")
+    parser.add_argument("--jobs", type=int, default=1, help="navigator runs side by side, one thread each (default 1)")
+    parser.add_argument(
+        "--det-seeds",
+        type=int,
+        default=1,
+        help="detector runs per variant; navigator seed i reads detector seed i mod N (default 1)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a navigator config field for every row (repeatable)",
+    )
+    parser.add_argument(
+        "--det-set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a detector config field for every detector (repeatable)",
+    )
+    parser.add_argument("--rows", nargs="+", default=(), metavar="NAME", help="only these rows (default all)")
+    parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to score (default val_unseen)")
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan and write DIR/configs/<key>.yaml (e.g. for a GPU machine); run nothing",
+    )
+    parser.add_argument("--progress", action="store_true", help="show the training progress")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.table not in TABLES:
+        raise InputError(f"--table {args.table}: unknown (choose from {', '.join(TABLES)})")
+    nav_name, det_name = BUDGETS[args.budget]
+    base = load_config(NavConfig, args.config or nav_name, args.set)
+    det_base = None
+    if args.shards or args.det_config or args.det_set:
+        from bsg.det.config import DetConfig
+
+        det_base = load_config(DetConfig, args.det_config or det_name, args.det_set)
+    result, steps = run_ablation(
+        args.table,
+        base,
+        args.dataset,
+        args.data,
+        args.out,
+        pano=args.pano,
+        bev=args.bev,
+        objects=args.objects,
+        shards=args.shards,
+        depth_shards=args.depth_shards,
+        det_base=det_base,
+        seeds=args.seeds,
+        det_seeds=args.det_seeds,
+        jobs=args.jobs,
+        only=tuple(args.rows),
+        split=args.split,
+        budget=args.budget,
+        dry_run=args.dry_run,
+        progress=args.progress,
+    )
+    if args.dry_run:
+        return 0
+    paths = write_table(result, args.out)
+    det = steps.det
+    det_line = (
+        f", detector: {det.trained} trainings, {det.evaluated} evaluations, {det.extracted} BEV stores"
+        if det is not None
+        else ""
+    )
+    print(
+        f"ran: {steps.trained} navigator trainings, {steps.navigated} navigations, {steps.evaluated} evaluations"
+        f"{det_line}, {steps.untrained} untrained BEV stores; wrote {', '.join(map(str, paths))}"
+    )
+    return 0

@@ -1,0 +1,290 @@
+"""``bsg ablate``: every table end to end on the tiny world, shared rows as one run, no recompute, resumed runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano
+from pretrain_fixtures import FakeObjects
+
+from bsg import ablate
+from bsg.ablate import (
+    DET_METRICS,
+    NAV_TABLES,
+    TABLES,
+    markdown,
+    nav_key,
+    needed_stores,
+    row_configs,
+    run_ablation,
+    store_digest,
+    table_rows,
+    world_digest,
+    write_table,
+)
+from bsg.cli import main as bsg_main
+from bsg.det.config import load_config as load_det_config
+from bsg.det.table import TABLES as DET_VARIANTS
+from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
+from bsg.nav.world import NavWorld
+from bsg.navigator.config import load_config
+from bsg.navigator.engine import train
+from bsg.navigator.stores import open_stores
+from m3d2.errors import InputError
+
+# one optimiser step of 2 episodes, validation on 2 episodes, 2 actions per episode: seconds per run
+NAV = [*TINY_NAVIGATOR, "train.max_steps=1", "train.batch_size=2", "train.eval_every=1000", "train.ckpt_every=1000",
+       "train.log_every=1", "train.max_minutes=0", "data.val_episodes=2", "policy.max_actions=2"]  # fmt: skip
+DET = ["train.max_steps=2", "train.eval_every=1000", "train.ckpt_every=1000", "train.log_every=1"]
+ROW_KEYS = {"name", "overrides", "bev", "seeds", "runs", "configs", "checkpoints", "mean", "std", "per_seed", "paper"}
+TABLE_KEYS = {"table", "source", "dataset", "split", "budget", "units", "metrics", "det_metrics", "base_config",
+              "det_base_config", "world", "stores", "rows"}  # fmt: skip
+QUIET = {"echo": lambda s: None}
+
+
+@pytest.fixture(scope="module")
+def stores(tiny_world, tmp_path_factory):
+    """BEV, panoramic and object stores of the tiny world on disk (made-up features, deterministic)."""
+    world = NavWorld(tiny_world)
+    root = tmp_path_factory.mktemp("ablate_stores")
+    bev, pano, objects = FakeBev(world), FakePano(world), FakeObjects(world)
+    keys = sorted(bev.keys())
+    write_bev_store(root / "bev", keys, [np.stack([bev.get(*k) for k in keys])], bev.cell_centres, "float32", {})
+    angles = np.stack([pano.angles(*k) for k in keys])
+    write_pano_store(root / "pano", keys, [np.stack([pano.get(*k) for k in keys])], angles, "float32", {})
+    items = [ViewpointObjects(objects.get(*k), *objects.objects(*k)) for k in keys]
+    write_object_store(root / "objects", keys, items, "float32", {})
+    return {"bev": str(root / "bev"), "pano": str(root / "pano"), "objects": str(root / "objects")}
+
+
+def _args(table, world, out, stores, *extra, dataset="r2r"):
+    args = ["ablate", "--table", table, "--seeds", "1", "--dataset", dataset, "--data", str(world), "--bev",
+            stores["bev"], "--pano", stores["pano"], "--out", str(out), *extra]  # fmt: skip
+    for s in NAV:
+        args += ["--set", s]
+    return args
+
+
+def _mtimes(out):
+    """Every JSON of the runs (run.json, ablate.json, eval, the untrained store's meta.json), by modification time."""
+    return {p: p.stat().st_mtime_ns for p in sorted([*out.glob("runs/**/*.json"), *out.glob("det/**/*.json")])}
+
+
+def test_tables_hold_the_papers_rows():
+    assert TABLES == ("components", "neighbourhood", "bev-update", "decision", "bev-models", "z", "targets")
+    rows, source = table_rows("components")
+    assert "table:Component" in source
+    assert [r.paper["reverie"]["sr"] for r in rows] == [0.4698, 0.3903, 0.4925, 0.5212]
+    assert [r.paper["r2r"]["sr"] for r in rows] == [0.7152, 0.6556, 0.7265, 0.7373]
+    assert [r.paper["r2r"]["spl"] for r in rows] == [0.6036, 0.5221, 0.6020, 0.6233]
+    assert [r.paper["reverie"]["rgs"] for r in rows] == [0.3215, 0.2509, 0.3321, 0.3536]
+    assert [r.bev for r in rows] == ["given", "given", "untrained", "given"]
+    bev_update, _ = table_rows("bev-update")
+    assert bev_update[0].paper["reverie"]["sr"] == 0.5030 and bev_update[1].paper == rows[3].paper
+    decision, _ = table_rows("decision")
+    assert [r.paper.get("reverie", {}).get("sr") for r in decision] == [0.4698, 0.5018, 0.4825, 0.5127, None, 0.5212]
+    z, _ = table_rows("z")
+    assert [r.det for r in z] == list(DET_VARIANTS["z"])
+    assert [r.paper["r2r"]["sr"] for r in z] == [0.7281, 0.7373, 0.7230]
+    assert z[0].paper["det"] == {"mAP@0.50": 0.260, "mAR@0.50": 0.443}
+    models, _ = table_rows("bev-models")
+    assert [r.name for r in models] == ["LSS", "BEVDepth", "BEVFormer"]
+    assert [r.paper["reverie"]["rgs"] for r in models] == [0.3319, 0.3413, 0.3536]
+    targets, _ = table_rows("targets")
+    assert {r.name: r.paper["r2r"]["sr"] for r in targets} == {"OBB": 0.74, "AABB": 0.73}
+    assert "AABB annotations" in targets[1].paper["note"]
+
+
+def test_the_default_switches_are_one_run_in_every_navigator_table(tiny_world, stores):
+    base = load_config("nav_demo", NAV)
+    world = world_digest(tiny_world, "r2r")
+    digests = {k: store_digest(v) for k, v in stores.items()}
+
+    def keys(table, seeds=1):
+        out = {}
+        for r in NAV_TABLES[table]["rows"]:
+            cfgs = row_configs(base, r, seeds)
+            out[r.name] = [nav_key(c, "r2r", world, {k: digests[k] for k in needed_stores(c, "r2r", **stores)})
+                           for c in cfgs]  # fmt: skip
+        return out
+
+    full = keys("components")["full model"]
+    assert full == keys("neighbourhood")["Omega^n=9"] == keys("bev-update")["w/ BEV updating"]
+    assert full == keys("decision")["full model (both, gaussian)"]
+    assert keys("components")["basic agent"] == keys("decision")["basic agent"]
+    two = keys("components", 2)
+    assert two["full model"][0] == full[0] != two["full model"][1]  # seeds differ
+    assert two["w/o detection"] == two["full model"]  # given the same store: the untrained one is made by the run
+    assert len({k for ks in two.values() for k in ks}) == 6
+    (cfg,) = row_configs(base, NAV_TABLES["components"]["rows"][3], 1)
+    threads = load_config("nav_demo", [*NAV, "train.threads=2"])
+    used = {k: digests[k] for k in needed_stores(cfg, "r2r", **stores)}
+    assert nav_key(threads, "r2r", world, used) == full[0]  # an execution setting, not in the key
+    assert nav_key(cfg, "r2r", world, {**used, "bev": "other"}) != full[0]
+    assert nav_key(cfg, "reverie", world, used) != full[0]
+    assert set(needed_stores(cfg, "r2r", **stores)) == {"bev", "pano"}  # no objects on R2R
+    (pano,) = row_configs(base, NAV_TABLES["components"]["rows"][0], 1)
+    assert set(needed_stores(pano, "reverie", **stores)) == {"pano", "objects"}
+
+
+def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_world, built, stores, tmp_path,
+                                                                        monkeypatch, capsys):  # fmt: skip
+    torch.set_num_threads(1)
+    out = tmp_path / "ablate"
+    args = _args("components", tiny_world, out, stores, "--shards", str(built), "--det-config", "det_tiny")
+    assert bsg_main(args) == 0
+    assert "4 navigator runs, 4 distinct: 0 finished, 0 to resume, 4 to train" in capsys.readouterr().out
+    base = load_config("nav_demo", NAV)
+    results = {"components": json.loads((out / "components.json").read_text())}
+    for table in ("neighbourhood", "bev-update", "decision"):
+        results[table], _ = run_ablation(table, base, "r2r", str(tiny_world), out, seeds=1, **stores, **QUIET)
+        write_table(results[table], out)
+    # 4 + 2 (Omega^n 4, 16) + 1 (w/o BEV updating) + 4 (graph, grid, grid uniform, both uniform): shared rows once
+    assert len(list(out.glob("runs/*/eval/val_unseen.json"))) == 11
+    full = results["components"]["rows"][3]["runs"]
+    assert full == results["neighbourhood"]["rows"][1]["runs"] == results["bev-update"]["rows"][1]["runs"]
+    assert full == results["decision"]["rows"][5]["runs"]
+    assert results["decision"]["rows"][0]["runs"] == results["components"]["rows"][0]["runs"]
+    for table, result in results.items():
+        assert TABLE_KEYS <= set(result) and result["metrics"] == ["sr", "spl"] and result["table"] == table
+        assert [r["name"] for r in result["rows"]] == [r.name for r in NAV_TABLES[table]["rows"]]
+        for row in result["rows"]:
+            assert ROW_KEYS <= set(row) and set(row["mean"]) == set(row["std"]) == {"sr", "spl"}
+            (seed,) = row["per_seed"]
+            assert {"seed", "run", "config", "checkpoint", "eval", "metrics"} <= set(seed)
+            assert all(0.0 <= v <= 1.0 for v in seed["metrics"].values())
+            for rel in (*row["configs"], *row["checkpoints"], seed["eval"]):
+                assert not rel.startswith("/") and (out / rel).is_file()
+        assert (out / f"{table}.png").read_bytes()[:4] == b"\x89PNG"
+        assert f"# {table}: r2r val_unseen" in (out / f"{table}.md").read_text()
+    wo = results["components"]["rows"][2]
+    assert wo["bev"] == "untrained" and wo["per_seed"][0]["bev_store"].startswith("det/untrained/")
+    meta = json.loads((out / wo["per_seed"][0]["bev_store"] / "meta.json").read_text())
+    assert meta["checkpoint"].startswith("untrained") and meta["config"]["model"]["embed_dim"] == 32  # det_tiny
+    assert results["components"]["rows"][0]["paper"] == {"sr": 0.7152, "spl": 0.6036}
+    assert "| Omega^n=4 | `policy.node_cells=4` | 1 |" in (out / "neighbourhood.md").read_text()
+
+    # a rerun recomputes nothing: training, navigating and the untrained store would fail
+    def boom(*a, **k):
+        raise AssertionError("recomputed")
+
+    before = _mtimes(out)
+    monkeypatch.setattr(ablate, "train_nav", boom)
+    monkeypatch.setattr(ablate, "navigate", boom)
+    monkeypatch.setattr("bsg.det.extract.extract", boom)
+    assert bsg_main(args) == 0
+    assert "ran: 0 navigator trainings, 0 navigations, 0 evaluations" in capsys.readouterr().out
+    for table in ("neighbourhood", "bev-update", "decision"):
+        again, steps = run_ablation(table, base, "r2r", str(tiny_world), out, seeds=1, **stores, **QUIET)
+        assert (steps.trained, steps.navigated, steps.evaluated) == (0, 0, 0) and again == results[table]
+    assert json.loads((out / "components.json").read_text()) == results["components"] and _mtimes(out) == before
+
+
+def test_an_interrupted_run_resumes_and_finished_ones_are_kept(tiny_world, stores, tmp_path):
+    torch.set_num_threads(1)
+    base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
+    out = tmp_path / "ablate"
+    run = dict(seeds=1, **stores, **QUIET)
+    first, steps = run_ablation("bev-update", base, "r2r", str(tiny_world), out, only=("w/ BEV updating",), **run)
+    assert steps.trained == 1
+    kept = out / first["rows"][0]["runs"][0]
+    before = {p: p.stat().st_mtime_ns for p in kept.rglob("*") if p.is_file()}
+    # the other row killed mid-training: a run folder with last.pt after step 1, run.json not finished
+    (cfg,) = row_configs(base, NAV_TABLES["bev-update"]["rows"][0], 1)
+    used = needed_stores(cfg, "r2r", **stores)
+    key = nav_key(cfg, "r2r", world_digest(tiny_world, "r2r"), {k: store_digest(v) for k, v in used.items()})
+    folder = out / "runs" / key
+    train(cfg, tiny_world, "r2r", open_stores(used["bev"], used["pano"], None), folder, stop_after=1, progress=False,
+          echo=lambda s: None)  # fmt: skip
+    assert not json.loads((folder / "run.json").read_text())["finished"]
+    result, steps = run_ablation("bev-update", base, "r2r", str(tiny_world), out, **run)
+    assert (steps.trained, steps.navigated, steps.evaluated) == (1, 1, 1)
+    assert result["rows"][0]["runs"] == [f"runs/{key}"] and result["rows"][1] == first["rows"][0]
+    assert json.loads((folder / "run.json").read_text())["finished"]
+    records = [json.loads(line) for line in open(folder / "log.jsonl")]
+    assert [r["step"] for r in records if "loss" in r] == [1, 2]  # step 1 kept, step 2 trained on resume
+    assert {p: p.stat().st_mtime_ns for p in kept.rglob("*") if p.is_file()} == before
+
+
+def test_bad_input_is_one_line_naming_what_was_expected(tiny_world, stores, tmp_path, capsys):
+    cases = [
+        (_args("nope", tiny_world, tmp_path, stores), "--table nope: unknown (choose from components, neighbourhood"),
+        (_args("z", tiny_world, tmp_path, stores), "need --shards"),
+        (_args("components", tiny_world, tmp_path, stores), "w/o detection need --shards"),
+        (_args("bev-update", tiny_world, tmp_path, {**stores, "pano": str(tmp_path / "missing")}),
+         f"--pano {tmp_path / 'missing'}: no such store"),
+        (_args("bev-update", tiny_world, tmp_path, stores, dataset="reverie"), "--objects: required"),
+        (_args("bev-update", tiny_world, tmp_path, stores, dataset="r4r"), "--dataset r4r: expected one of r2r"),
+        (_args("bev-update", tiny_world, tmp_path, stores, "--rows", "x"), "--rows x: not in table bev-update"),
+        (_args("bev-update", tmp_path, tmp_path, stores), "no connectivity folder"),
+    ]  # fmt: skip
+    for args, expected in cases:
+        assert bsg_main(args) == 2
+        err = capsys.readouterr().err
+        assert expected in err and err.count("\n") == 1, (expected, err)
+    with pytest.raises(InputError, match="--depth-shards"):
+        run_ablation("bev-models", load_config("nav_demo", NAV), "r2r", str(tiny_world), tmp_path, shards=".",
+                     det_base=load_det_config("det_tiny"), **stores)  # fmt: skip
+    assert not (tmp_path / "runs").exists()
+
+
+def test_dry_run_writes_the_configs_and_runs_nothing(tiny_world, stores, tmp_path, capsys):
+    args = _args("decision", tiny_world, tmp_path, stores, "--dry-run", "--budget", "paper")
+    assert bsg_main(args) == 0
+    assert "6 navigator runs, 6 distinct: 0 finished" in capsys.readouterr().out
+    configs = sorted((tmp_path / "configs").glob("*.yaml"))
+    assert len(configs) == 6 and "max_steps: 1" in configs[0].read_text()  # nav_paper + the tests' --set
+    assert not (tmp_path / "runs").exists()
+
+
+def test_markdown_shows_percent_mean_std_and_the_paper():
+    row = {"name": "a|b", "overrides": ["policy.branch=pano"], "seeds": [0, 1], "runs": ["runs/x", "runs/y"],
+           "mean": {"sr": 0.5, "spl": 0.25}, "std": {"sr": 0.1, "spl": 0.0}, "paper": {"sr": 0.7152},
+           "note": "n"}  # fmt: skip
+    md = markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "Table 4", "paper_note": "p",
+                   "metrics": ["sr", "spl"], "det_metrics": [], "rows": [row]})  # fmt: skip
+    assert "| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | runs/x, runs/y |" in md
+    assert "- a|b: n." in md
+
+
+def test_z_table_retrains_the_detector_per_variant(tiny_world, built, stores, tmp_path):
+    torch.set_num_threads(1)
+    out = tmp_path / "ablate"
+    base, det = load_config("nav_demo", NAV), load_det_config("det_tiny", DET)
+    result, steps = run_ablation("z", base, "reverie", str(tiny_world), out, shards=str(built), det_base=det,
+                                 only=("Z=2", "Z=4"), seeds=1, **stores, **QUIET)  # fmt: skip
+    assert (steps.det.trained, steps.det.extracted, steps.trained) == (2, 2, 2)
+    assert result["metrics"] == ["sr", "spl", "rgs", "rgspl"] and result["det_metrics"] == list(DET_METRICS)
+    assert result["det_base_config"]["train"]["max_steps"] == 2
+    for row, variant in zip(result["rows"], DET_VARIANTS["z"]):
+        assert ROW_KEYS | {"det_overrides", "det_runs", "det_mean", "det_std"} <= set(row)
+        assert row["det_overrides"] == list(variant.overrides) and row["bev"] == "variant"
+        assert set(row["det_mean"]) == set(DET_METRICS) and all(0 <= v <= 1 for v in row["det_mean"].values())
+        (seed,) = row["per_seed"]
+        assert seed["det_run"].startswith("det/runs/") and seed["bev_store"] == f"{seed['det_run']}/bev_store"
+        assert (out / seed["det_run"] / "eval" / "val_unseen" / "metrics_summary.json").exists()
+        assert set(row["paper"]) == {"sr", "spl", "rgs", "det"} and row["paper"]["det"] == {
+            k: v for k, v in variant.paper.items() if k in DET_METRICS
+        }
+    assert result["rows"][0]["runs"] != result["rows"][1]["runs"]  # another store, another run
+    paths = write_table(result, out)
+    assert "mAP@0.50" in paths[1].read_text() and paths[2].read_bytes()[:4] == b"\x89PNG"
+    _, steps = run_ablation("z", base, "reverie", str(tiny_world), out, shards=str(built), det_base=det,
+                            only=("Z=2", "Z=4"), seeds=1, **stores, **QUIET)  # fmt: skip
+    assert (steps.det.trained, steps.det.predicted, steps.trained, steps.navigated) == (0, 0, 0, 0)
+
+
+@pytest.mark.slow
+def test_jobs_run_side_by_side_in_processes(tiny_world, stores, tmp_path):
+    base = load_config("nav_demo", [*NAV, "train.threads=0"])
+    out = tmp_path / "ablate"
+    result, steps = run_ablation("neighbourhood", base, "r2r", str(tiny_world), out, seeds=2, jobs=2, **stores,
+                                 **QUIET)  # fmt: skip
+    assert steps.trained == 6 and len(list(out.glob("runs/*/eval/val_unseen.json"))) == 6
+    assert all(len(r["per_seed"]) == 2 for r in result["rows"])
+    assert "threads: 1" in (out / result["rows"][0]["configs"][0]).read_text()
+    single, steps = run_ablation("neighbourhood", base, "r2r", str(tiny_world), out, seeds=2, **stores, **QUIET)
+    assert steps.trained == 0 and single == result
