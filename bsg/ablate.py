@@ -180,7 +180,7 @@ def table_rows(table: str) -> tuple[tuple[Row, ...], str]:
 
     rows = []
     for v in DET_VARIANTS[DET_TABLES[table]]:
-        paper = dict(_DET_NAV[table][v.name])
+        paper = dict(_DET_NAV[table].get(v.name, {}))  # {}: a variant the paper has no row of
         if v.paper:
             paper["det"] = {k: x for k, x in v.paper.items() if k in DET_METRICS}
             if v.paper.get("note"):

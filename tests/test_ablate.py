@@ -91,8 +91,8 @@ def test_tables_hold_the_papers_rows():
     assert [r.paper["r2r"]["sr"] for r in z] == [0.7281, 0.7373, 0.7230]
     assert z[0].paper["det"] == {"mAP@0.50": 0.260, "mAR@0.50": 0.443}
     models, _ = table_rows("bev-models")
-    assert [r.name for r in models] == ["LSS", "BEVDepth", "BEVFormer"]
-    assert [r.paper["reverie"]["rgs"] for r in models] == [0.3319, 0.3413, 0.3536]
+    assert [r.name for r in models] == ["LSS", "BEVDepth", "BEVFormer", "BEVFormer + depth aux"]
+    assert [r.paper.get("reverie", {}).get("rgs") for r in models] == [0.3319, 0.3413, 0.3536, None]
     targets, _ = table_rows("targets")
     assert {r.name: r.paper["r2r"]["sr"] for r in targets} == {"OBB": 0.74, "AABB": 0.73}
     assert "AABB annotations" in targets[1].paper["note"]

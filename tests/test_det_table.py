@@ -141,7 +141,8 @@ def test_view_transformers_table_trains_bevdepth_on_the_depth_build(tiny_world, 
     build(tiny_world, depth, with_depth=True)
     result, steps = run_table("view-transformers", load_config("det_tiny", TINY), str(built), tmp_path / "t",
                               depth_shards=str(depth), echo=lambda s: None)  # fmt: skip
-    assert [v["name"] for v in result["variants"]] == ["LSS", "BEVDepth", "BEVFormer"] and steps.trained == 3
-    assert [v["shards"] for v in result["variants"]] == ["shards", "depth", "shards"]
-    assert [v["paper"]["mAP@0.50"] for v in result["variants"]] == [0.188, 0.252, 0.299]
+    names = ["LSS", "BEVDepth", "BEVFormer", "BEVFormer + depth aux"]
+    assert [v["name"] for v in result["variants"]] == names and steps.trained == 4
+    assert [v["shards"] for v in result["variants"]] == ["shards", "depth", "shards", "depth"]
+    assert [v["paper"].get("mAP@0.50") for v in result["variants"]] == [0.188, 0.252, 0.299, None]
     assert result["depth_shards"]["manifest_sha256"] == shards_digest(depth) != shards_digest(built)

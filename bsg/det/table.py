@@ -70,7 +70,7 @@ def _paper(m_ap: float, m_ar: float, source: str, note: str = "") -> dict:
     return row | ({"note": note} if note else {})
 
 
-_T9 = "Table 9 (table:bevmodels), test unseen, IoU 0.5"
+_T9 = "Table 8 (table:bevmodels), Matterport3D^2 val unseen, IoU 0.5"
 _TZ = "table:bevpoint (reference points Z), IoU 0.5"
 _TO = "table:OBB (OBB vs AABB), IoU 0.5"
 _STAR = "'*': scored on AABB annotations; ours are scored on the builder's oriented boxes"
@@ -80,6 +80,9 @@ TABLES: dict[str, tuple[Variant, ...]] = {
         Variant("LSS", ("model.view_transformer=lss",), _paper(0.188, 0.270, _T9)),
         Variant("BEVDepth", ("model.view_transformer=bevdepth",), _paper(0.252, 0.443, _T9), depth=True),
         Variant("BEVFormer", ("model.view_transformer=bevformer",), _paper(0.299, 0.488, _T9)),
+        # not in the paper: the BEVFormer-style model with the depth PNGs as a training-only image-view target
+        Variant("BEVFormer + depth aux", ("model.view_transformer=bevformer", "model.dense_depth_aux=true"),
+                depth=True),
     ),
     "z": (
         Variant("Z=2", ("model.num_z=2",), _paper(0.260, 0.443, _TZ)),
