@@ -10,8 +10,10 @@ build resumes where it stopped.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.context as mp_context
 import os
 import shutil
+import sys
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -23,7 +25,6 @@ from m3d2.annotations import annotations_dir, load_scan_splits
 from m3d2.build.config import BuildConfig, RunOptions
 from m3d2.build.lifeline import bind_to_parent, build_lock
 from m3d2.build.resume import remove_outputs
-from m3d2.build.scan import run_scan
 from m3d2.build.task import ScanTask
 from m3d2.errors import InputError
 from m3d2.shards.manifest import read_manifest, write_manifest
@@ -114,6 +115,70 @@ def _worker_died(task: ScanTask, error: Exception) -> tuple[str, dict, bool]:
     return task.scan, {"status": "failed", "split": task.split, "reason": reason}, False
 
 
+# What the pool's server imports once, before it forks the workers.
+POOL_PRELOAD = ["m3d2.build.scan"]
+
+
+def run_scan(task: ScanTask) -> tuple[str, dict, bool]:
+    """:func:`m3d2.build.scan.run_scan`, imported on first use: a build with a pool never imports the builder's
+    heavy modules (Open3D, ...) in this process, the pool's server does (see :func:`pool_context`)."""
+    from m3d2.build.scan import run_scan as run
+
+    return run(task)
+
+
+def _launch_without_main(popen, process_obj):
+    """Start a spawn or forkserver child that does not import the parent's ``__main__``: such a child re-runs the
+    parent's main script (or module) before its first task, and for a script such as a benchmark that costs more
+    than a scan. The workers only run :func:`run_scan`, which needs nothing from ``__main__``, so its
+    ``__file__`` and ``__spec__`` are hidden while the child's start data is taken."""
+    main = sys.modules["__main__"]
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+    main.__dict__.pop("__file__", None)
+    main.__spec__ = None
+    try:
+        return popen(process_obj)
+    finally:
+        main.__dict__.update(saved)
+
+
+class _SpawnWorker(mp_context.SpawnProcess):
+    @staticmethod
+    def _Popen(process_obj):
+        return _launch_without_main(mp_context.SpawnProcess._Popen, process_obj)
+
+
+class _SpawnWorkerContext(mp_context.SpawnContext):
+    Process = _SpawnWorker
+
+
+if sys.platform != "win32":
+
+    class _ForkServerWorker(mp_context.ForkServerProcess):
+        @staticmethod
+        def _Popen(process_obj):
+            return _launch_without_main(mp_context.ForkServerProcess._Popen, process_obj)
+
+    class _ForkServerWorkerContext(mp_context.ForkServerContext):
+        Process = _ForkServerWorker
+
+
+def pool_context(start: bool = False) -> mp_context.BaseContext:
+    """The multiprocessing context of the worker pool; ``start`` also starts its server now, so that its imports
+    run while this process plans the build. forkserver: workers fork from a clean server that imported the
+    builder once (no inherited Open3D or BLAS threads, no per-worker import cost); spawn where there is none.
+    Either way the workers skip the parent's ``__main__`` (:func:`_launch_without_main`)."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return _SpawnWorkerContext()
+    ctx = _ForkServerWorkerContext()
+    ctx.set_forkserver_preload(POOL_PRELOAD)
+    if start:
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+    return ctx
+
+
 def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tuple[str, dict, bool]]:
     """Yield ``run_scan`` results in completion order."""
     if executor == "ray":
@@ -122,13 +187,7 @@ def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tupl
         for t in tasks:
             yield run_scan(t)
     else:
-        # forkserver: workers fork from a clean server that imported the builder once (no inherited Open3D or
-        # BLAS threads, no per-worker import cost); spawn where there is no forkserver. One scan per task.
-        if "forkserver" in multiprocessing.get_all_start_methods():
-            ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["m3d2.build.scan"])
-        else:
-            ctx = multiprocessing.get_context("spawn")
+        ctx = pool_context()
         # bind_to_parent: a killed build takes its workers with it (no writer left in --out)
         with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx, initializer=bind_to_parent,
                                  initargs=(os.getpid(),)) as pool:
@@ -145,6 +204,8 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     (``built``, ``reused``, ``failed`` scan lists, ``swept``: stale temporaries of a killed build removed).
     One build at a time writes into a folder (InputError for a second one, see m3d2.build.lifeline)."""
     selected = select_scans(cfg, run.scan_ids)
+    if run.executor == "local" and run.workers > 1 and len(selected) > 1:
+        pool_context(start=True)  # the pool's imports overlap the resume checks below
     Path(run.out).mkdir(parents=True, exist_ok=True)
     with build_lock(run.out):
         # no other writer holds the folder, so every temporary in it is a leftover of a killed build
