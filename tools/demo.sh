@@ -31,6 +31,8 @@ AUG=${AUG:-120}
 BIN="$VENV/bin"
 STEPS=("$BIN/python" tools/demo_steps.py)
 say() { printf '\n==> %s\n' "$*"; }
+START=$(date +%s)
+TIMES=()
 
 key="houses=$HOUSES seed=$SEED size=$SIZE det=$DET_CONFIG $DET_ARGS"
 [ "$PRESET" != demo ] && key="preset=$PRESET aug=$AUG $key"
@@ -43,8 +45,11 @@ run_step() {
         return
     fi
     say "$2"
+    local t0
+    t0=$(date +%s)
     "step_$1"
     "${STEPS[@]}" mark "$DEMO" "$1"
+    TIMES+=("$(printf '%-11s %5.1f min' "$1" "$(awk "BEGIN {print ($(date +%s) - $t0) / 60}")")")
 }
 
 step_world() {
@@ -149,10 +154,12 @@ run_step build "2. Matterport3D^2 build -> $DEMO/m3d2 (statistics beside the pap
 pick_viewpoint
 run_step show "   picture of one viewpoint, mmdetection3d export"
 run_step eval_gt "3. detection evaluation: oracle and jittered ground truth"
-run_step det "4. BEV detector: train ($DET_CONFIG on the CPU, about 17 minutes)"
+run_step det "4. BEV detector: train ($DET_CONFIG on the CPU, about 10 minutes)"
 run_step det_eval "   predict, evaluate against the no-image prior, BEV feature store"
 run_step nav "5. navigation: R4R, baselines (R2R, REVERIE, R4R), official metrics"
 run_step nav_stores "6. panoramic and object feature stores of the detector's backbone"
 run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: 100 steps, about 5 minutes), navigate, eval-nav, show-nav"
 
-say "done: outputs in $DEMO/"
+say "done: outputs in $DEMO/, $(awk "BEGIN {printf \"%.1f\", ($(date +%s) - $START) / 60}") minutes in this run"
+[ ${#TIMES[@]} -gt 0 ] && printf '    %s\n' "${TIMES[@]}"
+exit 0

@@ -1,5 +1,6 @@
 # CPU-sized detector for `make demo` on the 10-house procedural world (114 training viewpoints). Trains in about
-# 17 minutes on 2 cores (about 0.5 s per step of 4 viewpoints with bfloat16 autocast, plus validation).
+# 10 minutes on 2 cores (about 0.55 s per step of 4 viewpoints, plus validation), so that the whole demo ends in
+# 20-25 minutes; the README's longer runs set train.max_steps / max_minutes.
 # Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with its reason; the
 # measured effect of each is in the README (detector section, switches table). Everything not listed keeps the
 # paper's value: 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
@@ -31,10 +32,10 @@ optim:
   lr: 5.0e-4                   # the paper's 1e-4 is for 500 epochs on GPUs; a short CPU run needs more
   warmup_steps: 50
 train:
-  max_steps: 2000
-  max_minutes: 20             # wall-clock cap: on a slower CPU the run stops early instead of running for hours
+  max_steps: 1000             # 2000 steps (20 minutes) reach 5.0 mAP@0.25 instead of the demo's ~2 (README)
+  max_minutes: 10             # wall-clock cap: on a slower CPU the run stops early instead of running for hours
   batch_size: 4
   log_every: 20
-  eval_every: 200
-  ckpt_every: 200
+  eval_every: 250
+  ckpt_every: 250
   amp: auto                    # bfloat16 autocast where the CPU runs it natively and faster (1.25x on AVX-512 BF16 / AMX), else float32 (bsg.runtime.precision)

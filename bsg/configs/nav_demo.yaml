@@ -22,7 +22,7 @@ optim:
 train:
   max_steps: 100       # paper 25k after pretraining; about 5 minutes here (2.7 s per step of 8 episodes, TF + SF),
                        #   so the demo's result is reproduced exactly by a second run; README runs set max_minutes
-  max_minutes: 8.0     # wall-clock cap: on a slower CPU the run stops early instead of running for hours
+  max_minutes: 6.0     # wall-clock cap: on a slower CPU the run stops early instead of running for hours
   batch_size: 8        # the paper's finetuning batch
   log_every: 10
   eval_every: 50
