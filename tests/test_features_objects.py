@@ -147,3 +147,26 @@ def test_cli(built, objects, tmp_path, capsys):
     assert store.meta["checkpoint"] == str(ckpt) and len(store) == len(ShardReader(built).keys("test"))
     assert main(["extract-objects", "--ckpt", str(tmp_path / "none.pt"), "--shards", str(built), "-o", "y"]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
+
+
+def test_class_id_minus_one_is_none_of_the_17_classes(tmp_path):
+    """-1 (NOT_A_CLASS): an object of another category (--candidates bboxes); any other negative id is an error,
+    when writing and when reading."""
+    from bsg.features.objects import NOT_A_CLASS
+    from m3d2.errors import FormatError
+
+    assert NOT_A_CLASS == -1
+    keys = [("s", "a")]
+
+    def item(classes):
+        n = len(classes)
+        return ViewpointObjects(np.ones((n, 3)), np.arange(n), np.zeros((n, 2)), np.asarray(classes))
+
+    write_object_store(tmp_path / "o", keys, [item([-1, 0, 16])], "float32", {})
+    assert ObjectStore(tmp_path / "o").objects("s", "a")[2].tolist() == [-1, 0, 16]
+    with pytest.raises(ValueError, match="object class id -2: expected >= 0 or -1"):
+        write_object_store(tmp_path / "q", keys, [item([3, -2])], "float32", {})
+    assert not (tmp_path / "q" / "meta.json").exists()
+    np.save(tmp_path / "o" / "class_ids.npy", np.array([-1, -3, 0], np.int64))
+    with pytest.raises(FormatError, match="class_ids"):
+        ObjectStore(tmp_path / "o")

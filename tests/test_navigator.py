@@ -231,22 +231,26 @@ def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
 
 def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(nav):
     """model.object_classes: each object token gets its store class id's embedding, so objects that differ only in
-    class get different grounding scores; without the switch, identical features and angles mean identical scores."""
+    class get different grounding scores; without the switch, identical features and angles mean identical scores.
+    The store's -1 (none of the 17 classes, --candidates bboxes) is the embedding's extra last row, index 17."""
     from pretrain_fixtures import FakeObjects
 
     world, stores = nav
     objects = FakeObjects(world)
     for key, (ids, angles, classes) in objects._meta.items():  # every object of a viewpoint looks alike
         objects._f[key] = np.zeros_like(objects._f[key])
-        objects._meta[key] = (ids, np.zeros_like(angles), classes)
+        other = np.arange(len(classes)) % 3 == 0  # every third object: not one of the 17 classes
+        objects._meta[key] = (ids, np.zeros_like(angles), np.where(other, -1, classes))
     stores = Stores(bev=stores.bev, pano=stores.pano, objects=objects)
     episode = load_episodes(world, "reverie", "val_unseen")[0]
     classes = objects.objects(episode.scan, episode.path[0])[2]
-    assert len(set(classes.tolist())) > 1
+    assert len(set(classes.tolist())) > 2 and -1 in classes.tolist()
     for on in (False, True):
         cfg = load_config(None, SMALL + [f"model.object_classes={str(on).lower()}"])
         agent = _agent(world, stores, cfg, load_episodes(world, "reverie", "train"))
         assert hasattr(agent.model, "obj_class") == on
+        if on:
+            assert agent.model.obj_class.num_embeddings == 17 + 1
         seen, real = [], agent.model.step
 
         def step(text, text_mask, s, seen=seen, real=real):
@@ -261,7 +265,7 @@ def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(na
         assert int(s["obj_mask"][0].sum()) == m
         scores = out["objects"][0, :m]
         if on:
-            assert s["obj_classes"][0, :m].tolist() == classes.tolist()
+            assert s["obj_classes"][0, :m].tolist() == np.where(classes < 0, 17, classes).tolist()
             same = torch.as_tensor(classes[:, None] == classes[None])
             differ = (scores[:, None] - scores[None]).abs() > 1e-6
             assert torch.equal(differ, ~same)  # equal scores exactly where the classes are equal

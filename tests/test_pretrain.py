@@ -134,6 +134,11 @@ def test_view_labels_are_the_class_histograms_of_the_nearest_view():
     np.testing.assert_allclose(dist, expected, atol=1e-6)
     empty, none = view_labels(views, np.zeros((0, 2)), np.zeros(0))
     assert not none.any() and not empty.any()
+    # class -1 (none of the 17: a BBoxes.json candidate) labels nothing, and does not wrap around to class 16
+    other = np.array([[np.pi / 2, 0.0]])
+    dist, labelled = view_labels(views, np.concatenate([objects, other]), np.array([2, 5, 2, 2, -1]))
+    np.testing.assert_array_equal(labelled, [True, False, True, False])
+    np.testing.assert_allclose(dist, expected, atol=1e-6)
 
 
 def test_tasks_follow_the_dataset_and_the_stores(pre):

@@ -1,19 +1,35 @@
-"""``bsg extract-objects``: per viewpoint the build's visible boxes, each a feature pooled in its projected box.
+"""``bsg extract-objects``: per viewpoint its candidate objects, each a feature pooled in its projected box.
 
     bsg extract-objects --ckpt RUN/best.pt --shards BUILD [--scans V1_SCANS] -o object_store/ [--float16] ...
+                        [--candidates build | --candidates bboxes (--data WORLD | --bboxes BBoxes.json)]
 
-The candidate objects of a viewpoint are the build's boxes of it (the ``boxes`` table: centre seen by at least one
-of the six horizontal cameras; ``object_id`` = the .house object index = REVERIE's objId). For each box the camera
-is the one among those that see its centre (``visible_cams``) whose optical axis is nearest the centre's direction;
-the box's 8 corners (clipped at a near plane 5 cm in front of the camera) are projected into it, the rectangle
-around them is clipped to the image, and the backbone feature map (:func:`bsg.det.extract_pano.build_image_encoder`)
-is averaged over the feature cells that rectangle touches. Angles: the box centre's [heading, elevation] from the
-panorama centre, world frame. Layout and reader: :mod:`bsg.features.objects`. Options as ``bsg extract-pano``.
+Candidates (``--candidates``, recorded in meta.json as ``candidates``):
+
+- ``build`` (default): the build's boxes of the viewpoint (the ``boxes`` table: the 17 classes, centre seen by at
+  least one of the six horizontal cameras; ``object_id`` = the .house object index = REVERIE's objId), in the
+  table's order (object id ascending), with their class ids and ``visible_cams``.
+- ``bboxes`` (the REVERIE / DUET setting): every object REVERIE's ``BBoxes.json`` (or the official ``BBox/``
+  folder) lists at the viewpoint, any category, objId ascending; a viewpoint it does not list has none. Each box
+  is the object's ``.house`` O-line box (:meth:`m3d2.io.house.HouseObject.box`, the box of the builder's
+  ``--box-source house``) moved into the viewpoint's ego frame by :func:`m3d2.geometry.ego_from_world` (the
+  builder's ego frame: origin at the panorama centre, world-aligned axes); its class id is the one the builder
+  gives a .house object (:func:`m3d2.annotations.class_by_mpcat40` of its category's mpcat40 index), or -1 when
+  the category is none of the 17 classes. There is no visibility information, so every camera may be chosen. An
+  objId missing from the scan's .house file is an InputError naming both files, the scan, viewpoint and objId.
+  The .house files are those of the raw scans folder (the build's, or ``--scans``).
+
+For each box the camera is the one among those that see its centre (``visible_cams``; all when none is flagged)
+whose optical axis is nearest the centre's direction; the box's 8 corners (clipped at a near plane 5 cm in front of
+the camera) are projected into it, the rectangle around them is clipped to the image, and the backbone feature map
+(:func:`bsg.det.extract_pano.build_image_encoder`) is averaged over the feature cells that rectangle touches (the
+whole map when nothing of the box is in the image). Angles: the box centre's [heading, elevation] from the
+panorama centre, world frame. Layout and reader: :mod:`bsg.features.objects`. Other options as ``bsg extract-pano``.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -25,7 +41,14 @@ from bsg.det.extract_pano import add_arguments as _add_arguments
 from bsg.det.extract_pano import prepare
 from bsg.features.objects import ViewpointObjects, write_object_store
 from bsg.features.pano import axis_angles
-from m3d2.geometry import box_corners, invert_rigid, transform_points
+from m3d2.annotations import class_by_mpcat40
+from m3d2.errors import InputError
+from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points
+from m3d2.io.house import read_house
+from m3d2.io.layout import ScanPaths
+from m3d2.io.tasks import BBoxEntry, read_bboxes_any
+
+CANDIDATES = ("build", "bboxes")
 
 NEAR = 0.05  # metres: corners behind this plane are clipped away before projecting
 # The 12 edges of a box in the corner order of m3d2.geometry.box_corners (bottom ring, top ring, verticals).
@@ -78,12 +101,47 @@ def pool_rect(fmap: torch.Tensor, rect, width: int, height: int) -> torch.Tensor
     return fmap[:, i0:i1, j0:j1].mean(dim=(1, 2))
 
 
+def bboxes_candidates(bboxes: dict[tuple[str, str], dict[int, BBoxEntry]], keys, scans_root, source
+                      ) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``--candidates bboxes``: per key (scan, viewpoint) its BBoxes.json objects as (object_ids (n,) int64 ascending,
+    world boxes (n, 7) float64 canonical from the .house O lines, class_ids (n,) int64, -1 outside the 17 classes).
+
+    ``bboxes`` as :func:`m3d2.io.tasks.read_bboxes_any` returns it (read from ``source``, named in errors); each
+    scan's .house file is read once from ``scans_root``. Keys BBoxes.json does not list get no objects."""
+    classes = class_by_mpcat40()
+    houses: dict[str, tuple[Path, dict]] = {}
+    out = {}
+    for scan, vp in keys:
+        if scan not in houses:
+            path = ScanPaths(Path(scans_root), scan).house
+            house = read_house(path)
+            objects = {}
+            for obj in house.objects:
+                cat = house.object_category(obj)
+                info = classes.get(cat.mpcat40_index) if cat is not None else None
+                objects[obj.index] = (obj.box(), -1 if info is None else info.class_id)
+            houses[scan] = path, objects
+        path, objects = houses[scan]
+        ids = sorted(bboxes.get((scan, vp), {}))
+        missing = [o for o in ids if o not in objects]
+        if missing:
+            raise InputError(f"{source}: objId {missing[0]} listed at {scan}_{vp} is not an object of scan {scan} "
+                             f"({path} has {len(objects)} O lines)")
+        out[(scan, vp)] = (np.asarray(ids, dtype=np.int64),
+                           np.array([objects[o][0] for o in ids], dtype=np.float64).reshape(-1, 7),
+                           np.asarray([objects[o][1] for o in ids], dtype=np.int64))
+    return out
+
+
 class ObjectViews(Dataset):
     """Item i: the six resized images (6, 3, H, W) uint8 of viewpoint i with the scaled ``K``, ``cam2ego`` and its
-    boxes (``boxes``, ``object_ids``, ``class_ids``, ``visible_cams`` as the reader gives them)."""
+    candidate boxes (``boxes`` (n, 7) ego frame, ``object_ids``, ``class_ids``, ``visible_cams``): those the reader
+    gives, or with ``candidates`` (:func:`bboxes_candidates`) those, moved into the viewpoint's ego frame, with
+    ``visible_cams`` 0 (no camera flagged)."""
 
-    def __init__(self, reader, keys, image_size: tuple[int, int]):
+    def __init__(self, reader, keys, image_size: tuple[int, int], candidates: dict | None = None):
         self.reader, self.keys, self.image_size = reader, list(keys), tuple(image_size)
+        self.candidates = candidates
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -91,9 +149,16 @@ class ObjectViews(Dataset):
     def __getitem__(self, i: int) -> dict:
         s = self.reader.sample(*self.keys[i], images=True)
         images, K = resize_views(np.asarray(s.images), s.K, self.image_size)
-        return {"images": torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2))), "K": K,
-                "cam2ego": np.asarray(s.cam2ego, dtype=np.float64), "boxes": np.asarray(s.boxes).reshape(-1, 7),
-                "object_ids": s.object_ids, "class_ids": s.class_ids, "visible_cams": s.visible_cams}
+        item = {"images": torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2))), "K": K,
+                "cam2ego": np.asarray(s.cam2ego, dtype=np.float64)}
+        if self.candidates is None:
+            return {**item, "boxes": np.asarray(s.boxes).reshape(-1, 7), "object_ids": s.object_ids,
+                    "class_ids": s.class_ids, "visible_cams": s.visible_cams}
+        ids, world, classes = self.candidates[self.keys[i]]
+        boxes = world.copy()
+        boxes[:, :3] = transform_points(ego_from_world(s.position), world[:, :3])  # axes world-aligned: yaw kept
+        return {**item, "boxes": boxes, "object_ids": ids, "class_ids": classes,
+                "visible_cams": np.zeros(len(ids), np.uint8)}
 
 
 def _as_list(items: list[dict]) -> list[dict]:
@@ -126,25 +191,61 @@ def object_items(encoder, loader, device, image_size, progress: bool = True):
 
 
 def extract_objects(encoder, reader, keys, out, *, image_size, float16: bool, batch_size: int, workers: int,
-                    device, meta: dict, progress: bool = True) -> dict:
-    """Write the object store of ``keys`` to ``out``; returns its meta."""
-    loader = DataLoader(ObjectViews(reader, keys, image_size), batch_size, shuffle=False, num_workers=workers,
-                        collate_fn=_as_list)
+                    device, meta: dict, progress: bool = True, candidates: dict | None = None) -> dict:
+    """Write the object store of ``keys`` to ``out``; returns its meta. ``candidates``: None for the build's boxes,
+    else :func:`bboxes_candidates` of the keys (then ``meta`` should say where they came from)."""
+    loader = DataLoader(ObjectViews(reader, keys, image_size, candidates), batch_size, shuffle=False,
+                        num_workers=workers, collate_fn=_as_list)
     encoder = encoder.to(device).eval()
-    meta = {**meta, "image_size": list(image_size), "dim": encoder.dim, "near_plane": NEAR}
+    meta = {"candidates": "build" if candidates is None else "bboxes", **meta, "image_size": list(image_size),
+            "dim": encoder.dim, "near_plane": NEAR}
     return write_object_store(out, keys, object_items(encoder, loader, device, tuple(image_size), progress),
                               "float16" if float16 else "float32", meta)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_arguments(parser)
+    parser.add_argument("--candidates", choices=CANDIDATES, default="build", help="each viewpoint's objects: the "
+                        "build's boxes (17 classes, centre visible) or every object REVERIE's BBoxes.json lists "
+                        "there, boxed from the .house file (needs --data or --bboxes)")
+    parser.add_argument("--data", default=None, metavar="WORLD", help="with --candidates bboxes: the world folder "
+                        "whose tasks/BBoxes.json (or tasks/BBox/) to read")
+    parser.add_argument("--bboxes", default=None, metavar="PATH", help="with --candidates bboxes: BBoxes.json or "
+                        "the official BBox/ folder (instead of --data)")
+
+
+def bboxes_source(args: argparse.Namespace) -> Path | None:
+    """Where ``--candidates bboxes`` reads BBoxes.json from (None for ``build``); InputError on a bad combination."""
+    if args.candidates == "build":
+        if args.data is not None or args.bboxes is not None:
+            raise InputError("--data / --bboxes: only with --candidates bboxes")
+        return None
+    if args.bboxes is not None:
+        if args.data is not None:
+            raise InputError("--candidates bboxes: give --data or --bboxes, not both")
+        source = Path(args.bboxes)
+    elif args.data is not None:
+        from bsg.nav.world import NavWorld
+
+        source = NavWorld(args.data).bboxes_source
+    else:
+        raise InputError("--candidates bboxes: needs --data WORLD or --bboxes PATH (REVERIE's BBoxes.json)")
+    if not source.exists():
+        raise InputError(f"{source}: missing (--candidates bboxes reads REVERIE's BBoxes.json or BBox/ folder)")
+    return source
 
 
 def run(args: argparse.Namespace) -> int:
+    source = bboxes_source(args)
     encoder, image_size, reader, keys, device, meta = prepare(args)
+    candidates = None
+    if source is not None:
+        candidates = bboxes_candidates(read_bboxes_any(source), keys, reader.scans_root, source)
+        meta = {**meta, "candidates": "bboxes", "bboxes": str(source)}
     info = extract_objects(encoder, reader, keys, args.out, image_size=image_size, float16=args.float16,
-                           batch_size=args.batch_size, workers=args.workers, device=device, meta=meta)
+                           batch_size=args.batch_size, workers=args.workers, device=device, meta=meta,
+                           candidates=candidates)
     m = info["objects"]
     print(f"wrote {m} object features of {len(keys)} viewpoints ({encoder.dim} wide, {info['bytes_per_object']} B "
-          f"per object, {m / len(keys):.1f} objects per viewpoint) to {args.out}")
+          f"per object, {m / len(keys):.1f} {info['candidates']} objects per viewpoint) to {args.out}")
     return 0

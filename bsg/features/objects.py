@@ -8,9 +8,11 @@ concatenated in the order of the index, and ``offsets`` delimits each viewpoint'
     object_ids.npy   (M,) int64 the .house object index (REVERIE's objId, the BBoxes.json key)
     angles.npy       (M, 2) float32 [heading, elevation] of the box centre seen from the viewpoint, radians, world
                      frame, simulator convention (:mod:`bsg.features.pano`)
-    class_ids.npy    (M,) int64 annotations/classes.csv ids
+    class_ids.npy    (M,) int64 annotations/classes.csv ids, or -1 (:data:`NOT_A_CLASS`) for an object of none of
+                     the 17 classes (``--candidates bboxes`` keeps every category); no other negative id
     index.parquet    scan, viewpoint, row (as :mod:`bsg.features.store`)
-    meta.json        kind "objects", shape [M, D], dtype, objects, bytes_per_object, and what wrote it (written last)
+    meta.json        kind "objects", shape [M, D], dtype, objects, bytes_per_object, and what wrote it (written last;
+                     ``bsg extract-objects`` records ``candidates``: "build" or "bboxes", with ``bboxes`` the file)
 
 ``bsg extract-objects`` writes it (:mod:`bsg.det.extract_pano`). Size: (D * itemsize + 28) bytes per object
 plus 8 per viewpoint.
@@ -34,13 +36,14 @@ from m3d2.errors import FormatError, InputError
 from m3d2.io.atomic import atomic_write, write_text_atomic
 
 KIND = "objects"
+NOT_A_CLASS = -1  # class id of an object whose category is none of the 17 classes of annotations/classes.csv
 _ARRAYS = ("offsets", "object_ids", "angles", "class_ids")
 
 
 @dataclass(frozen=True)
 class ViewpointObjects:
     """The objects of one viewpoint: ``features`` (n, D), ``object_ids`` (n,) int64, ``angles`` (n, 2) float32,
-    ``class_ids`` (n,) int64; n may be 0."""
+    ``class_ids`` (n,) int64 (>= 0, or :data:`NOT_A_CLASS`); n may be 0."""
 
     features: np.ndarray
     object_ids: np.ndarray
@@ -74,6 +77,9 @@ def write_object_store(
                                    ("class_ids", item.class_ids, (n,))):
                 if np.shape(a) != shape:
                     raise ValueError(f"object {name} of shape {np.shape(a)}, expected {shape}")
+            if n and np.min(item.class_ids) < NOT_A_CLASS:
+                raise ValueError(f"object class id {int(np.min(item.class_ids))}: expected >= 0 or {NOT_A_CLASS} "
+                                 "(none of the 17 classes)")
             raw.write(f.tobytes())
             counts.append(n)
             ids.append(np.asarray(item.object_ids, dtype=np.int64))
@@ -135,6 +141,9 @@ class ObjectStore(KeyedStore):
                 or len(self.object_ids) != m or self.object_angles.shape != (m, 2) or len(self.class_ids) != m):
             raise FormatError(self.root, None, "arrays", f"offsets ({len(self._rows) + 1},) ending at the "
                               f"{m} feature rows, and object_ids / angles / class_ids of {m} rows")
+        if m and int(np.min(self.class_ids)) < NOT_A_CLASS:
+            raise FormatError(self.root, None, "class_ids", f">= 0, or {NOT_A_CLASS} for none of the 17 classes",
+                              int(np.min(self.class_ids)))
 
     def _slice(self, scan: str, viewpoint: str) -> slice:
         try:

@@ -411,8 +411,8 @@ class Agent:
                 if target is not None and target in info["obj_ids"][i]:
                     info["obj_target"][i] = info["obj_ids"][i].index(target)
             s.update(obj_feats=self._t(of), obj_angles=self._t(oa), obj_mask=self._t(om, torch.bool))
-            if hasattr(model, "obj_class"):
-                s["obj_classes"] = self._t(oc, torch.long)
+            if hasattr(model, "obj_class"):  # the store's -1 (none of the 17 classes) -> the embedding's last row
+                s["obj_classes"] = self._t(np.where(oc < 0, model.obj_class.num_embeddings - 1, oc), torch.long)
         return s, info
 
     @staticmethod

@@ -126,7 +126,9 @@ class Navigator(nn.Module):
         if obj_dim:
             self.obj_proj = nn.Sequential(nn.Linear(obj_dim, d), nn.LayerNorm(d))
             if m.object_classes:
-                self.obj_class = nn.Embedding(len(load_classes()), d)  # class_ids of annotations/classes.csv
+                # rows: the class_ids of annotations/classes.csv, then one for "none of them" (s["obj_classes"] in
+                # [0, len(classes)]; the agent maps the store's -1 to the last row)
+                self.obj_class = nn.Embedding(len(load_classes()) + 1, d)
         if self.use_pano:
             self.view_proj = nn.Sequential(nn.Linear(pano_dim, d), nn.LayerNorm(d))
             self.token_type = nn.Embedding(4, d)  # 0 stop, 1 candidate, 2 other view, 3 object

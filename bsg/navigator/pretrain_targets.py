@@ -52,10 +52,13 @@ def view_labels(
     view_angles: np.ndarray, obj_angles: np.ndarray, obj_classes: np.ndarray, num_classes: int = NUM_CLASSES
 ) -> tuple[np.ndarray, np.ndarray]:
     """(V, 2) view and (M, 2) object [heading, elevation] (radians, world frame), (M,) class ids ->
-    ((V, num_classes) float32 label distributions (rows of labelled views sum to 1, others 0), (V,) labelled)."""
+    ((V, num_classes) float32 label distributions (rows of labelled views sum to 1, others 0), (V,) labelled).
+    Objects of class -1 (none of the 17: ``extract-objects --candidates bboxes``) label nothing."""
     view_angles = np.asarray(view_angles, dtype=np.float64).reshape(-1, 2)
     obj_angles = np.asarray(obj_angles, dtype=np.float64).reshape(-1, 2)
     classes = np.asarray(obj_classes, dtype=np.int64).ravel()
+    known = classes >= 0
+    obj_angles, classes = obj_angles[known], classes[known]
     counts = np.zeros((len(view_angles), num_classes))
     if len(classes):
         view = nearest_direction(view_angles, obj_angles[:, 0], obj_angles[:, 1])
