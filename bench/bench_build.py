@@ -225,7 +225,7 @@ def peak_rss_build(cfg: BuildConfig, out: Path, workers: int, scan_ids: tuple[st
                     if line.startswith("VmHWM:"):
                         peaks[p.pid] = max(peaks.get(p.pid, 0), int(line.split()[1]) / 1024)
             except (OSError, psutil.Error):
-                pass
+                continue  # the process ended between the listing and the read
         time.sleep(0.05)
     seconds = time.perf_counter() - t0
     if proc.returncode:
