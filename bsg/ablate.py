@@ -50,7 +50,7 @@ from bsg.navigator.engine import train as train_nav
 from bsg.navigator.navigate import navigate
 from bsg.navigator.stores import open_stores
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import write_json
+from bsg.runtime.run import write_json, write_table_files
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
@@ -803,13 +803,7 @@ def plot(result: dict, path: str | os.PathLike) -> None:
 
 def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
     """Write ``<table>.json``, ``<table>.md`` and ``<table>.png`` into ``out``; returns the paths."""
-    out = Path(out)
-    name = result["table"]
-    paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
-    write_json(paths[0], result)
-    write_text_atomic(paths[1], markdown(result))
-    plot(result, paths[2])
-    return paths
+    return write_table_files(result, out, markdown, plot)
 
 
 __all__ = [

@@ -39,7 +39,7 @@ from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import write_json
+from bsg.runtime.run import write_table_files
 from m3d2.errors import InputError
 from m3d2.eval import evaluate, evaluate_loaded, write_results
 from m3d2.eval import load_config as load_eval_config
@@ -47,7 +47,6 @@ from m3d2.eval.evaluate import DETAILS_FILE, SUMMARY_FILE
 from m3d2.eval.ground_truth import GroundTruth, load_ground_truth
 from m3d2.eval.predictions import load_predictions
 from m3d2.geometry import canonical_boxes
-from m3d2.io.atomic import write_text_atomic
 from m3d2.shards.manifest import read_manifest
 
 METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
@@ -323,13 +322,7 @@ def plot(result: dict, path: str | os.PathLike) -> None:
 
 def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
     """Write ``<table>.json``, ``<table>.md`` and ``<table>.png`` into ``out``; returns the paths."""
-    out = Path(out)
-    name = result["table"]
-    paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
-    write_json(paths[0], result)
-    write_text_atomic(paths[1], markdown(result))
-    plot(result, paths[2])
-    return paths
+    return write_table_files(result, out, markdown, plot)
 
 
 __all__ = [

@@ -29,6 +29,17 @@ def write_json(path: Path, data: dict) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
+def write_table_files(result: dict, out, markdown, plot) -> list[Path]:
+    """An ablation table's outputs in ``out``: ``<table>.json`` (``result``), ``<table>.md`` (``markdown(result)``)
+    and ``<table>.png`` (``plot(result, path)``), ``<table>`` = ``result["table"]``; returns the three paths."""
+    out, name = Path(out), result["table"]
+    paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
+    write_json(paths[0], result)
+    write_text_atomic(paths[1], markdown(result))
+    plot(result, paths[2])
+    return paths
+
+
 def update_json(path: Path, **fields) -> None:
     """Merge ``fields`` into the JSON object at ``path`` (created when missing), atomically."""
     data = json.loads(path.read_text()) if path.exists() else {}
