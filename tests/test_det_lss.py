@@ -198,7 +198,7 @@ def test_each_view_transformer_trains_on_the_toy_world(view, tmp_path):
     assert np.mean(curve[-5:]) < 0.6 * np.mean(curve[:5])
 
 
-def test_cli_trains_predicts_and_extracts_bev_with_lss(built, tmp_path):
+def test_cli_trains_predicts_and_extracts_bev_with_lss(built, tmp_path, capsys):
     run = tmp_path / "run"
     args = ["--config", "det_tiny", "--no-progress", "--set", "model.view_transformer=lss", "--set",
             "train.max_steps=2", "--set", "train.eval_every=1000", "--set", "train.ckpt_every=1000"]  # fmt: skip
@@ -207,8 +207,12 @@ def test_cli_trains_predicts_and_extracts_bev_with_lss(built, tmp_path):
     assert cfg.model.view_transformer == "lss" and isinstance(model.encoder, LSSEncoder)
     assert all(np.isfinite(losses(run)))
     common = ["--ckpt", str(run / "last.pt"), "--shards", str(built), "--split", "val_unseen", "--workers", "0"]
+    capsys.readouterr()
     assert bsg_main(["predict", *common, "-o", str(tmp_path / "p.parquet")]) == 0
-    assert bsg_main(["extract-bev", *common, "-o", str(tmp_path / "bev")]) == 0
+    assert "predict: " in capsys.readouterr().err  # the progress bar, unless --no-progress
+    assert bsg_main(["predict", *common, "-o", str(tmp_path / "q.parquet"), "--no-progress"]) == 0
+    assert bsg_main(["extract-bev", *common, "-o", str(tmp_path / "bev"), "--no-progress"]) == 0
+    assert "predict" not in capsys.readouterr().err  # neither bar was drawn
     store = BevStore(tmp_path / "bev")
     assert store.features.shape[1:] == (121, 32) and np.isfinite(store.features).all()
     np.testing.assert_array_equal(store.cell_centres, model.encoder.cell_centres.numpy())

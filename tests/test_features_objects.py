@@ -141,8 +141,9 @@ def test_cli(built, objects, tmp_path, capsys):
     _, _, ckpt, _ = objects
     out = tmp_path / "store"
     assert main(["extract-objects", "--ckpt", str(ckpt), "--shards", str(built), "--split", "test", "-o", str(out),
-                 "--workers", "0", "--batch-size", "8"]) == 0
-    assert "object features of" in capsys.readouterr().out
+                 "--workers", "0", "--batch-size", "8", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "object features of" in captured.out and "extract-objects" not in captured.err  # no progress bar
     store = ObjectStore(out)
     assert store.meta["checkpoint"] == str(ckpt) and len(store) == len(ShardReader(built).keys("test"))
     assert main(["extract-objects", "--ckpt", str(tmp_path / "none.pt"), "--shards", str(built), "-o", "y"]) == 2

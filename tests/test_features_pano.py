@@ -171,10 +171,12 @@ def test_store_errors(tmp_path):
 def test_cli(built, det_ckpt, tmp_path, capsys):
     out = tmp_path / "store"
     assert main(["extract-pano", "--ckpt", str(det_ckpt), "--shards", str(built), "--split", "test", "-o", str(out),
-                 "--workers", "0", "--float16"]) == 0
+                 "--workers", "0", "--float16", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "extract-pano" not in captured.err  # no progress bar
     store = PanoStore(out)
     assert store.meta["checkpoint"] == str(det_ckpt) and store.meta["split"] == "test"
-    assert "(18 x 32, 1296 B each with the angles)" in capsys.readouterr().out  # float16: 18 * 32 * 2 + 144 B
+    assert "(18 x 32, 1296 B each with the angles)" in captured.out  # float16: 18 * 32 * 2 + 144 B
     assert main(["extract-pano", "--ckpt", str(det_ckpt), "--shards", str(tmp_path / "none"), "-o", "x"]) == 2
     assert "not a folder" in capsys.readouterr().err
     assert main(["extract-pano", "--shards", str(built), "-o", "x"]) == 2

@@ -20,7 +20,7 @@ from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.predict import to_device
 from bsg.features.bev import write_bev_store
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import git_revision
+from bsg.runtime.run import bar_interval, git_revision
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
 
@@ -29,7 +29,7 @@ from m3d2.errors import InputError
 def bev_batches(model, loader, device, progress: bool = True):
     """Yield (b, Q, D) float32 numpy BEV features, batch by batch, in the loader's order."""
     model.eval()
-    for batch in tqdm(loader, desc="extract-bev", disable=not progress, leave=False):
+    for batch in tqdm(loader, desc="extract-bev", disable=not progress, leave=False, mininterval=bar_interval()):
         b = to_device(batch, device)
         yield model.encode_bev(b["K"], b["cam2ego"], images=b["images"]).float().cpu().numpy()
 
@@ -73,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         device=device,
         ckpt=args.ckpt,
+        progress=not args.no_progress,
     )
     q, d = model.encoder.cell_centres.shape[0], cfg.model.embed_dim
     per = q * d * (2 if args.float16 else 4)

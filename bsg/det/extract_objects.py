@@ -41,6 +41,7 @@ from bsg.det.extract_pano import add_arguments as _add_arguments
 from bsg.det.extract_pano import prepare
 from bsg.features.objects import ViewpointObjects, write_object_store
 from bsg.features.pano import axis_angles
+from bsg.runtime.run import bar_interval
 from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points
@@ -181,7 +182,7 @@ def viewpoint_objects(fmaps: torch.Tensor, item: dict, image_size: tuple[int, in
 @torch.no_grad()
 def object_items(encoder, loader, device, image_size, progress: bool = True):
     """Yield one :class:`ViewpointObjects` per viewpoint, in the loader's order, one backbone call per batch."""
-    for items in tqdm(loader, desc="extract-objects", disable=not progress, leave=False):
+    for items in tqdm(loader, desc="extract-objects", disable=not progress, leave=False, mininterval=bar_interval()):
         images = torch.stack([it["images"] for it in items]).to(device)  # (B, 6, 3, H, W)
         B, C = images.shape[:2]
         fmaps = encoder(images.flatten(0, 1)).float()
@@ -244,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
         meta = {**meta, "candidates": "bboxes", "bboxes": str(source)}
     info = extract_objects(encoder, reader, keys, args.out, image_size=image_size, float16=args.float16,
                            batch_size=args.batch_size, workers=args.workers, device=device, meta=meta,
-                           candidates=candidates)
+                           candidates=candidates, progress=not args.no_progress)
     m = info["objects"]
     print(f"wrote {m} object features of {len(keys)} viewpoints ({encoder.dim} wide, {info['bytes_per_object']} B "
           f"per object, {m / len(keys):.1f} {info['candidates']} objects per viewpoint) to {args.out}")

@@ -27,7 +27,7 @@ from tqdm import tqdm
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD
 from bsg.features.pano import camera_angles, write_pano_store
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import git_revision
+from bsg.runtime.run import bar_interval, git_revision
 from m3d2.annotations import SPLITS
 from m3d2.errors import FormatError, InputError
 from m3d2.geometry import opengl_to_opencv
@@ -136,7 +136,7 @@ class PanoImages(Dataset):
 @torch.no_grad()
 def pano_batches(encoder: ImageEncoder, loader, device, progress: bool = True):
     """Yield (b, 18, D) float32 numpy features (global average of each view's feature map), batch by batch."""
-    for images in tqdm(loader, desc="extract-pano", disable=not progress, leave=False):
+    for images in tqdm(loader, desc="extract-pano", disable=not progress, leave=False, mininterval=bar_interval()):
         B, V = images.shape[:2]
         f = encoder(images.to(device).flatten(0, 1))  # (B*V, D, Hf, Wf)
         yield f.float().mean(dim=(2, 3)).view(B, V, -1).cpu().numpy()
@@ -166,6 +166,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per backbone batch")
     parser.add_argument("--workers", type=int, default=2, help="image-decoding worker processes")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--timm", default=None, metavar="NAME", help="a timm model by name instead of the "
                         "detector's backbone (needs pip install '.[timm]')")
     parser.add_argument("--timm-pretrained", action="store_true", help="timm's pretrained weights (fetched by timm)")
@@ -201,7 +202,8 @@ def prepare(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     encoder, image_size, reader, keys, device, meta = prepare(args)
     info = extract_pano(encoder, reader.scans_root, keys, args.out, image_size=image_size, float16=args.float16,
-                        batch_size=args.batch_size, workers=args.workers, device=device, meta=meta)
+                        batch_size=args.batch_size, workers=args.workers, device=device, meta=meta,
+                        progress=not args.no_progress)
     per = info["bytes_per_viewpoint"] + PANO_VIEWS * 2 * 4
     print(f"wrote panoramic features of {len(keys)} viewpoints ({PANO_VIEWS} x {encoder.dim}, {per} B each with "
           f"the angles) to {args.out}")

@@ -23,6 +23,7 @@ from bsg.det.checkpoint import load_model
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.postprocess import Detections, postprocess
 from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import bar_interval
 from m3d2.annotations import SPLITS, class_names
 from m3d2.errors import InputError
 from m3d2.eval import predictions as m3d2_predictions
@@ -71,7 +72,7 @@ def predict(model, loader, device: torch.device, topk: int, yaw_code: str, progr
     ``model.yaw_code`` of the checkpoint's config: no default, a wrong one gives wrong yaws)."""
     model.eval()
     results = []
-    for batch in tqdm(loader, desc="predict", disable=not progress, leave=False):
+    for batch in tqdm(loader, desc="predict", disable=not progress, leave=False, mininterval=bar_interval()):
         b = to_device(batch, device)
         out = model(b["K"], b["cam2ego"], images=b["images"])
         results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)))
@@ -93,6 +94,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -108,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         model, cfg = load_model(args.ckpt, device)
         ds = build_dataset(cfg, reader, keys, filter_to_range=False)
         loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)
-        results = predict(model, loader, device, args.topk or cfg.model.topk, cfg.model.yaw_code)
+        results = predict(
+            model, loader, device, args.topk or cfg.model.topk, cfg.model.yaw_code, progress=not args.no_progress
+        )
     table = predictions_table(results, args.min_score)
     write_predictions(table, args.out)
     print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split} to {args.out}")

@@ -9,9 +9,15 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 from m3d2.io.atomic import write_text_atomic
+
+
+def bar_interval() -> float:
+    """tqdm's ``mininterval``: live on a terminal, a line a minute when stderr goes to a log file."""
+    return 0.1 if sys.stderr.isatty() else 60.0
 
 
 def git_revision() -> str:

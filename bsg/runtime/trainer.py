@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ from tqdm import tqdm
 
 from bsg.runtime.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from bsg.runtime.distributed import DistInfo, barrier, mean_over_ranks
-from bsg.runtime.run import RunLog, update_json
+from bsg.runtime.run import RunLog, bar_interval, update_json
 from m3d2.errors import InputError
 
 
@@ -167,7 +166,7 @@ class Trainer:
         s, info = self.schedule, self.info
         log = RunLog(self.out, info.is_main, self.step if self.resumed else None)
         bar = tqdm(total=s.max_steps, initial=self.step, desc=self.desc, disable=not (self.progress and info.is_main),
-                   mininterval=0.1 if sys.stderr.isatty() else 60.0)  # a redirected log gets a line a minute
+                   mininterval=bar_interval())
         say = bar.write if (self.echo is print and not bar.disable) else self.echo
         end = s.max_steps if stop_after is None else min(stop_after, s.max_steps)
         reason = "max_steps" if end == s.max_steps else "stop_after"
