@@ -326,6 +326,32 @@ def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
     assert val["val/sr"] == 1.0  # the 4 training instructions are the 4 validated ones
 
 
+def test_object_grounding_overfits_a_few_reverie_episodes(nav):
+    """The OG loss reaches the object heads: on 4 REVERIE instructions, teacher forcing with the OG term drives it
+    down, and the greedy answer at each goal (the teacher path ends there) becomes the target object."""
+    from pretrain_fixtures import FakeObjects
+
+    world, stores = nav
+    stores = Stores(bev=stores.bev, pano=stores.pano, objects=FakeObjects(world))
+    episodes = load_episodes(world, "reverie", "train")[:4]
+    cfg = load_config(None, SMALL + ["optim.lr=2e-3"])
+    agent = _agent(world, stores, cfg, episodes)
+    agent.model.train()
+    optimizer = torch.optim.Adam(agent.model.parameters(), lr=cfg.optim.lr)
+    curve = []
+    for _ in range(40):
+        out = agent.rollout(episodes, "teacher")
+        optimizer.zero_grad()
+        (out["loss"] + out["og_loss"]).backward()
+        optimizer.step()
+        curve.append(out["og_loss"].item())
+    assert curve[0] > 0 and np.mean(curve[-3:]) < 0.1 * curve[0]
+    agent.model.eval()
+    with torch.no_grad():
+        picked = agent.rollout(episodes, "teacher")["pred_objects"]
+    assert picked == [ep.obj_id for ep in episodes]
+
+
 def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     world, stores = nav
     cfg = load_config(
