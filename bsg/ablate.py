@@ -629,6 +629,7 @@ def run_ablation(
                 "checkpoint": _rel(checkpoint_of(folder), out),
                 "eval": _rel(folder / "eval" / f"{split}.json", out),
                 "metrics": {k: float(summary[k]) for k in metrics},
+                "summary": {k: float(v) for k, v in summary.items()},  # every eval-nav metric (TL, NE, OSR, ...)
             }
             entry |= {k: v for k, v in info.items() if k in ("det_run", "det_seed", "det")}
             if r.bev != "given":
@@ -702,6 +703,16 @@ def _pct(x: float | None) -> str:
     return "—" if x is None else f"{100 * x:.2f}"
 
 
+def _per_seed(row: dict) -> str:
+    """Each seed's SR (percent) and trajectory length (metres): a seed that has not yet learnt to stop walks to the
+    action budget (long TL), which a mean ± std hides."""
+    parts = []
+    for e in row.get("per_seed", []):
+        s = e.get("summary", {})
+        parts.append(f"{100 * e['metrics']['sr']:.1f} / {s['tl']:.1f}" if "tl" in s else "—")
+    return ", ".join(parts) or "—"
+
+
 def markdown(result: dict) -> str:
     """The table as GitHub markdown: our mean ± std per metric (percent), the paper's row, the run folders."""
     metrics, det = result["metrics"], result.get("det_metrics") or []
@@ -714,6 +725,7 @@ def markdown(result: dict) -> str:
         *det,
         *(f"paper {LABELS[k]}" for k in paper_keys),
         *(f"paper {k}" for k in det if k.endswith("0.50")),
+        "seeds' SR / TL (m)",
         "runs",
     ]
     lines = [
@@ -736,6 +748,7 @@ def markdown(result: dict) -> str:
             *ours,
             *dets,
             *paper,
+            _per_seed(r),
             ", ".join(dict.fromkeys(r["runs"])),
         ]
         lines.append("| " + " | ".join(cells) + " |")

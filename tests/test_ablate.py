@@ -154,8 +154,9 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
         for row in result["rows"]:
             assert ROW_KEYS <= set(row) and set(row["mean"]) == set(row["std"]) == {"sr", "spl"}
             (seed,) = row["per_seed"]
-            assert {"seed", "run", "config", "checkpoint", "eval", "metrics"} <= set(seed)
+            assert {"seed", "run", "config", "checkpoint", "eval", "metrics", "summary"} <= set(seed)
             assert all(0.0 <= v <= 1.0 for v in seed["metrics"].values())
+            assert {"tl", "ne", "osr"} <= set(seed["summary"]) and seed["summary"]["sr"] == seed["metrics"]["sr"]
             for rel in (*row["configs"], *row["checkpoints"], seed["eval"]):
                 assert not rel.startswith("/") and (out / rel).is_file()
         assert (out / f"{table}.png").read_bytes()[:4] == b"\x89PNG"
@@ -243,10 +244,14 @@ def test_dry_run_writes_the_configs_and_runs_nothing(tiny_world, stores, tmp_pat
 def test_markdown_shows_percent_mean_std_and_the_paper():
     row = {"name": "a|b", "overrides": ["policy.branch=pano"], "seeds": [0, 1], "runs": ["runs/x", "runs/y"],
            "mean": {"sr": 0.5, "spl": 0.25}, "std": {"sr": 0.1, "spl": 0.0}, "paper": {"sr": 0.7152},
+           "per_seed": [{"metrics": {"sr": 0.6, "spl": 0.25}, "summary": {"sr": 0.6, "tl": 8.4}},
+                        {"metrics": {"sr": 0.4, "spl": 0.25}, "summary": {"sr": 0.4, "tl": 30.0}}],
            "note": "n"}  # fmt: skip
     md = markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "Table 4", "paper_note": "p",
                    "metrics": ["sr", "spl"], "det_metrics": [], "rows": [row]})  # fmt: skip
-    assert "| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | runs/x, runs/y |" in md
+    assert "| SR | SPL | paper SR | seeds' SR / TL (m) | runs |" in md
+    assert ("| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | 60.0 / 8.4, 40.0 / 30.0 | "
+            "runs/x, runs/y |") in md  # fmt: skip
     assert "- a|b: n." in md
 
 
