@@ -759,7 +759,8 @@ def markdown(result: dict) -> str:
 
 
 def plot(result: dict, path: str | os.PathLike) -> None:
-    """Bar charts, one per metric: our mean with std error bars, the paper's value (hatched) beside each row."""
+    """Bar charts, one per metric: our mean with std error bars and each seed as a dot, the paper's value (hatched)
+    beside each row."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -773,6 +774,7 @@ def plot(result: dict, path: str | os.PathLike) -> None:
             [r["mean"][k] for r in rows],
             [r["std"][k] for r in rows],
             [r["paper"].get(k, np.nan) for r in rows],
+            [[e["metrics"][k] for e in r.get("per_seed", [])] for r in rows],
         )
         for k in result["metrics"]
     ]
@@ -785,15 +787,19 @@ def plot(result: dict, path: str | os.PathLike) -> None:
                     [r["det_mean"][k] for r in rows],
                     [r["det_std"][k] for r in rows],
                     [r["paper"].get("det", {}).get(k, np.nan) for r in rows],
+                    [[d[k] for d in {e["det_run"]: e["det"] for e in r["per_seed"]}.values()] for r in rows],
                 )
             )
     x = np.arange(len(rows))
     fig, axes = plt.subplots(1, len(panels), figsize=(1.2 + (0.9 * len(rows) + 0.6) * len(panels), 3.8), squeeze=False)
     w = 0.38
-    for ax, (_, label, ours, err, paper) in zip(axes[0], panels):
+    for ax, (_, label, ours, err, paper, seeds) in zip(axes[0], panels):
         ax.bar(
             x - w / 2, 100 * np.asarray(ours), w, yerr=100 * np.asarray(err), capsize=3, color="tab:blue", label="ours"
         )
+        for i, vals in enumerate(seeds):  # each seed (or distinct detector run) as a dot on its bar
+            ax.plot(np.full(len(vals), x[i] - w / 4), 100 * np.asarray(vals), "o", ms=3, color="black", zorder=3,
+                    label="seeds" if i == 0 and ax is axes[0][0] else None)  # fmt: skip
         ax.bar(
             x + w / 2,
             100 * np.asarray(paper, dtype=float),
