@@ -229,6 +229,28 @@ def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
             torch.testing.assert_close(grads[name], grads_ref[name], rtol=1e-5, atol=1e-7)
 
 
+def test_stop_at_current_puts_the_stop_token_at_the_current_node_in_the_distance_bias(nav):
+    """policy.stop_at_current: the stop row and column of the graph-distance matrix are the current node's graph
+    distances (the path-distance position feature of every node); off (DUET, the default), they are 0."""
+    world, stores = nav
+    episodes = load_episodes(world, "r2r", "val_unseen")[:4]
+    records = {}
+    for on in (False, True):
+        cfg = load_config(None, SMALL + [f"policy.stop_at_current={str(on).lower()}"])
+        agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
+        records[on], _, _ = _recorded_rollout(agent, episodes, "argmax")
+        assert len(records[on]) > 2
+    for s in records[False]:
+        assert not s["pair_dist"][:, 0].any() and not s["pair_dist"][:, :, 0].any()
+    moved = False
+    for s in records[True]:
+        row, here_dist = s["pair_dist"][:, 0, 1:], s["node_pos"][..., 5]
+        assert torch.equal(row, here_dist) and torch.equal(s["pair_dist"][:, 1:, 0], here_dist)
+        assert torch.equal(s["pair_dist"][:, 0, 0], torch.zeros(len(row)))
+        moved |= bool((row > 0).any())
+    assert moved  # walks leave the start: the row is not all zero
+
+
 def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(nav):
     """model.object_classes: each object token gets its store class id's embedding, so objects that differ only in
     class get different grounding scores; without the switch, identical features and angles mean identical scores.

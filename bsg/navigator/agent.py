@@ -373,6 +373,8 @@ class Agent:
         dist = np.where(np.isfinite(dist), dist, 3 * DIST_SCALE) / DIST_SCALE
         pair = np.zeros((A, N + 1, N + 1), dtype=np.float32)
         pair[:, 1:, 1:] = np.where(node_mask[:, :, None] & node_mask[:, None, :], dist, 0.0)
+        if p.stop_at_current:  # the stop token's row and column: the current node's graph distances
+            pair[:, 0, 1:] = pair[:, 1:, 0] = np.where(node_mask, dist[np.arange(A), here], 0.0)
         delta = positions - obs.position[act][:, None]
         h, e = heading_elevation(delta)
         node_pos = np.zeros((A, N, 7), dtype=np.float32)

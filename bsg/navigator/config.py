@@ -59,6 +59,9 @@ class PolicyConfig:
     max_actions: int = 15  # DUET's budget; R4R episodes get twice as many (longer paths)
     return_to_best: bool = True  # at the step limit, go back to the visited node with the highest stop score
     progress_feature: bool = False  # add the action count t / limit to every stop token (not in the paper)
+    stop_at_current: bool = False  # the graph encoders' stop token sits at the current node in the graph-distance
+    #   bias (its row holds the current node's distances; DUET and the paper leave it 0 to every node, so the stop
+    #   token cannot tell which map node is "here" except by the position features)
 
     def __post_init__(self):
         check(self.branch in ("full", "pano", "bsg"), "policy.branch", "full, pano or bsg")
