@@ -216,3 +216,4 @@ def test_cli_trains_predicts_and_extracts_bev_with_lss(built, tmp_path, capsys):
     store = BevStore(tmp_path / "bev")
     assert store.features.shape[1:] == (121, 32) and np.isfinite(store.features).all()
     np.testing.assert_array_equal(store.cell_centres, model.encoder.cell_centres.numpy())
+    assert store.meta["checkpoint"] == "../run/last.pt"  # relative to the store: no absolute path in an output

@@ -1,6 +1,7 @@
 """bsg extract-objects --candidates bboxes: every object BBoxes.json lists at a viewpoint, boxed from its .house."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -72,7 +73,8 @@ def test_candidates_are_every_bboxes_object(tiny_world, house_built, stores):
     store, reader = ObjectStore(root / "bboxes"), ShardReader(house_built)
     bboxes = read_bboxes(tiny_world / "tasks" / "BBoxes.json")
     assert store.keys() == reader.keys()
-    assert store.meta["candidates"] == "bboxes" and store.meta["bboxes"] == str(tiny_world / "tasks" / "BBoxes.json")
+    assert store.meta["candidates"] == "bboxes" and not os.path.isabs(store.meta["bboxes"])  # relative to the store
+    assert (root / "bboxes" / store.meta["bboxes"]).resolve() == (tiny_world / "tasks" / "BBoxes.json").resolve()
     total, per_scan = 0, {}
     for scan, vp in store.keys():
         ids, angles, classes = store.objects(scan, vp)

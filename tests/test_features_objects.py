@@ -1,5 +1,7 @@
 """The object store (REVERIE candidates): bsg extract-objects on the tiny build, the pooling geometry, the layout."""
 
+import os
+
 import numpy as np
 import pyarrow.dataset as ds
 import pytest
@@ -145,7 +147,9 @@ def test_cli(built, objects, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "object features of" in captured.out and "extract-objects" not in captured.err  # no progress bar
     store = ObjectStore(out)
-    assert store.meta["checkpoint"] == str(ckpt) and len(store) == len(ShardReader(built).keys("test"))
+    assert len(store) == len(ShardReader(built).keys("test"))
+    rel = store.meta["checkpoint"]  # relative to the store: no absolute path in an output
+    assert not os.path.isabs(rel) and (out / rel).resolve() == ckpt.resolve()
     assert main(["extract-objects", "--ckpt", str(tmp_path / "none.pt"), "--shards", str(built), "-o", "y"]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
 

@@ -1,6 +1,7 @@
 """The panoramic feature store: bsg extract-pano on the tiny build, its angles, nearest_view, DUET HDF5 reading."""
 
 import importlib.util
+import os
 import pickle
 
 import numpy as np
@@ -175,7 +176,9 @@ def test_cli(built, det_ckpt, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "extract-pano" not in captured.err  # no progress bar
     store = PanoStore(out)
-    assert store.meta["checkpoint"] == str(det_ckpt) and store.meta["split"] == "test"
+    assert store.meta["split"] == "test"
+    ckpt = store.meta["checkpoint"]  # relative to the store: no absolute path in an output
+    assert not os.path.isabs(ckpt) and (out / ckpt).resolve() == det_ckpt.resolve()
     assert "(18 x 32, 1296 B each with the angles)" in captured.out  # float16: 18 * 32 * 2 + 144 B
     assert main(["extract-pano", "--ckpt", str(det_ckpt), "--shards", str(tmp_path / "none"), "-o", "x"]) == 2
     assert "not a folder" in capsys.readouterr().err

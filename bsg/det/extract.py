@@ -20,7 +20,7 @@ from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.predict import to_device
 from bsg.features.bev import write_bev_store
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import bar_interval, git_revision
+from bsg.runtime.run import bar_interval, git_revision, provenance_path
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
 
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         workers=args.workers,
         device=device,
-        ckpt=args.ckpt,
+        ckpt=provenance_path(args.ckpt, args.out),
         progress=not args.no_progress,
     )
     q, d = model.encoder.cell_centres.shape[0], cfg.model.embed_dim

@@ -41,7 +41,7 @@ from bsg.det.extract_pano import add_arguments as _add_arguments
 from bsg.det.extract_pano import prepare
 from bsg.features.objects import ViewpointObjects, write_object_store
 from bsg.features.pano import axis_angles
-from bsg.runtime.run import bar_interval
+from bsg.runtime.run import bar_interval, provenance_path
 from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points
@@ -242,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
     candidates = None
     if source is not None:
         candidates = bboxes_candidates(read_bboxes_any(source), keys, reader.scans_root, source)
-        meta = {**meta, "candidates": "bboxes", "bboxes": str(source)}
+        meta = {**meta, "candidates": "bboxes", "bboxes": provenance_path(source, args.out)}
     info = extract_objects(encoder, reader, keys, args.out, image_size=image_size, float16=args.float16,
                            batch_size=args.batch_size, workers=args.workers, device=device, meta=meta,
                            candidates=candidates, progress=not args.no_progress)

@@ -27,7 +27,7 @@ from tqdm import tqdm
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD
 from bsg.features.pano import camera_angles, write_pano_store
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import bar_interval, git_revision
+from bsg.runtime.run import bar_interval, git_revision, provenance_path
 from m3d2.annotations import SPLITS
 from m3d2.errors import FormatError, InputError
 from m3d2.geometry import opengl_to_opencv
@@ -194,7 +194,8 @@ def prepare(args: argparse.Namespace):
     keys = reader.keys(split=args.split)
     if not keys:
         raise InputError(f"--shards {args.shards}: no viewpoints" + (f" in split {args.split}" if args.split else ""))
-    meta = {"checkpoint": args.ckpt, "git": git_revision(), "backbone": backbone,
+    ckpt = provenance_path(args.ckpt, args.out) if args.ckpt else None
+    meta = {"checkpoint": ckpt, "git": git_revision(), "backbone": backbone,
             "shards": Path(args.shards).name, "split": args.split}
     return encoder, image_size, reader, keys, device, meta
 

@@ -8,6 +8,7 @@ sizes, and at the end how the run stopped), ``log.jsonl`` (one JSON object per l
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -29,6 +30,13 @@ def git_revision() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance_path(path, out) -> str:
+    """An input's path as the metadata of the output folder ``out`` records it: relative to ``out`` (POSIX
+    separators), never absolute, so that the output keeps no path of this machine and the record stays right when
+    the two move together."""
+    return Path(os.path.relpath(os.path.abspath(path), os.path.abspath(out))).as_posix()
 
 
 def write_json(path: Path, data: dict) -> None:
