@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import networkx as nx
 import numpy as np
@@ -241,8 +242,12 @@ def test_train_nav_init_loads_the_pretrained_navigator(pre, tiny_world, pretrain
         init=str(root / "a" / "last.pt"),
         progress=False,
         echo=said.append,
+        store_paths={"pano": str(tmp_path / "stores" / "pano")},
     )
     assert summary["step"] == 1
+    run = json.loads((tmp_path / "ft" / "run.json").read_text())  # inputs relative to the run: no absolute path
+    assert run["stores"] == {"pano": "../stores/pano"} and not os.path.isabs(run["init"])
+    assert (tmp_path / "ft" / run["init"]).resolve() == (root / "a" / "last.pt").resolve()
     line = next(s for s in said if s.startswith("init from"))
     n = sum(1 for k in ckpt["model"] if k.startswith("nav."))
     assert f"loaded {n} of {n} navigator tensors" in line and "dropped" in line and "mlm" in line

@@ -46,7 +46,7 @@ from bsg.navigator.warm_start import read_warm_start
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
-from bsg.runtime.run import git_revision, write_json
+from bsg.runtime.run import git_revision, provenance_path, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.schedule import warmup_cosine_scheduler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
@@ -366,8 +366,8 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
                 "max_minutes": t.max_minutes,
                 "train_instructions": len(episodes),
                 "val_instructions": len(val_episodes),
-                "stores": store_paths or {},
-                "init": init,
+                "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
+                "init": provenance_path(init, out) if init else None,
                 "parameters": sum(p.numel() for p in model.parameters()),
             },
         )

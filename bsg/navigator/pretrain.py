@@ -77,7 +77,7 @@ from bsg.navigator.topomap import FeatureBank, TopoMap
 from bsg.runtime.config import to_dict, to_yaml
 from bsg.runtime.distributed import init_distributed, mean_over_ranks, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
-from bsg.runtime.run import git_revision, write_json
+from bsg.runtime.run import git_revision, provenance_path, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
@@ -577,7 +577,7 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
                 "max_minutes": t.max_minutes,
                 "train_instructions": len(episodes),
                 "val_instructions": len(val_episodes),
-                "stores": store_paths or {},
+                "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
                 "parameters": n_nav,
                 "head_parameters": n_heads,
             },
