@@ -50,7 +50,7 @@ from bsg.navigator.engine import train as train_nav
 from bsg.navigator.navigate import navigate
 from bsg.navigator.stores import open_stores
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import write_json, write_table_files
+from bsg.runtime.run import provenance_path, write_json, write_table_files
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
@@ -321,7 +321,8 @@ def complete_nav_run(
     state = run_state(run)
     if state != "finished":
         run.mkdir(parents=True, exist_ok=True)
-        write_json(run / "ablate.json", {**spec.inputs, "store_paths": spec.stores})
+        store_paths = {k: provenance_path(v, run) for k, v in spec.stores.items()}
+        write_json(run / "ablate.json", {**spec.inputs, "store_paths": store_paths})
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
             spec.cfg, data, dataset, stores, run, resume=state == "partial", store_paths=spec.stores, **quiet
@@ -418,7 +419,7 @@ def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False)
         folder / "untrained.json",
         {
             "config": det_dict(det_cfg),
-            "shards": str(shards),
+            "shards": provenance_path(shards, folder),
             "seed": det_cfg.train.seed,
             "init": "random (torch.manual_seed(seed))",
         },
@@ -677,14 +678,14 @@ def run_ablation(
         "det_metrics": list(DET_METRICS) if table in DET_TABLES else [],
         "base_config": to_dict(base),
         "det_base_config": None if not det_rows else _det_dict(det_base),
-        "world": {"path": str(data), "digest": world},
+        "world": {"path": provenance_path(data, out), "digest": world},
         "stores": {
-            k: {"path": str(p), "digest": digest(str(p))}
+            k: {"path": provenance_path(p, out), "digest": digest(str(p))}
             for k, p in (("bev", bev), ("pano", pano), ("objects", objects))
             if p
         },
-        "shards": None if shards is None else str(shards),
-        "depth_shards": None if depth_shards is None else str(depth_shards),
+        "shards": None if shards is None else provenance_path(shards, out),
+        "depth_shards": None if depth_shards is None else provenance_path(depth_shards, out),
         "paper_note": "the paper's rows are real Matterport3D / R2R / REVERIE val unseen after pretraining; ours are "
         "the procedural world's split at this budget",
         "rows": out_rows,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,6 +161,10 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
             for rel in (*row["configs"], *row["checkpoints"], seed["eval"]):
                 assert not rel.startswith("/") and (out / rel).is_file()
         assert (out / f"{table}.png").read_bytes()[:4] == b"\x89PNG"
+        # inputs recorded relative to the table's folder (the test passes absolute paths): no absolute path inside
+        assert (out / result["world"]["path"]).resolve() == Path(tiny_world).resolve()
+        for name, store in result["stores"].items():
+            assert not store["path"].startswith("/") and (out / store["path"]).resolve() == Path(stores[name]).resolve()
         assert f"# {table}: r2r val_unseen" in (out / f"{table}.md").read_text()
     wo = results["components"]["rows"][2]
     assert wo["bev"] == "untrained" and wo["per_seed"][0]["bev_store"].startswith("det/untrained/")

@@ -87,6 +87,7 @@ def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
     assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 1, 1)
     assert again["variants"] == result["variants"] and _mtimes(out) == before
     assert again["shards"]["manifest_sha256"] == shards_digest(built)
+    assert not again["shards"]["path"].startswith("/") and (out / again["shards"]["path"]).resolve() == built.resolve()
 
 
 def test_view_transformers_without_depth_shards_fails_before_training(tmp_path):

@@ -39,7 +39,7 @@ from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import write_table_files
+from bsg.runtime.run import provenance_path, write_table_files
 from m3d2.errors import InputError
 from m3d2.eval import evaluate, evaluate_loaded, write_results
 from m3d2.eval import load_config as load_eval_config
@@ -259,8 +259,8 @@ def run_table(
         "split": split,
         "metrics": list(METRICS),
         "base_config": to_dict(base),
-        "shards": {"path": str(shards), "manifest_sha256": shards_digest(shards)},
-        "depth_shards": None if depth_shards is None else {"path": str(depth_shards),
+        "shards": {"path": provenance_path(shards, out), "manifest_sha256": shards_digest(shards)},
+        "depth_shards": None if depth_shards is None else {"path": provenance_path(depth_shards, out),
                                                            "manifest_sha256": shards_digest(depth_shards)},
         "paper_note": "the paper's rows are real Matterport3D^2 at IoU 0.5; ours are this build's split",
         "variants": rows,
