@@ -143,8 +143,11 @@ def stage_times(cfg: BuildConfig, scan: str, split: str, out: Path) -> dict[str,
         f"ray casting scene ({mesh.num_faces / 1e6:.2f} M faces)",
         lambda: MeshRaycaster(mesh.vertices, mesh.faces, mesh.segment_id),
     )
+    # Open3D builds the scene's BVH at its first cast: one ray here times the build apart from the visibility rays
+    timed("ray casting BVH build (first cast)", lambda: caster.first_hit(np.zeros((1, 3)), np.array([[0.0, 0, 1]])))
     visible, annotated = timed(
-        f"visibility ({len(vps)} vp x 6 cams x {len(objects)} objects)", lambda: annotate(objects, vps, caster, None)
+        f"visibility rays ({len(vps)} vp x 6 cams x {len(objects)} objects)",
+        lambda: annotate(objects, vps, caster, None),
     )
     root = Path(cfg.scans)
     images = [root / im for row in vps.images for im in row]
