@@ -15,8 +15,8 @@ then brought to real size with the same readers and writers (``m3d2.io``):
   their headers, so their bytes matter and their pixels do not.
 
 The world is cached under ``cache`` keyed by its parameters (one folder per parameter set, one finished house at
-a time), so a second run only lists it. One house takes 1-16 min to generate on 2 cores (63 s on an idle AMD EPYC, 16 min
-on a loaded Xeon), most of it encoding 2,232 real-size JPEGs and PNGs. Usage::
+a time), so a second run only lists it. One house takes 1-16 min to generate on 2 cores (63 s on an idle AMD
+EPYC, 16 min on a loaded Xeon), most of it encoding 2,232 real-size JPEGs and PNGs. Usage::
 
     .venv/bin/python bench/realsize.py [--scans 4] [--distinct 1] [--cache /tmp/bench15]
 """
