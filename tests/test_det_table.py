@@ -70,8 +70,15 @@ def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
         run = out / v["runs"][0]
         assert (run / "eval" / "val_unseen" / "metrics_summary.json").exists()
         assert (run / "bev_store" / "meta.json").exists()
+        summary = json.loads((run / "eval" / "val_unseen" / "metrics_summary.json").read_text())
+        assert v["per_class"] == {c: {"AP@0.25": e["AP@0.25"], "AP@0.50": e["AP@0.50"], "n_gt": e["n_gt"]}
+                                  for c, e in summary["per_class"].items()}  # fmt: skip
+        vals = [json.loads(line) for line in open(run / "log.jsonl") if "val/mAP@0.25" in line]
+        assert vals and v["per_seed"][0]["curve"] == [[r["step"], r["val/mAP@0.25"], r["val/mAP@0.50"]] for r in vals]
     assert result["variants"][0]["paper"]["mAP@0.50"] == 0.260 and result["variants"][1]["paper"]["mAR@0.50"] == 0.488
     assert "| Z=2 |" in (out / "z.md").read_text()
+    first = next(iter(result["variants"][0]["per_class"]))
+    assert f"| {first} | {result['variants'][0]['per_class'][first]['n_gt']} | " in (out / "z.md").read_text()
     assert (out / "z.png").read_bytes()[:4] == b"\x89PNG"
 
     before = _mtimes(out)

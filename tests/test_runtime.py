@@ -67,3 +67,23 @@ def test_checkpoint_of_another_kind_or_format_is_refused(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(InputError, match="not a bsg checkpoint"):
         load_checkpoint(tmp_path / "junk.pt")
+
+
+def test_table_files_of_another_split_keep_the_selection_table(tmp_path):
+    from bsg.runtime.run import write_table_files
+
+    def plot(result, path):
+        with open(path, "wb") as f:
+            f.write(b"\x89PNG" + result["split"].encode())
+
+    def markdown(result):
+        return f"# {result['table']} ({result['split']})\n"
+
+    val = write_table_files({"table": "z", "split": "val_unseen"}, tmp_path, markdown, plot)
+    test = write_table_files({"table": "z", "split": "test"}, tmp_path, markdown, plot)
+    assert [p.name for p in val] == ["z.json", "z.md", "z.png"]
+    assert [p.name for p in test] == ["z-test.json", "z-test.md", "z-test.png"]
+    assert (tmp_path / "z.md").read_text() == "# z (val_unseen)\n"
+    assert (tmp_path / "z-test.png").read_bytes() == b"\x89PNGtest"
+    assert json.loads((tmp_path / "z.json").read_text())["split"] == "val_unseen"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in val + test)  # no temporary left

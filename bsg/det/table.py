@@ -9,7 +9,7 @@ digest of the shards' ``manifest.json``, so the same variant in another table, o
     DIR/runs/<key>/eval/<split>/metrics_summary.json, metrics_details.json (``m3d2 eval``)
     DIR/runs/<key>/eval_aabb/<split>/  box_mode aabb only: scored on axis-aligned ground truth (the paper's '*')
     DIR/runs/<key>/bev_store/  BEV feature store of every viewpoint (``bsg extract-bev``; meta.json marks it complete)
-    DIR/<table>.md, DIR/<table>.json, DIR/<table>.png
+    DIR/<table>.md, DIR/<table>.json, DIR/<table>.png  (``<table>-<split>.*`` for a split other than val_unseen)
 
 Each step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
 ``last.pt`` when it is there and not finished), predictions when the Parquet file exists (written atomically),
@@ -121,6 +121,23 @@ def _checkpoint(run: Path) -> Path:
     return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
 
 
+def learning_curve(run: Path) -> list[list[float]]:
+    """``[step, val mAP@0.25, val mAP@0.50]`` of every validation in ``run/log.jsonl`` (a step logged again after
+    a resume keeps its last line)."""
+    path, points = run / "log.jsonl", {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            rec = json.loads(line)
+            if "val/mAP@0.25" in rec:
+                points[int(rec["step"])] = [int(rec["step"]), float(rec["val/mAP@0.25"]), float(rec["val/mAP@0.50"])]
+    return [points[k] for k in sorted(points)]
+
+
+def _per_class(summary: dict) -> dict[str, dict]:
+    return {c: {"AP@0.25": float(e["AP@0.25"]), "AP@0.50": float(e["AP@0.50"]), "n_gt": int(e["n_gt"])}
+            for c, e in summary["per_class"].items()}  # fmt: skip
+
+
 @dataclass
 class Steps:
     """How many times each step ran (not skipped) in one :func:`run_table` call."""
@@ -186,6 +203,14 @@ def aabb_ground_truth(gt: GroundTruth) -> GroundTruth:
     return replace(gt, boxes=canonical_boxes(axis_aligned(gt.boxes)))
 
 
+def _mean_per_class(per_seed: list[dict]) -> dict[str, dict]:
+    """Per class: AP@0.25 / AP@0.50 averaged over the seeds, and the class's ground-truth count."""
+    return {c: {"AP@0.25": float(np.mean([e["per_class"][c]["AP@0.25"] for e in per_seed])),
+                "AP@0.50": float(np.mean([e["per_class"][c]["AP@0.50"] for e in per_seed])),
+                "n_gt": first["n_gt"]}
+            for c, first in per_seed[0]["per_class"].items()}  # fmt: skip
+
+
 def _mean_std(values: list[float]) -> tuple[float, float]:
     """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
     a = np.asarray(values, dtype=np.float64)
@@ -233,6 +258,8 @@ def run_table(
             entry |= {k: float(summary[k]) for k in METRICS}
             if "on_aabb_annotations" in summary:
                 entry["on_aabb_annotations"] = {k: float(summary["on_aabb_annotations"][k]) for k in METRICS}
+            entry["per_class"] = _per_class(summary)
+            entry["curve"] = learning_curve(run)
             per_seed.append(entry)
         stats = {k: _mean_std([s[k] for s in per_seed]) for k in METRICS}
         row = {
@@ -244,6 +271,7 @@ def run_table(
             "mean": {k: m for k, (m, _) in stats.items()},
             "std": {k: s for k, (_, s) in stats.items()},
             "per_seed": per_seed,
+            "per_class": _mean_per_class(per_seed),
             "paper": v.paper,
         }
         if all("on_aabb_annotations" in e for e in per_seed):
@@ -290,6 +318,13 @@ def markdown(result: dict) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     sources = sorted({r["paper"]["source"] for r in result["variants"] if r["paper"]})
     lines += ["", f"Paper: {'; '.join(sources)}; {result['paper_note']}.", *notes]
+    rows = [r for r in result["variants"] if r.get("per_class")]
+    if rows:
+        lines += ["", "Per-class AP@0.25 / AP@0.50 (mean over seeds):", "",
+                  "| class | GT | " + " | ".join(r["name"] for r in rows) + " |", "|" + "---|" * (2 + len(rows))]
+        for c, first in rows[0]["per_class"].items():
+            cells = [f"{r['per_class'][c]['AP@0.25']:.3f} / {r['per_class'][c]['AP@0.50']:.3f}" for r in rows]
+            lines.append(f"| {c} | {first['n_gt']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -302,7 +337,7 @@ def plot(result: dict, path: str | os.PathLike) -> None:
 
     rows = result["variants"]
     x = np.arange(len(rows))
-    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(rows), 3.6))
+    fig, (ax, cax) = plt.subplots(1, 2, figsize=(5.8 + 1.6 * len(rows), 3.6), width_ratios=(1.8 + 1.6 * len(rows), 4))
     w = 0.2
     for j, (k, colour) in enumerate((("mAP@0.50", "tab:blue"), ("mAR@0.50", "tab:orange"))):
         ours = [r["mean"][k] for r in rows]
@@ -314,6 +349,15 @@ def plot(result: dict, path: str | os.PathLike) -> None:
     ax.set_ylim(0, 1)
     ax.set_title(f"{result['table']} ({result['split']})")
     ax.legend(fontsize=7, ncol=2)
+    for i, r in enumerate(rows):  # learning curves: validation mAP@0.25 of every seed
+        for j, e in enumerate(r.get("per_seed", [])):
+            curve = np.asarray(e.get("curve") or np.zeros((0, 3)), dtype=float).reshape(-1, 3)
+            cax.plot(curve[:, 0], curve[:, 1], "o-", ms=3, color=f"C{i}", alpha=1.0 if j == 0 else 0.5,
+                     label=r["name"] if j == 0 else None)  # fmt: skip
+    cax.set_xlabel("step")
+    cax.set_ylabel("validation mAP@0.25")
+    cax.set_title("learning curves")
+    cax.legend(fontsize=7)
     fig.tight_layout()
     with open(path, "wb") as f:
         fig.savefig(f, format="png", dpi=100)

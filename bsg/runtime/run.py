@@ -44,13 +44,19 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def write_table_files(result: dict, out, markdown, plot) -> list[Path]:
-    """An ablation table's outputs in ``out``: ``<table>.json`` (``result``), ``<table>.md`` (``markdown(result)``)
-    and ``<table>.png`` (``plot(result, path)``), ``<table>`` = ``result["table"]``; returns the three paths."""
-    out, name = Path(out), result["table"]
+    """An ablation table's outputs in ``out``: ``<name>.json`` (``result``), ``<name>.md`` (``markdown(result)``)
+    and ``<name>.png`` (``plot(result, path)``); ``<name>`` is ``result["table"]`` for the selection split
+    (``val_unseen``, or no split) and ``<table>-<split>`` for any other, so that scoring a table on ``test`` never
+    overwrites the table it was selected on. Every file is written under a temporary name, then renamed; returns the
+    three paths."""
+    out, split = Path(out), result.get("split", "val_unseen")
+    name = result["table"] if split == "val_unseen" else f"{result['table']}-{split}"
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     write_json(paths[0], result)
     write_text_atomic(paths[1], markdown(result))
-    plot(result, paths[2])
+    tmp = paths[2].with_name(f".{paths[2].name}.tmp")
+    plot(result, tmp)
+    os.replace(tmp, paths[2])
     return paths
 
 
