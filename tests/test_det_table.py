@@ -127,7 +127,7 @@ def test_markdown_has_mean_std_and_the_paper_rows():
              "mean": dict.fromkeys(METRICS, 0.3), "std": dict.fromkeys(METRICS, np.std([0.2, 0.4], ddof=1)),
              "paper": p} for n, z, p in [("Z=2", 2, TABLES["z"][0].paper), ("Z=3", 3, {})]]  # fmt: skip
     md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
-    assert "| Z=2 | `model.num_z=2` | 2 | 0.300 ± 0.141 |" in md and "| 0.260 | 0.443 | runs/a, runs/b |" in md
+    assert "| Z=2 | `model.num_z=2` | 2 | 30.00 ± 14.14 |" in md and "| 26.0 | 44.3 | runs/a, runs/b |" in md
     assert "| — | — |" in md  # no paper row
 
 

@@ -280,7 +280,8 @@ def run_table(
             }
         rows.append(row)
         m = row["mean"]
-        echo(f"[{i}/{len(variants)}] {table} {v.name}: mAP@0.50 {m['mAP@0.50']:.3f}  mAR@0.50 {m['mAR@0.50']:.3f}  "
+        echo(f"[{i}/{len(variants)}] {table} {v.name}: mAP@0.25 {100 * m['mAP@0.25']:.2f} %  "
+             f"mAP@0.50 {100 * m['mAP@0.50']:.2f} %  mAR@0.50 {100 * m['mAR@0.50']:.2f} %  "
              f"({seeds} seed{'s' if seeds > 1 else ''}, {', '.join(row['runs'])})")  # fmt: skip
     result = {
         "table": table,
@@ -297,22 +298,23 @@ def run_table(
 
 
 def markdown(result: dict) -> str:
-    """The table as GitHub markdown: our mean +- std per metric, the paper's IoU 0.5 row, the run folders."""
+    """The table as GitHub markdown, metrics in percent: our mean +- std per metric, the paper's IoU 0.5 row, the
+    run folders, then the per-class AP."""
     head = ["variant", "overrides", "seeds", *METRICS, "paper mAP@0.50", "paper mAR@0.50", "runs"]
-    lines = [f"# {result['table']} ({result['split']})", "", "| " + " | ".join(head) + " |",
+    lines = [f"# {result['table']} ({result['split']}, %)", "", "| " + " | ".join(head) + " |",
              "|" + "---|" * len(head)]  # fmt: skip
     notes = []
     for r in result["variants"]:
-        ours = [f"{r['mean'][k]:.3f} ± {r['std'][k]:.3f}" for k in METRICS]
+        ours = [f"{100 * r['mean'][k]:.2f} ± {100 * r['std'][k]:.2f}" for k in METRICS]
         p = r["paper"]
-        paper = [f"{p[k]:.3f}" if k in p else "—" for k in ("mAP@0.50", "mAR@0.50")]
+        paper = [f"{100 * p[k]:.1f}" if k in p else "—" for k in ("mAP@0.50", "mAR@0.50")]
         if p.get("note"):
             paper = [x + "*" for x in paper]
             notes.append(f"\\* {r['name']}: {p['note']}.")
         if "mean_on_aabb_annotations" in r:
             a = r["mean_on_aabb_annotations"]
             notes.append(f"{r['name']} scored on AABB annotations (as the paper's '*'): "
-                         f"mAP@0.50 {a['mAP@0.50']:.3f}, mAR@0.50 {a['mAR@0.50']:.3f}.")  # fmt: skip
+                         f"mAP@0.50 {100 * a['mAP@0.50']:.2f} %, mAR@0.50 {100 * a['mAR@0.50']:.2f} %.")  # fmt: skip
         cells = [r["name"], " ".join(f"`{o}`" for o in r["overrides"]), str(len(r["seeds"])), *ours, *paper,
                  ", ".join(r["runs"])]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
@@ -320,10 +322,11 @@ def markdown(result: dict) -> str:
     lines += ["", f"Paper: {'; '.join(sources)}; {result['paper_note']}.", *notes]
     rows = [r for r in result["variants"] if r.get("per_class")]
     if rows:
-        lines += ["", "Per-class AP@0.25 / AP@0.50 (mean over seeds):", "",
+        lines += ["", "Per-class AP@0.25 / AP@0.50 (%, mean over seeds):", "",
                   "| class | GT | " + " | ".join(r["name"] for r in rows) + " |", "|" + "---|" * (2 + len(rows))]
         for c, first in rows[0]["per_class"].items():
-            cells = [f"{r['per_class'][c]['AP@0.25']:.3f} / {r['per_class'][c]['AP@0.50']:.3f}" for r in rows]
+            aps = [r["per_class"][c] for r in rows]
+            cells = [f"{100 * ap['AP@0.25']:.2f} / {100 * ap['AP@0.50']:.2f}" for ap in aps]
             lines.append(f"| {c} | {first['n_gt']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
