@@ -22,6 +22,7 @@ from bsg.det.table import (
     shards_digest,
     variant_configs,
 )
+from bsg.det.table_cli import parse_seeds_for
 from m3d2.errors import InputError
 from m3d2.eval.ground_truth import GroundTruth
 
@@ -94,7 +95,26 @@ def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
     assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 1, 1)
     assert again["variants"] == result["variants"] and _mtimes(out) == before
     assert again["shards"]["manifest_sha256"] == shards_digest(built)
+
+    # a second seed for one variant only: one new training, the other variant's row unchanged
+    again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), seeds_for={"Z=2": 2}, echo=lambda s: None)
+    assert steps.trained == 1 and [v["seeds"] for v in again["variants"]] == [[0, 1], [0]]
+    assert again["variants"][1] == result["variants"][1]
+    assert again["variants"][0]["per_seed"][0] == result["variants"][0]["per_seed"][0]
     assert not again["shards"]["path"].startswith("/") and (out / again["shards"]["path"]).resolve() == built.resolve()
+
+
+def test_seeds_for_names_variants_of_the_table_and_positive_counts(tmp_path):
+    base = load_config("det_tiny", TINY)
+    with pytest.raises(InputError, match="--seeds-for Z=3: not in table z"):
+        run_table("z", base, "x", tmp_path, seeds_for={"Z=3": 2})
+    with pytest.raises(InputError, match="--seeds-for Z=2=0: expected >= 1"):
+        run_table("z", base, "x", tmp_path, seeds_for={"Z=2": 0})
+    assert parse_seeds_for(["BEVFormer=2", "Z=2=3"]) == {"BEVFormer": 2, "Z=2": 3}
+    for bad in ("BEVFormer", "=2", "LSS=two"):
+        with pytest.raises(InputError, match="expected NAME=N"):
+            parse_seeds_for([bad])
+    assert not (tmp_path / "runs").exists()
 
 
 def test_view_transformers_without_depth_shards_fails_before_training(tmp_path):

@@ -226,21 +226,27 @@ def run_table(
     *,
     depth_shards: str | None = None,
     seeds: int = 1,
+    seeds_for: dict[str, int] | None = None,
     split: str = "val_unseen",
     only: tuple[str, ...] = (),
     progress: bool = False,
     echo: Callable[[str], None] = print,
 ) -> tuple[dict, Steps]:
     """Complete every run of ``table`` (variants named in ``only``, or all) under ``out`` and return the table
-    (the content of ``<table>.json``) with the step counts. Variants with ``depth`` train on ``depth_shards``."""
+    (the content of ``<table>.json``) with the step counts. Each variant has ``seeds`` runs, or
+    ``seeds_for[name]`` (e.g. a second seed for the best and the worst only). Variants with ``depth`` train on
+    ``depth_shards``."""
     if table not in TABLES:
         raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
-    if seeds < 1:
-        raise InputError(f"--seeds {seeds}: expected >= 1")
+    seeds_for = dict(seeds_for or {})
+    for name, n in [("--seeds", seeds), *((f"--seeds-for {k}={n}", n) for k, n in seeds_for.items())]:
+        if n < 1:
+            raise InputError(f"{name}: expected >= 1 seeds")
     variants = [v for v in TABLES[table] if not only or v.name in only]
-    unknown = set(only) - {v.name for v in TABLES[table]}
-    if unknown:
-        raise InputError(f"--variants {', '.join(sorted(unknown))}: not in table {table}")
+    names = {v.name for v in TABLES[table]}
+    for flag, unknown in (("--variants", set(only) - names), ("--seeds-for", set(seeds_for) - names)):
+        if unknown:
+            raise InputError(f"{flag} {', '.join(sorted(unknown))}: not in table {table}")
     if depth_shards is None and any(v.depth for v in variants):
         raise InputError(
             f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
@@ -251,7 +257,8 @@ def run_table(
         root = depth_shards if v.depth else shards
         digest = digests.setdefault(root, shards_digest(root))
         per_seed = []
-        for cfg in variant_configs(base, v, seeds):
+        n_seeds = seeds_for.get(v.name, seeds)
+        for cfg in variant_configs(base, v, n_seeds):
             run = out / "runs" / run_key(cfg, digest)
             summary = complete_run(cfg, root, run, split, steps, progress)
             entry = {"seed": cfg.train.seed, "run": run.relative_to(out).as_posix()}
@@ -282,7 +289,7 @@ def run_table(
         m = row["mean"]
         echo(f"[{i}/{len(variants)}] {table} {v.name}: mAP@0.25 {100 * m['mAP@0.25']:.2f} %  "
              f"mAP@0.50 {100 * m['mAP@0.50']:.2f} %  mAR@0.50 {100 * m['mAR@0.50']:.2f} %  "
-             f"({seeds} seed{'s' if seeds > 1 else ''}, {', '.join(row['runs'])})")  # fmt: skip
+             f"({n_seeds} seed{'s' if n_seeds > 1 else ''}, {', '.join(row['runs'])})")  # fmt: skip
     result = {
         "table": table,
         "split": split,

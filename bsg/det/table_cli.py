@@ -1,7 +1,8 @@
 """``bsg det-table``: train, evaluate and extract every variant of a detector ablation; write the table.
 
     bsg det-table --table z --shards BUILD --config det_demo --out DIR [--seeds 3] [--set train.max_steps=2000]
-    bsg det-table --table view-transformers --shards BUILD --depth-shards DEPTH_BUILD --config det_demo --out DIR
+    bsg det-table --table view-transformers --shards BUILD --depth-shards DEPTH_BUILD --config det_demo --out DIR \
+        [--seeds-for BEVFormer=2 --seeds-for LSS=2]
 
 Runs are content-addressed under DIR/runs/ and every step is resumable (:mod:`bsg.det.table`); the table is
 DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
@@ -15,6 +16,7 @@ from bsg.det.config import DetConfig
 from bsg.det.table import TABLES, run_table, write_table
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
+from m3d2.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="base YAML config, or a shipped one (det_demo, det_paper)")
     parser.add_argument("--out", required=True, help="table folder (runs/ and the table files)")
     parser.add_argument("--seeds", type=int, default=1, help="runs per variant: train.seed, +1, ... (default 1)")
+    parser.add_argument(
+        "--seeds-for",
+        action="append",
+        default=[],
+        metavar="NAME=N",
+        help="runs of one variant instead of --seeds, e.g. BEVFormer=2 (repeatable)",
+    )
     parser.add_argument(
         "--set",
         action="append",
@@ -38,6 +47,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action="store_true", help="show the training / prediction progress")
 
 
+def parse_seeds_for(items: list[str]) -> dict[str, int]:
+    """``["BEVFormer=2", "Z=2=3"]`` -> ``{"BEVFormer": 2, "Z=2": 3}`` (the count follows the last ``=``)."""
+    out = {}
+    for item in items:
+        name, sep, n = item.rpartition("=")
+        if not sep or not name or not n.isdigit():
+            raise InputError(f"--seeds-for {item}: expected NAME=N (a variant name and a whole number)")
+        out[name] = int(n)
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     base = load_config(DetConfig, args.config, args.set)
     result, steps = run_table(
@@ -47,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         depth_shards=args.depth_shards,
         seeds=args.seeds,
+        seeds_for=parse_seeds_for(args.seeds_for),
         split=args.split,
         only=tuple(args.variants),
         progress=args.progress,
