@@ -161,3 +161,30 @@ def test_doubled_yaw_code_is_continuous_across_the_half_turn():
     assert (twice[0] - twice[1]).abs().sum() < 3e-3
     assert (once[0] - once[1]).abs().sum() > 1.9
     np.testing.assert_allclose(twice[0, 6:].numpy(), [0.0, -1.0], atol=1e-12)  # hand value: 2 yaw = -pi
+
+
+def test_quarter_turn_code_round_trips_to_the_same_boxes():
+    """sincos4 writes each box with its yaw in [-pi/4, pi/4) (extents swapped on an odd quarter turn): decoding gives
+    a box of that form covering the same points, i.e. the same canonical box."""
+    b = random_canonical_boxes(300, seed=5)
+    b[:5, 6] = [-math.pi / 2, -math.pi / 4, -math.pi / 4 + 1e-9, math.pi / 4 - 1e-9, math.pi / 4]  # at the cuts
+    decoded = decode_boxes(encode_boxes(torch.from_numpy(b), "sincos4"), "sincos4").numpy()
+    assert np.all(np.abs(decoded[:, 6]) <= math.pi / 4 + 1e-9)
+    assert (decoded[:, 3] < decoded[:, 4]).sum() > 50  # the extents are no longer dx >= dy
+    back = canonical_boxes(decoded)
+    np.testing.assert_allclose(back[:, :6], b[:, :6], atol=1e-12)
+    np.testing.assert_allclose(wrap_half_pi(back[:, 6] - b[:, 6] + 1e-6) - 1e-6, 0.0, atol=1e-9)
+
+
+def test_quarter_turn_code_gives_the_boxes_of_a_room_one_angle():
+    """A room turned by 0.3 rad, a box along its wall and one across it: sincos4 gives both the angle code of 0.3
+    (hand values sin 1.2, cos 1.2) and moves the difference into the extents; sincos2 gives them opposite codes."""
+    box = torch.tensor(
+        canonical_boxes([[1.0, 2.0, 0.0, 2.0, 1.0, 0.5, 0.3], [3.0, 0.0, 0.0, 2.0, 1.0, 0.5, 0.3 + math.pi / 2]]),
+        dtype=torch.float64,
+    )
+    four, two = encode_boxes(box, "sincos4"), encode_boxes(box, "sincos2")
+    np.testing.assert_allclose(four[:, 6:].numpy(), [[math.sin(1.2), math.cos(1.2)]] * 2, atol=1e-12)
+    np.testing.assert_allclose(four[:, 3:5].exp().numpy(), [[2.0, 1.0], [1.0, 2.0]], atol=1e-12)
+    np.testing.assert_allclose(two[0, 6:].numpy(), [math.sin(0.6), math.cos(0.6)], atol=1e-12)
+    np.testing.assert_allclose(two[1, 6:].numpy(), -two[0, 6:].numpy(), atol=1e-12)

@@ -58,7 +58,7 @@ def test_overrides_are_type_checked():
         ("loss.aux_loss=3", "true or false"),
         ("data.image_size=[1, 2, 3]", "list of 2"),
         ("model.box_mode=obbb", "obb or aabb"),
-        ("model.yaw_code=sin", "sincos or sincos2"),
+        ("model.yaw_code=sin", "sincos, sincos2 or sincos4"),
         ("model.query_init=anchors", "random or grid"),
         ("model.query_content=bev", "embed unless grid"),
         ("data.max_rotation=200", r"\[0, 180\]"),

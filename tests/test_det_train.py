@@ -16,6 +16,7 @@ from bsg.det.data import DetectionDataset, collate
 from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.postprocess import postprocess
 from bsg.det.toy import ToyReader
+from m3d2.geometry import wrap_half_pi
 
 QUIET = {"progress": False, "echo": lambda s: None}
 
@@ -24,18 +25,22 @@ def losses(run):
     return [(r["step"], r["loss"]) for r in map(json.loads, open(run / "log.jsonl")) if "loss" in r]
 
 
-def test_overfit_recovers_the_boxes(tmp_path):
+# sincos4 (the quarter-turn form) converges more slowly on the toy's randomly turned boxes: loss 0.077x at 160 steps,
+# 0.001x at 240 (sincos and sincos2: 0.003x at 160)
+@pytest.mark.parametrize("yaw_code, steps", [("sincos", 160), ("sincos4", 240)])
+def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps):
     torch.set_num_threads(1)
     reader = ToyReader({"train": 2}, image_size=(48, 64), max_boxes=3, classes=(0, 6, 9), seed=1)
     cfg = load_config(
         "det_tiny",
         [
-            "train.max_steps=160",
+            f"train.max_steps={steps}",
             "train.log_every=10",
             "train.eval_every=1000",
             "train.ckpt_every=1000",
             "optim.lr=5e-3",
             "optim.warmup_steps=10",
+            f"model.yaw_code={yaw_code}",
         ],
     )
     train(cfg, reader, tmp_path, **QUIET)
@@ -53,8 +58,9 @@ def test_overfit_recovers_the_boxes(tmp_path):
             same = confident & (det.labels == label)
             dist = np.linalg.norm(det.boxes[same, :3] - box[:3], axis=1)
             assert dist.min() < 0.25, (label, box, det.boxes[same])
-            size = det.boxes[same][np.argmin(dist), 3:6]
-            np.testing.assert_allclose(size, box[3:6], rtol=0.3)
+            size, yaw = det.boxes[same][np.argmin(dist), 3:6], det.boxes[same][np.argmin(dist), 6]
+            np.testing.assert_allclose(size, box[3:6], rtol=0.3)  # canonical: dx >= dy whatever the code
+            assert abs(wrap_half_pi(yaw - box[6])) < 0.3, (yaw, box)
 
 
 # dropout and the augmentation draw random numbers: resume must restore both streams

@@ -55,6 +55,7 @@ class ModelConfig:
     box_z_range: tuple[float, float] = (-2.0, 2.5)  # range of predicted box centre heights
     box_mode: str = "obb"  # obb (oriented targets) | aabb (axis-aligned targets, yaw 0: the official release)
     yaw_code: str = "sincos"  # sincos (sin yaw, cos yaw: the paper) | sincos2 (sin 2yaw, cos 2yaw: no jump at +-pi/2)
+    #   | sincos4 (sin 4yaw, cos 4yaw of the box turned to yaw in [-pi/4, pi/4): bsg.det.boxes)
     topk: int = 50  # detections kept per viewpoint by post-processing
     perspective_aux: bool = False  # image-view head: dense class / depth targets in training (bsg.det.perspective)
     bev_aux: bool = False  # BEV-cell head: dense centre-cell class / offset targets in training (bsg.det.bev_aux)
@@ -83,7 +84,7 @@ class ModelConfig:
             "> 0 and dividing model.depth_range into a whole number of bins",
         )
         _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
-        _check(self.yaw_code in ("sincos", "sincos2"), "model.yaw_code", "sincos or sincos2")
+        _check(self.yaw_code in ("sincos", "sincos2", "sincos4"), "model.yaw_code", "sincos, sincos2 or sincos4")
         _check(self.query_init in ("random", "grid"), "model.query_init", "random or grid")
         _check(self.query_content in ("embed", "bev"), "model.query_content", "embed or bev")
         _check(self.query_content == "embed" or self.query_init == "grid", "model.query_content", "embed unless grid")
