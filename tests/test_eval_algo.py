@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from m3d2.eval.algo import average_precision, evaluate_detections, same_group_pairs
+from m3d2.eval.algo import average_precision, evaluate_detections, same_group_pairs, tp_errors
 from m3d2.eval.reference import average_precision_reference, evaluate_class_reference
 
 CLASSES = ("chair", "table", "sofa")
@@ -195,3 +195,46 @@ def test_invariant_under_renaming_and_splitting_viewpoints():
 def test_reference_gives_nan_without_ground_truth():
     ap, ar = evaluate_class_reference([(0, 1.0, cube(0))], [], (0.5,))[0]
     assert math.isnan(ap) and math.isnan(ar)
+
+
+def errors(preds, gts, distance=0.5):
+    pb = np.array([p[3] for p in preds], float).reshape(-1, 7)
+    gb = np.array([g[2] for g in gts], float).reshape(-1, 7)
+    return tp_errors(
+        pb, np.array([p[2] for p in preds], float), np.array([p[1] for p in preds], int),
+        np.array([p[0] for p in preds], int), gb, np.array([g[1] for g in gts], int),
+        np.array([g[0] for g in gts], int), CLASSES, distance,
+    )  # fmt: skip
+
+
+def test_true_positive_errors_hand_computed():
+    """Two chairs; a prediction 0.3 m off, 1.5 times as long and turned by 0.4 rad; a duplicate of lower score; one
+    that is 0.6 m off (beyond 0.5 m); a table prediction on a chair (other class). Hand values: ATE 0.3; ASE
+    1 - 1 / 1.5 (the aligned boxes: intersection 1, union 1.5); AOE 0.4."""
+    gts = [(0, 0, cube(0.0)), (0, 0, cube(5.0)), (1, 1, cube(0.0))]
+    near = [0.0, 0.3, 0.0, 1.5, 1.0, 1.0, 0.4]
+    preds = [
+        (0, 0, 0.9, near),
+        (0, 0, 0.8, cube(0.1)),  # nearer, but the box is claimed by the higher score: a false positive
+        (0, 0, 0.7, cube(5.6)),
+        (0, 1, 0.6, cube(5.0)),  # viewpoint 0 has no table
+    ]
+    e = errors(preds, gts)
+    assert set(e) == {"chair", "table"}  # classes with ground truth
+    assert e["chair"]["n_tp"] == 1
+    assert e["chair"]["ATE"] == pytest.approx(0.3, abs=1e-12)
+    assert e["chair"]["ASE"] == pytest.approx(1 - 1 / 1.5, abs=1e-12)
+    assert e["chair"]["AOE"] == pytest.approx(0.4, abs=1e-12)
+    assert e["table"] == {"n_tp": 0, "ATE": None, "ASE": None, "AOE": None}
+    assert errors(preds, gts, distance=0.7)["chair"]["n_tp"] == 2  # the 0.6 m one counts at 0.7 m
+
+
+def test_orientation_error_is_modulo_a_half_turn():
+    gts = [(0, 0, cube(0.0))]
+    for yaw, expected in [(math.pi, 0.0), (math.pi - 0.2, 0.2), (math.pi / 2, math.pi / 2), (-0.3, 0.3)]:
+        box = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, yaw]
+        assert errors([(0, 0, 1.0, box)], gts)["chair"]["AOE"] == pytest.approx(expected, abs=1e-12)
+    # the same box written twice (dx, dy swapped and a quarter turn): no scale or orientation error
+    long = [(0, 0, [0.0, 0.0, 0.0, 1.0, 2.0, 1.0, 0.0])]
+    e = errors([(0, 0, 1.0, [0.0, 0.0, 0.0, 2.0, 1.0, 1.0, math.pi / 2])], long)["chair"]
+    assert e["ASE"] == pytest.approx(0.0, abs=1e-12) and e["AOE"] == pytest.approx(0.0, abs=1e-12)

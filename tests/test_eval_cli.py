@@ -10,6 +10,7 @@ import pytest
 from eval_fixtures import random_build
 
 from m3d2.cli import main
+from m3d2.errors import InputError
 from m3d2.eval.evaluate import evaluate
 from m3d2.eval.ground_truth import load_ground_truth
 from m3d2.eval.perturb import jitter_predictions
@@ -48,6 +49,28 @@ def test_oracle_gives_exactly_one(build, tmp_path, capsys):
     assert details["eval_config"]["iou_thresholds"] == [0.25, 0.5]
     assert details["inputs"]["predictions"]["oracle"] is True
     assert "mean" in capsys.readouterr().out
+    tp = s["tp_errors"]
+    assert tp["distance"] == 0.5 and (tp["mATE"], tp["mASE"], tp["mAOE"]) == (0.0, 0.0, 0.0)
+    assert sum(e["n_tp"] for e in tp["per_class"].values()) == 54
+    assert details["tp_errors"]["per_class"] == tp["per_class"]
+
+
+def test_true_positive_errors_grow_with_the_jitter(build, tmp_path):
+    """Jitter of the yaw alone moves only the orientation error; of the centres, the translation error (and the
+    number of true positives within the distance)."""
+    gt = load_ground_truth(build, "val_unseen")
+    out = {}
+    for name, sigmas in {"yaw": (0.0, 0.0, 0.3), "centre": (0.15, 0.0, 0.0)}.items():
+        table = jitter_predictions(gt, *sigmas, drop=0.0, false_positives=0.0, seed=1)
+        out[name] = evaluate(build, "val_unseen", predictions_from_table(table, gt), tp_distance=0.5).summary()
+    yaw, centre = out["yaw"]["tp_errors"], out["centre"]["tp_errors"]
+    assert yaw["mATE"] < 1e-9 and yaw["mASE"] < 1e-9 and 0.1 < yaw["mAOE"] < 0.4
+    assert 0.05 < centre["mATE"] < 0.5 and centre["mAOE"] < 1e-9
+    assert sum(e["n_tp"] for e in yaw["per_class"].values()) == 54
+    with pytest.raises(InputError, match="tp distance"):
+        evaluate(build, "val_unseen", predictions_from_table(table, gt), tp_distance=0.0)
+    without = evaluate(build, "val_unseen", predictions_from_table(table, gt), tp_distance=None)
+    assert "tp_errors" not in without.summary() and "tp_errors" not in without.serialize()
 
 
 def test_jittered_predictions_through_the_cli_are_deterministic(build, tmp_path, capsys):

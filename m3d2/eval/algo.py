@@ -10,6 +10,16 @@ recall after all detections.
 
 Because a prediction's box does not depend on earlier matches, the greedy loop reduces to "the first
 candidate in score order claims its box", which is what :func:`match_sorted` computes without a loop.
+
+:func:`tp_errors` adds nuScenes' true-positive errors (Caesar et al. 2020), which say what is wrong with the boxes that
+are found: the same matching with the centre distance instead of IoU (a prediction takes the nearest same-class box
+of its viewpoint; a true positive iff that distance is ``< distance`` and the box is not claimed yet), then per class
+the means over the true positives of the translation error (centre distance, m), the scale error (1 - the 3D IoU
+of the two boxes put on one centre and yaw, long side to long side) and the orientation error (the smallest yaw
+difference modulo 180 degrees, in radians: a box is the same box after a half turn). nuScenes averages the errors
+along the PR curve above 10 % recall; here they are the means over all true positives. nuScenes measures the
+centre distance in the ground plane; indoors objects stand on each other (a cushion on a sofa, pictures one above
+the other), so here it is the 3D distance between the gravity centres.
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ import numpy as np
 
 from m3d2.eval.data_classes import ClassMetrics, ThresholdMetrics
 from m3d2.eval.iou import paired_box_iou_3d
+from m3d2.geometry import canonical_boxes, wrap_half_pi
 
 
 def same_group_pairs(pred_groups: np.ndarray, gt_groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -131,3 +142,45 @@ def evaluate_detections(
         )
         out.append(ClassMetrics(name, n_gt, len(members), by_threshold))
     return tuple(out)
+
+
+def tp_errors(
+    pred_boxes: np.ndarray,
+    pred_scores: np.ndarray,
+    pred_labels: np.ndarray,
+    pred_groups: np.ndarray,
+    gt_boxes: np.ndarray,
+    gt_labels: np.ndarray,
+    gt_groups: np.ndarray,
+    class_names: tuple[str, ...],
+    distance: float,
+) -> dict[str, dict]:
+    """nuScenes-style true-positive errors per class (module docstring), inputs as :func:`evaluate_detections`.
+
+    Returns ``{class: {"n_tp", "ATE", "ASE", "AOE"}}`` for every class with ground truth; the errors are None for a
+    class without a true positive at ``distance`` metres."""
+    pred_boxes = np.asarray(pred_boxes, np.float64).reshape(-1, 7)
+    gt_boxes = np.asarray(gt_boxes, np.float64).reshape(-1, 7)
+    pred_labels, gt_labels = np.asarray(pred_labels, np.int64), np.asarray(gt_labels, np.int64)
+    n_classes = len(class_names)
+    pred_key = np.asarray(pred_groups, np.int64) * n_classes + pred_labels
+    pred_idx, gt_idx = same_group_pairs(pred_key, np.asarray(gt_groups, np.int64) * n_classes + gt_labels)
+    dist = np.linalg.norm(pred_boxes[pred_idx, :3] - gt_boxes[gt_idx, :3], axis=1)
+    closeness, nearest = best_match(len(pred_boxes), pred_idx, gt_idx, distance - dist)  # > 0 iff nearer than distance
+    out = {}
+    for label, name in enumerate(class_names):
+        if not (gt_labels == label).any():
+            continue
+        members = np.flatnonzero(pred_labels == label)
+        ranked = members[rank_by_score(np.asarray(pred_scores)[members])]
+        tp = ranked[match_sorted(closeness[ranked], nearest[ranked], 0.0)]
+        entry = {"n_tp": int(len(tp)), "ATE": None, "ASE": None, "AOE": None}
+        if len(tp):  # canonical forms (dx >= dy): the same box has the same extents, its yaw the same modulo pi
+            p, g = canonical_boxes(pred_boxes[tp]), canonical_boxes(gt_boxes[nearest[tp]])
+            inter = np.prod(np.minimum(p[:, 3:6], g[:, 3:6]), axis=1)
+            union = np.prod(p[:, 3:6], axis=1) + np.prod(g[:, 3:6], axis=1) - inter
+            entry["ATE"] = float(np.linalg.norm(p[:, :3] - g[:, :3], axis=1).mean())
+            entry["ASE"] = float((1.0 - inter / union).mean())
+            entry["AOE"] = float(np.abs(wrap_half_pi(p[:, 6] - g[:, 6])).mean())
+        out[name] = entry
+    return out

@@ -95,6 +95,7 @@ class EvalResult:
     inputs: dict = field(default_factory=dict)
     dropped: dict = field(default_factory=dict)
     ignored: dict = field(default_factory=dict)
+    tp_errors: dict = field(default_factory=dict)  # {"distance": m, "per_class": m3d2.eval.algo.tp_errors(...)}
 
     @property
     def excluded_classes(self) -> list[str]:
@@ -131,7 +132,19 @@ class EvalResult:
         out["n_gt"] = sum(c.n_gt for c in self.classes)
         out["n_pred"] = sum(c.n_pred for c in self.classes)
         out["eval_config"] = self.config.serialize()
+        if self.tp_errors:
+            out["tp_errors"] = self.tp_summary()
         return out
+
+    def tp_summary(self) -> dict:
+        """``distance``, ``mATE`` / ``mASE`` / ``mAOE`` (means over the classes with a true positive; None when no class
+        has one) and ``per_class`` (``n_tp``, ``ATE``, ``ASE``, ``AOE``): :func:`m3d2.eval.algo.tp_errors`."""
+        per_class = self.tp_errors["per_class"]
+        out = {"distance": self.tp_errors["distance"]}
+        for key in ("ATE", "ASE", "AOE"):
+            values = [e[key] for e in per_class.values() if e[key] is not None]
+            out[f"m{key}"] = sum(values) / len(values) if values else None
+        return out | {"per_class": per_class}
 
     def serialize(self) -> dict:
         """The content of ``metrics_details.json``: everything, PR curves included."""
@@ -142,6 +155,7 @@ class EvalResult:
             "dropped": self.dropped,
             "ignored": self.ignored,
             "classes": [c.serialize() for c in self.classes],
+            **({"tp_errors": self.tp_errors} if self.tp_errors else {}),
         }
 
     @classmethod
@@ -153,4 +167,5 @@ class EvalResult:
             d["inputs"],
             d["dropped"],
             d["ignored"],
+            d.get("tp_errors", {}),
         )

@@ -17,7 +17,7 @@ import numpy as np
 
 from m3d2 import __version__
 from m3d2.errors import InputError
-from m3d2.eval.algo import evaluate_detections
+from m3d2.eval.algo import evaluate_detections, tp_errors
 from m3d2.eval.config import EvalConfig, load_config
 from m3d2.eval.data_classes import EvalResult
 from m3d2.eval.ground_truth import GroundTruth, load_ground_truth
@@ -25,6 +25,7 @@ from m3d2.eval.predictions import Predictions, load_predictions
 from m3d2.eval.render import plot_pr_curves
 from m3d2.io.atomic import write_text_atomic
 
+TP_DISTANCE = 0.5  # metres: centre distance of a true positive for the TP errors (nuScenes: 2 m for cars)
 SUMMARY_FILE = "metrics_summary.json"
 DETAILS_FILE = "metrics_details.json"
 
@@ -40,9 +41,12 @@ def _ignored(names: np.ndarray, labels: np.ndarray) -> dict[str, int]:
     return {str(k): int(c) for k, c in zip(skipped, counts)}
 
 
-def evaluate_loaded(gt: GroundTruth, predictions: Predictions, config: EvalConfig) -> EvalResult:
+def evaluate_loaded(
+    gt: GroundTruth, predictions: Predictions, config: EvalConfig, tp_distance: float | None = TP_DISTANCE
+) -> EvalResult:
     """Evaluate validated predictions against a loaded split; classes outside ``config.classes`` are
-    counted in ``result.ignored``. Raises InputError when no evaluated class has ground truth."""
+    counted in ``result.ignored``; the true-positive errors at ``tp_distance`` metres unless it is None.
+    Raises InputError when no evaluated class has ground truth."""
     gt_labels = _labels(gt.class_name, config.classes)
     pred_labels = _labels(predictions.class_name, config.classes)
     index = gt.viewpoint_index
@@ -57,12 +61,21 @@ def evaluate_loaded(gt: GroundTruth, predictions: Predictions, config: EvalConfi
     )  # fmt: skip
     if not any(c.evaluated for c in classes):
         raise InputError(f"split '{gt.split}' has no ground-truth boxes of the evaluated classes")
+    errors = {}
+    if tp_distance is not None:
+        if not tp_distance > 0:
+            raise InputError(f"tp distance: expected a number > 0 (metres), got {tp_distance}")
+        per_class = tp_errors(
+            predictions.boxes[p], predictions.score[p], pred_labels[p], pred_groups[p],
+            gt.boxes[g], gt_labels[g], gt.box_viewpoint[g], config.classes, tp_distance,
+        )  # fmt: skip
+        errors = {"distance": float(tp_distance), "per_class": per_class}
     inputs = {"ground_truth": gt.record, "predictions": predictions.record, "m3d2_version": __version__}
     ignored = {
         "ground_truth": _ignored(gt.class_name, gt_labels),
         "predictions": _ignored(predictions.class_name, pred_labels),
     }
-    return EvalResult(config, gt.split, classes, inputs, dict(predictions.dropped), ignored)
+    return EvalResult(config, gt.split, classes, inputs, dict(predictions.dropped), ignored, errors)
 
 
 def evaluate(
@@ -71,6 +84,7 @@ def evaluate(
     predictions: str | os.PathLike | Predictions,
     config: EvalConfig | None = None,
     drop_invalid: bool = False,
+    tp_distance: float | None = TP_DISTANCE,
 ) -> EvalResult:
     """Evaluate a prediction file (or validated :class:`Predictions`) against ``split`` of the build at
     ``gt_root`` with ``config`` (default: the shipped ``m3d2_indoor_v1``)."""
@@ -78,7 +92,7 @@ def evaluate(
     gt = load_ground_truth(gt_root, split)
     if not isinstance(predictions, Predictions):
         predictions = load_predictions(predictions, gt, drop_invalid=drop_invalid)
-    return evaluate_loaded(gt, predictions, config)
+    return evaluate_loaded(gt, predictions, config, tp_distance)
 
 
 def _dumps(data: dict) -> str:

@@ -43,6 +43,17 @@ def format_table(result: EvalResult) -> str:
     for side, counts in result.ignored.items():
         if counts:
             out.append(f"ignored {side} boxes of classes outside the config: {counts}")
+    if result.tp_errors:
+        t = result.tp_summary()
+        n_tp = sum(e["n_tp"] for e in t["per_class"].values())
+
+        def fmt(v, scale=1.0, unit=""):
+            return "-" if v is None else f"{scale * v:.3f}{unit}"
+
+        out.append(
+            f"true-positive errors ({n_tp} predictions within {t['distance']:g} m of a box): mATE "
+            f"{fmt(t['mATE'], unit=' m')}, mASE {fmt(t['mASE'])}, mAOE {fmt(t['mAOE'], 180 / np.pi, ' deg')}"
+        )
     return "\n".join(out)
 
 
