@@ -76,17 +76,29 @@ def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
                                   for c, e in summary["per_class"].items()}  # fmt: skip
         vals = [json.loads(line) for line in open(run / "log.jsonl") if "val/mAP@0.25" in line]
         assert vals and v["per_seed"][0]["curve"] == [[r["step"], r["val/mAP@0.25"], r["val/mAP@0.50"]] for r in vals]
+        assert v["per_seed"][0]["tp_errors"] == {k: summary["tp_errors"][k] for k in ("mATE", "mASE", "mAOE")}
+        assert v["tp_errors"] == v["per_seed"][0]["tp_errors"]  # one seed: the mean is that seed's
     assert result["variants"][0]["paper"]["mAP@0.50"] == 0.260 and result["variants"][1]["paper"]["mAR@0.50"] == 0.488
     assert "| Z=2 |" in (out / "z.md").read_text()
     first = next(iter(result["variants"][0]["per_class"]))
     assert f"| {first} | {result['variants'][0]['per_class'][first]['n_gt']} | " in (out / "z.md").read_text()
     assert (out / "z.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| variant | mATE (m) | mASE | mAOE (deg) |" in (out / "z.md").read_text()
 
     before = _mtimes(out)
     base = load_config("det_tiny", TINY)
     again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), echo=lambda s: None)
     assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 0, 0)
     assert _mtimes(out) == before and again["variants"] == result["variants"]
+
+    # an evaluation written before m3d2 eval had the true-positive errors is redone from the stored predictions
+    z4_summary = out / result["variants"][1]["runs"][0] / "eval" / "val_unseen" / "metrics_summary.json"
+    old = json.loads(z4_summary.read_text())
+    z4_summary.write_text(json.dumps({k: v for k, v in old.items() if k != "tp_errors"}))
+    again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), echo=lambda s: None)
+    assert (steps.trained, steps.predicted, steps.evaluated, steps.extracted) == (0, 0, 1, 0)
+    assert again["variants"] == result["variants"] and json.loads(z4_summary.read_text()) == old
+    before = _mtimes(out)
 
     z2 = out / result["variants"][0]["runs"][0]
     shutil.rmtree(z2 / "eval")  # interrupted after predicting
@@ -149,6 +161,11 @@ def test_markdown_has_mean_std_and_the_paper_rows():
     md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
     assert "| Z=2 | `model.num_z=2` | 2 | 30.00 ± 14.14 |" in md and "| 26.0 | 44.3 | runs/a, runs/b |" in md
     assert "| — | — |" in md  # no paper row
+    assert "mAOE" not in md  # rows without true-positive errors: no such table
+    rows[0]["tp_errors"] = {"mATE": 0.25, "mASE": 0.5, "mAOE": np.pi / 4}
+    rows[1]["tp_errors"] = {"mATE": None, "mASE": None, "mAOE": None}  # no true positive
+    md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
+    assert "| Z=2 | 0.250 | 0.500 | 45.000 |" in md and "| Z=3 | — | — | — |" in md
 
 
 def test_aabb_ground_truth_encloses_the_oriented_boxes():

@@ -50,6 +50,7 @@ from m3d2.geometry import canonical_boxes
 from m3d2.shards.manifest import read_manifest
 
 METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
+TP_METRICS = ("mATE", "mASE", "mAOE")  # m3d2 eval's true-positive errors (metrics_summary.json "tp_errors")
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,13 @@ def _checkpoint(run: Path) -> Path:
     return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
 
 
+def _evaluated(eval_dir: Path) -> bool:
+    """The evaluation files exist and hold the true-positive errors (one written before ``m3d2 eval`` had them is
+    redone from the stored predictions)."""
+    summary = eval_dir / SUMMARY_FILE
+    return (eval_dir / DETAILS_FILE).exists() and summary.exists() and "tp_errors" in json.loads(summary.read_text())
+
+
 def learning_curve(run: Path) -> list[list[float]]:
     """``[step, val mAP@0.25, val mAP@0.50]`` of every validation in ``run/log.jsonl`` (a step logged again after
     a resume keeps its last line)."""
@@ -163,10 +171,8 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
     eval_dir = run / "eval" / split
     aabb_dir = run / "eval_aabb" / split  # box_mode aabb only
     store = run / "bev_store"
-    outputs = [preds, eval_dir / DETAILS_FILE, store / "meta.json"]
-    if cfg.model.box_mode == "aabb":
-        outputs.append(aabb_dir / DETAILS_FILE)
-    if not all(p.exists() for p in outputs):
+    evaluated = _evaluated(eval_dir) and (cfg.model.box_mode != "aabb" or _evaluated(aabb_dir))
+    if not (preds.exists() and evaluated and (store / "meta.json").exists()):
         device = resolve_device(cfg.train.device)
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
@@ -179,10 +185,10 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
             m = ckpt_cfg.model
             write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress)), preds)
             steps.predicted += 1
-        if not (eval_dir / DETAILS_FILE).exists():
+        if not _evaluated(eval_dir):
             write_results(evaluate(shards, split, preds), eval_dir)
             steps.evaluated += 1
-        if ckpt_cfg.model.box_mode == "aabb" and not (aabb_dir / DETAILS_FILE).exists():
+        if ckpt_cfg.model.box_mode == "aabb" and not _evaluated(aabb_dir):
             gt = aabb_ground_truth(load_ground_truth(shards, split))
             write_results(evaluate_loaded(gt, load_predictions(preds, gt), load_eval_config()), aabb_dir)
             steps.evaluated += 1
@@ -201,6 +207,12 @@ def aabb_ground_truth(gt: GroundTruth) -> GroundTruth:
     """``gt`` with every box replaced by its enclosing axis-aligned box, the annotations the paper scores its AABB
     row on (its '*'); written canonically (``dx >= dy``), so the yaw is 0 or -pi/2."""
     return replace(gt, boxes=canonical_boxes(axis_aligned(gt.boxes)))
+
+
+def _mean_or_none(values: list) -> float | None:
+    """The mean of the values that are not None (a seed without a true positive has none); None if all are."""
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
 
 
 def _mean_per_class(per_seed: list[dict]) -> dict[str, dict]:
@@ -265,6 +277,7 @@ def run_table(
             entry |= {k: float(summary[k]) for k in METRICS}
             if "on_aabb_annotations" in summary:
                 entry["on_aabb_annotations"] = {k: float(summary["on_aabb_annotations"][k]) for k in METRICS}
+            entry["tp_errors"] = {k: summary["tp_errors"][k] for k in TP_METRICS}
             entry["per_class"] = _per_class(summary)
             entry["curve"] = learning_curve(run)
             per_seed.append(entry)
@@ -279,6 +292,7 @@ def run_table(
             "std": {k: s for k, (_, s) in stats.items()},
             "per_seed": per_seed,
             "per_class": _mean_per_class(per_seed),
+            "tp_errors": {k: _mean_or_none([s["tp_errors"][k] for s in per_seed]) for k in TP_METRICS},
             "paper": v.paper,
         }
         if all("on_aabb_annotations" in e for e in per_seed):
@@ -327,6 +341,15 @@ def markdown(result: dict) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     sources = sorted({r["paper"]["source"] for r in result["variants"] if r["paper"]})
     lines += ["", f"Paper: {'; '.join(sources)}; {result['paper_note']}.", *notes]
+    with_tp = [r for r in result["variants"] if r.get("tp_errors")]
+    if with_tp:
+        lines += ["", "True-positive errors (`m3d2 eval`, nuScenes-style: predictions within 0.5 m of a box of their "
+                  "class; mean over seeds; a random yaw gives mAOE 45 deg):", "",
+                  "| variant | mATE (m) | mASE | mAOE (deg) |", "|---|---|---|---|"]  # fmt: skip
+    for r in with_tp:
+        t = r["tp_errors"]
+        cells = ["—" if t[k] is None else f"{t[k] * (180 / np.pi if k == 'mAOE' else 1):.3f}" for k in TP_METRICS]
+        lines.append(f"| {r['name']} | " + " | ".join(cells) + " |")
     rows = [r for r in result["variants"] if r.get("per_class")]
     if rows:
         lines += ["", "Per-class AP@0.25 / AP@0.50 (%, mean over seeds):", "",
