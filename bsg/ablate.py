@@ -49,6 +49,7 @@ from bsg.navigator.config import NavConfig, apply_overrides, to_dict, to_yaml
 from bsg.navigator.engine import train as train_nav
 from bsg.navigator.navigate import navigate
 from bsg.navigator.stores import open_stores
+from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, write_json, write_table_files
 from m3d2.errors import InputError
@@ -330,6 +331,8 @@ def complete_nav_run(
         if not summary.get("finished"):
             raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
         steps.trained += 1
+    if not (run / "learning_curve.png").exists():  # as train-nav writes it
+        plot_learning_curve(run / "log.jsonl", run / "learning_curve.png", curves=NAV_CURVES)
     ckpt = checkpoint_of(run)
     if not sub.exists():
         from bsg.nav.submission import write_submission

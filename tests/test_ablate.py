@@ -145,6 +145,8 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
         write_table(results[table], out)
     # 4 + 2 (Omega^n 4, 16) + 1 (w/o BEV updating) + 4 (graph, grid, grid uniform, both uniform): shared rows once
     assert len(list(out.glob("runs/*/eval/val_unseen.json"))) == 11
+    curves = list(out.glob("runs/*/learning_curve.png"))  # each run's, as train-nav writes it
+    assert len(curves) == 11 and all(p.read_bytes()[:4] == b"\x89PNG" for p in curves)
     full = results["components"]["rows"][3]["runs"]
     assert full == results["neighbourhood"]["rows"][1]["runs"] == results["bev-update"]["rows"][1]["runs"]
     assert full == results["decision"]["rows"][5]["runs"]
