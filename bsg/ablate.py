@@ -307,6 +307,12 @@ def checkpoint_of(run: Path) -> Path:
     return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
 
 
+def _learning_curve(run: Path) -> None:
+    """The run's learning_curve.png, as train-nav writes it (drawn once, from log.jsonl)."""
+    if (run / "log.jsonl").exists() and not (run / "learning_curve.png").exists():
+        plot_learning_curve(run / "log.jsonl", run / "learning_curve.png", curves=NAV_CURVES)
+
+
 def complete_nav_run(
     spec: NavRun, data: str, dataset: str, out: str | os.PathLike, split: str = "val_unseen", progress: bool = False
 ) -> tuple[dict, NavSteps]:
@@ -318,6 +324,7 @@ def complete_nav_run(
     sub = run / "submission" / f"{split}.json"
     scores = run / "eval" / f"{split}.json"
     if scores.exists():
+        _learning_curve(run)
         return json.loads(scores.read_text())["summary"], steps
     state = run_state(run)
     if state != "finished":
@@ -331,8 +338,7 @@ def complete_nav_run(
         if not summary.get("finished"):
             raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
         steps.trained += 1
-    if not (run / "learning_curve.png").exists():  # as train-nav writes it
-        plot_learning_curve(run / "log.jsonl", run / "learning_curve.png", curves=NAV_CURVES)
+    _learning_curve(run)
     ckpt = checkpoint_of(run)
     if not sub.exists():
         from bsg.nav.submission import write_submission
