@@ -43,7 +43,7 @@ from bsg.runtime.run import provenance_path, write_table_files
 from m3d2.errors import InputError
 from m3d2.eval import evaluate, evaluate_loaded, write_results
 from m3d2.eval import load_config as load_eval_config
-from m3d2.eval.evaluate import DETAILS_FILE, SUMMARY_FILE
+from m3d2.eval.evaluate import DETAILS_FILE, SUMMARY_FILE, TP_DISTANCE
 from m3d2.eval.ground_truth import GroundTruth, load_ground_truth
 from m3d2.eval.predictions import load_predictions
 from m3d2.geometry import canonical_boxes
@@ -343,8 +343,8 @@ def markdown(result: dict) -> str:
     lines += ["", f"Paper: {'; '.join(sources)}; {result['paper_note']}.", *notes]
     with_tp = [r for r in result["variants"] if r.get("tp_errors")]
     if with_tp:
-        lines += ["", "True-positive errors (`m3d2 eval`, nuScenes-style: predictions within 0.5 m of a box of their "
-                  "class; mean over seeds; a random yaw gives mAOE 45 deg):", "",
+        lines += ["", f"True-positive errors (`m3d2 eval`, nuScenes-style: predictions within {TP_DISTANCE:g} m of a "
+                  "box of their class; mean over seeds; a random yaw gives mAOE 45 deg):", "",
                   "| variant | mATE (m) | mASE | mAOE (deg) |", "|---|---|---|---|"]  # fmt: skip
     for r in with_tp:
         t = r["tp_errors"]

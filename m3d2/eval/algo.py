@@ -103,6 +103,17 @@ def threshold_metrics(tp: np.ndarray, ranked_scores: np.ndarray, n_gt: int, thre
     )
 
 
+def _candidate_pairs(pred_boxes, pred_labels, pred_groups, gt_boxes, gt_labels, gt_groups, n_classes: int):
+    """The inputs as float64 boxes and int64 labels, and the (prediction, ground truth) index pairs that may match:
+    same viewpoint and same class (:func:`same_group_pairs` on viewpoint x class keys)."""
+    pred_boxes = np.asarray(pred_boxes, np.float64).reshape(-1, 7)
+    gt_boxes = np.asarray(gt_boxes, np.float64).reshape(-1, 7)
+    pred_labels, gt_labels = np.asarray(pred_labels, np.int64), np.asarray(gt_labels, np.int64)
+    pred_key = np.asarray(pred_groups, np.int64) * n_classes + pred_labels
+    gt_key = np.asarray(gt_groups, np.int64) * n_classes + gt_labels
+    return (pred_boxes, gt_boxes, pred_labels, gt_labels, *same_group_pairs(pred_key, gt_key))
+
+
 def evaluate_detections(
     pred_boxes: np.ndarray,
     pred_scores: np.ndarray,
@@ -120,13 +131,9 @@ def evaluate_detections(
     integer indices into ``class_names``; ``*_groups`` integer viewpoint ids (predictions are only compared
     with ground truth of the same group and label). Returns one :class:`ClassMetrics` per class name.
     """
-    pred_boxes = np.asarray(pred_boxes, np.float64).reshape(-1, 7)
-    gt_boxes = np.asarray(gt_boxes, np.float64).reshape(-1, 7)
-    pred_labels, gt_labels = np.asarray(pred_labels, np.int64), np.asarray(gt_labels, np.int64)
-    n_classes = len(class_names)
-    pred_key = np.asarray(pred_groups, np.int64) * n_classes + pred_labels
-    gt_key = np.asarray(gt_groups, np.int64) * n_classes + gt_labels
-    pred_idx, gt_idx = same_group_pairs(pred_key, gt_key)
+    pred_boxes, gt_boxes, pred_labels, gt_labels, pred_idx, gt_idx = _candidate_pairs(
+        pred_boxes, pred_labels, pred_groups, gt_boxes, gt_labels, gt_groups, len(class_names)
+    )
     iou = paired_box_iou_3d(pred_boxes[pred_idx], gt_boxes[gt_idx])
     best_iou, best_gt = best_match(len(pred_boxes), pred_idx, gt_idx, iou)
 
@@ -159,12 +166,9 @@ def tp_errors(
 
     Returns ``{class: {"n_tp", "ATE", "ASE", "AOE"}}`` for every class with ground truth; the errors are None for a
     class without a true positive at ``distance`` metres."""
-    pred_boxes = np.asarray(pred_boxes, np.float64).reshape(-1, 7)
-    gt_boxes = np.asarray(gt_boxes, np.float64).reshape(-1, 7)
-    pred_labels, gt_labels = np.asarray(pred_labels, np.int64), np.asarray(gt_labels, np.int64)
-    n_classes = len(class_names)
-    pred_key = np.asarray(pred_groups, np.int64) * n_classes + pred_labels
-    pred_idx, gt_idx = same_group_pairs(pred_key, np.asarray(gt_groups, np.int64) * n_classes + gt_labels)
+    pred_boxes, gt_boxes, pred_labels, gt_labels, pred_idx, gt_idx = _candidate_pairs(
+        pred_boxes, pred_labels, pred_groups, gt_boxes, gt_labels, gt_groups, len(class_names)
+    )
     dist = np.linalg.norm(pred_boxes[pred_idx, :3] - gt_boxes[gt_idx, :3], axis=1)
     closeness, nearest = best_match(len(pred_boxes), pred_idx, gt_idx, distance - dist)  # > 0 iff nearer than distance
     out = {}
