@@ -506,6 +506,7 @@ def run_ablation(
     det_seeds: int = 1,
     jobs: int = 1,
     only: tuple[str, ...] = (),
+    seeds_for: dict[str, int] | None = None,
     split: str = "val_unseen",
     budget: str = "",
     dry_run: bool = False,
@@ -515,17 +516,25 @@ def run_ablation(
     """Complete every run of ``table`` (rows named in ``only``, or all) under ``out`` and return the table (the
     content of ``<table>.json``) with the step counts. ``det_base`` is the detector config of the untrained store
     (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
-    detector seed ``i mod det_seeds``. ``dry_run``: print the plan, write ``out/configs/<key>.yaml``, run nothing."""
+    detector seed ``i mod det_seeds``; ``seeds_for[name]`` replaces ``seeds`` for that row (e.g. three seeds for the
+    comparison the table is about, one for the others). ``dry_run``: print the plan, write ``out/configs/<key>.yaml``,
+    run nothing."""
     rows, source = table_rows(table)
+    seeds_for = dict(seeds_for or {})
     if dataset not in DATASETS:
         raise InputError(f"--dataset {dataset}: expected one of {', '.join(DATASETS)}")
-    if seeds < 1 or det_seeds < 1 or jobs < 1:
-        raise InputError(f"--seeds {seeds} / --det-seeds {det_seeds} / --jobs {jobs}: expected >= 1")
-    unknown = set(only) - {r.name for r in rows}
-    if unknown:
+    if seeds < 1 or det_seeds < 1 or jobs < 1 or any(n < 1 for n in seeds_for.values()):
         raise InputError(
-            f"--rows {', '.join(sorted(unknown))}: not in table {table} (choose from {', '.join(r.name for r in rows)})"
+            f"--seeds {seeds} / --det-seeds {det_seeds} / --jobs {jobs} / --seeds-for "
+            f"{' '.join(f'{k}={n}' for k, n in seeds_for.items()) or '-'}: expected >= 1"
         )
+    for flag, names in (("--rows", set(only)), ("--seeds-for", set(seeds_for))):
+        unknown = names - {r.name for r in rows}
+        if unknown:
+            raise InputError(
+                f"{flag} {', '.join(sorted(unknown))}: not in table {table} "
+                f"(choose from {', '.join(r.name for r in rows)})"
+            )
     rows = tuple(r for r in rows if not only or r.name in only)
     if not Path(data, "connectivity").is_dir():
         raise InputError(f"--data {data}: no connectivity folder (expected a world written by 'm3d2 synth')")
@@ -589,7 +598,7 @@ def run_ablation(
     specs: dict[str, NavRun] = {}
     for r in rows:
         runs, infos = [], []
-        for i, cfg in enumerate(row_configs(base, r, seeds)):
+        for i, cfg in enumerate(row_configs(base, r, seeds_for.get(r.name, seeds))):
             info = {}
             if r.bev == "given":
                 row_bev = bev
@@ -609,8 +618,10 @@ def run_ablation(
     states = {k: run_state(out / "runs" / k) for k in specs}
     counts = {s: sum(v == s for v in states.values()) for s in ("finished", "partial", "missing")}
     total = sum(len(runs) for _, runs, _ in plan)
+    per_row = sorted({len(runs) for _, runs, _ in plan})
+    seeds_text = "/".join(map(str, per_row)) + (" seeds" if per_row != [1] else " seed")
     echo(
-        f"{table}: {len(rows)} rows x {seeds} seed{'s' if seeds > 1 else ''} = {total} navigator runs, "
+        f"{table}: {len(rows)} rows x {seeds_text} = {total} navigator runs, "
         f"{len(specs)} distinct: {counts['finished']} finished, {counts['partial']} to resume, "
         f"{counts['missing']} to train; {_estimate(out, states, base, jobs)}"
     )
@@ -674,7 +685,7 @@ def run_ablation(
         echo(
             f"[{n}/{len(plan)}] {table} {r.name}: "
             + "  ".join(f"{LABELS[k]} {100 * m[k]:.2f}" for k in metrics)
-            + f"  ({seeds} seed{'s' if seeds > 1 else ''})"
+            + f"  ({len(runs)} seed{'s' if len(runs) > 1 else ''})"
         )
     result = {
         "table": table,

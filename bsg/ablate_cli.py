@@ -2,6 +2,8 @@
 
     bsg ablate --table components --seeds 3 --budget small --dataset r2r --data WORLD --bev BEV --pano PANO \
         --shards BUILD --out ablate/                                   # + --objects OBJ on REVERIE
+    bsg ablate --table components --rows "basic agent" "full model" "BSG branch only" --seeds 3 \
+        --seeds-for "BSG branch only=1" ...                            # three seeds where the comparison needs them
     bsg ablate --table neighbourhood|bev-update|decision ... --out ablate/ [--jobs 2] [--set train.max_steps=200]
     bsg ablate --table z|targets --shards BUILD ... --out ablate/      # retrain the detector per variant
     bsg ablate --table bev-models --shards BUILD --depth-shards BUILD_DEPTH ... --out ablate/
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 
 from bsg.ablate import BUDGETS, DATASETS, TABLES, run_ablation, write_table
+from bsg.det.table_cli import parse_seeds_for
 from bsg.navigator.config import NavConfig
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
@@ -26,6 +29,13 @@ from m3d2.errors import InputError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--table", required=True, help=f"which ablation: {', '.join(TABLES)}")
     parser.add_argument("--seeds", type=int, default=3, help="navigator runs per row: train.seed, +1, ... (default 3)")
+    parser.add_argument(
+        "--seeds-for",
+        action="append",
+        default=[],
+        metavar="ROW=N",
+        help="runs of one row instead of --seeds, e.g. 'BSG branch only=1' (repeatable)",
+    )
     parser.add_argument(
         "--budget",
         default="small",
@@ -99,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         det_seeds=args.det_seeds,
         jobs=args.jobs,
         only=tuple(args.rows),
+        seeds_for=parse_seeds_for(args.seeds_for, "row"),
         split=args.split,
         budget=args.budget,
         dry_run=args.dry_run,

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano
 from pretrain_fixtures import FakeObjects
 
@@ -248,6 +249,21 @@ def test_dry_run_writes_the_configs_and_runs_nothing(tiny_world, stores, tmp_pat
     configs = sorted((tmp_path / "configs").glob("*.yaml"))
     assert len(configs) == 6 and "max_steps: 1" in configs[0].read_text()  # nav_paper + the tests' --set
     assert not (tmp_path / "runs").exists()
+
+
+def test_seeds_for_gives_one_row_its_own_number_of_seeds(tiny_world, stores, tmp_path, capsys):
+    args = _args("decision", tiny_world, tmp_path, stores, "--dry-run", "--seeds", "3", "--rows", "basic agent",
+                 "grid only", "--seeds-for", "grid only=1")  # fmt: skip
+    assert bsg_main(args) == 0
+    assert "2 rows x 1/3 seeds = 4 navigator runs, 4 distinct" in capsys.readouterr().out
+    seeds = sorted(yaml.safe_load(p.read_text())["train"]["seed"] for p in (tmp_path / "configs").glob("*.yaml"))
+    assert seeds == [0, 0, 1, 2]  # basic agent seeds 0-2, grid only seed 0
+    for extra, expected in ((("--seeds-for", "nope=1"), "--seeds-for nope: not in table decision"),
+                            (("--seeds-for", "grid only=0"), "--seeds-for grid only=0: expected >= 1"),
+                            (("--seeds-for", "grid only"), "--seeds-for grid only: expected NAME=N (a row name")):
+        assert bsg_main(_args("decision", tiny_world, tmp_path / "x", stores, "--dry-run", *extra)) == 2
+        err = capsys.readouterr().err
+        assert expected in err and err.count("\n") == 1, (expected, err)
 
 
 def test_markdown_shows_percent_mean_std_and_the_paper():

@@ -47,13 +47,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action="store_true", help="show the training / prediction progress")
 
 
-def parse_seeds_for(items: list[str]) -> dict[str, int]:
-    """``["BEVFormer=2", "Z=2=3"]`` -> ``{"BEVFormer": 2, "Z=2": 3}`` (the count follows the last ``=``)."""
+def parse_seeds_for(items: list[str], what: str = "variant") -> dict[str, int]:
+    """``["BEVFormer=2", "Z=2=3"]`` -> ``{"BEVFormer": 2, "Z=2": 3}`` (the count follows the last ``=``); ``what``
+    names the thing counted in the error (a variant here, a row in ``bsg ablate``)."""
     out = {}
     for item in items:
         name, sep, n = item.rpartition("=")
         if not sep or not name or not n.isdigit():
-            raise InputError(f"--seeds-for {item}: expected NAME=N (a variant name and a whole number)")
+            raise InputError(f"--seeds-for {item}: expected NAME=N (a {what} name and a whole number)")
         out[name] = int(n)
     return out
 
