@@ -96,7 +96,9 @@ def test_tables_hold_the_papers_rows():
     assert [r.name for r in models] == ["LSS", "BEVDepth", "BEVFormer", "BEVFormer + depth aux"]
     assert [r.paper.get("reverie", {}).get("rgs") for r in models] == [0.3319, 0.3413, 0.3536, None]
     targets, _ = table_rows("targets")
-    assert {r.name: r.paper["r2r"]["sr"] for r in targets} == {"OBB": 0.74, "AABB": 0.73}
+    assert {r.name: r.paper.get("r2r", {}).get("sr") for r in targets} == {"OBB": 0.74, "AABB": 0.73,
+                                                                          "OBB, sincos4": None}  # fmt: skip
+    assert targets[2].det.overrides == ("model.box_mode=obb", "model.yaw_code=sincos4")
     assert "AABB annotations" in targets[1].paper["note"]
 
 

@@ -92,6 +92,8 @@ TABLES: dict[str, tuple[Variant, ...]] = {
     "targets": (
         Variant("OBB", ("model.box_mode=obb",), _paper(0.299, 0.488, _TO)),
         Variant("AABB", ("model.box_mode=aabb",), _paper(0.266, 0.491, _TO, _STAR)),
+        # not in the paper: oriented boxes with the yaw written modulo a quarter turn (bsg.det.boxes.quarter_turn_form)
+        Variant("OBB, sincos4", ("model.box_mode=obb", "model.yaw_code=sincos4")),
     ),
 }
 
