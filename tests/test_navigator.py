@@ -18,6 +18,7 @@ from bsg.nav.env import NavEnv
 from bsg.nav.evaluate import evaluate_file
 from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
+from bsg.navigator import navigate as navigate_module
 from bsg.navigator.agent import Agent, Stores, demonstrator_target, nearest_direction
 from bsg.navigator.bsg_ops import backtrack, node_embeddings, overlap_masks, pooling_weights
 from bsg.navigator.config import load_config
@@ -405,6 +406,41 @@ def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     assert set(summary) >= {"sr", "spl", "ndtw"}
     with pytest.raises(InputError, match="trained on r2r"):
         navigate(str(tmp_path / "b" / "best.pt"), tiny_world, "reverie", "val_unseen", stores)
+
+
+def test_navigate_changes_the_decision_rule_of_trained_weights(nav, tiny_world, tmp_path, monkeypatch):
+    """--set policy.bsg_weight=1 / 0 decides by the BSG / panoramic branch of the same weights; weights stay fixed."""
+    world, stores = nav
+    cfg = load_config(None, SMALL + ["train.max_steps=2", "train.eval_every=2", "data.val_episodes=2"])
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "run", **QUIET)
+    ckpt = str(tmp_path / "run" / "best.pt")
+    seen = []
+    real_load = navigate_module.load_navigator
+
+    def recording_load(*args, **kwargs):
+        model, *rest = real_load(*args, **kwargs)
+        step = model.step
+
+        def recorded(text, mask, s):
+            out = step(text, mask, s)
+            seen.append(out)
+            return out
+
+        model.step = recorded
+        return (model, *rest)
+
+    monkeypatch.setattr(navigate_module, "load_navigator", recording_load)
+    for overrides, branch in ((["policy.bsg_weight=1.0"], "bsg"), (["policy.bsg_weight=0"], "pano")):
+        seen.clear()
+        navigate(ckpt, tiny_world, "r2r", "val_unseen", stores, overrides=overrides)
+        assert seen and all(torch.allclose(o["logits"], o[branch]) for o in seen), overrides
+    seen.clear()
+    navigate(ckpt, tiny_world, "r2r", "val_unseen", stores)  # the trained 0.7 / 0.3
+    assert not all(torch.allclose(o["logits"], o["bsg"]) for o in seen)
+    for bad, expected in (("model.hidden=64", "model.hidden cannot change after training"),
+                          ("policy.bsg_weight=2", "policy.bsg_weight")):  # fmt: skip
+        with pytest.raises(InputError, match=expected):
+            navigate(ckpt, tiny_world, "r2r", "val_unseen", stores, overrides=[bad])
 
 
 # -- DDP ----------------------------------------------------------------------------------------------------------

@@ -2,6 +2,10 @@
 
 bsg navigate --ckpt RUN/best.pt --data WORLD --dataset r2r --split val_unseen --bev BEV --pano PANO -o sub.json
 bsg eval-nav --data WORLD --dataset r2r --split val_unseen --preds sub.json
+bsg navigate ... --set policy.bsg_weight=1.0 -o bsg_only.json   # the same weights, decided by the BSG branch alone
+
+``--set`` changes the decision rule of a trained model: only the fields of :data:`INFERENCE_FIELDS`, which weigh,
+pool or fall back on the scores the weights produce (no parameter depends on them).
 """
 
 from __future__ import annotations
@@ -15,10 +19,22 @@ from bsg.nav.env import NavEnv
 from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
+from bsg.navigator.config import NavConfig
 from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy
 from bsg.navigator.stores import add_store_arguments, open_stores
+from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
 from m3d2.errors import InputError
+
+INFERENCE_FIELDS = (
+    "policy.bsg_weight",
+    "policy.fuse_weight",
+    "policy.decision",
+    "policy.pooling",
+    "policy.gaussian_var",
+    "policy.gaussian_unit",
+    "policy.return_to_best",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,10 +44,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--out", required=True, help="submission JSON to write")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="policy.KEY=VALUE",
+        help=f"change the trained model's decision rule (repeatable): {', '.join(INFERENCE_FIELDS)}",
+    )
 
 
-def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu") -> list[dict]:
+def decision_overrides(cfg: NavConfig, overrides) -> NavConfig:
+    """``cfg`` with ``section.key=value`` items applied, each one of :data:`INFERENCE_FIELDS`."""
+    for item in overrides:
+        key = item.partition("=")[0].strip()
+        if key not in INFERENCE_FIELDS:
+            raise InputError(
+                f"--set {item}: {key} cannot change after training (choose from {', '.join(INFERENCE_FIELDS)})"
+            )
+    return apply_overrides(cfg, overrides)
+
+
+def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu",
+             overrides=()) -> list[dict]:
+    """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``)."""
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
+    if overrides:
+        cfg = decision_overrides(cfg, overrides)
+        model.cfg = cfg  # the model reads the branch and fusion weights from its config at every step
     if cfg.train.threads:  # the run's thread count: small matrices, and no oversubscription beside other runs
         torch.set_num_threads(cfg.train.threads)
     if meta["dataset"] != dataset:
@@ -50,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--batch-size must be >= 1")
     stores = open_stores(args.bev, args.pano, args.objects)
     entries = navigate(args.ckpt, args.data, args.dataset, args.split, stores, args.batch_size,
-                       resolve_device(args.device))
+                       resolve_device(args.device), args.set)
     write_submission(args.out, entries)
     print(f"navigator on {args.dataset} {args.split}: {len(entries)} trajectories -> {args.out}")
     return 0
