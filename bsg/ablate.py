@@ -59,7 +59,7 @@ DATASETS = ("r2r", "reverie")
 NAV_METRICS = {"r2r": ("sr", "spl"), "reverie": ("sr", "spl", "rgs", "rgspl")}
 DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
 LABELS = {"sr": "SR", "spl": "SPL", "rgs": "RGS", "rgspl": "RGSPL"}
-BUDGETS = {"small": ("nav_demo", "det_demo"), "paper": ("nav_paper", "det_paper")}
+BUDGETS = {"small": ("nav_demo", "det_demo", "pretrain_demo"), "paper": ("nav_paper", "det_paper", "pretrain_paper")}
 DET_TABLES = {"bev-models": "view-transformers", "z": "z", "targets": "targets"}  # ours -> bsg.det.table's
 
 
@@ -75,6 +75,7 @@ class Row:
     bev: str = "given"
     det: object = None  # a bsg.det.table.Variant for the detector tables
     note: str = ""
+    init: str = ""  # "pretrain": finetuned from a ``bsg pretrain`` run (the pretraining table)
 
 
 def _paper(reverie: tuple[float, float, float], r2r: tuple[float, float], note: str = "") -> dict:
@@ -127,6 +128,13 @@ NAV_TABLES: dict[str, dict] = {
         "rows": (
             Row("w/o BEV updating", ("policy.bev_update=false",), _paper((50.30, 34.05, 35.05), (72.29, 60.77))),
             Row("w/ BEV updating", ("policy.bev_update=true",), _FULL),
+        ),
+    },
+    "pretraining": {
+        "source": "not a table of the paper: its every row is pretrained (sec. 3.3); the issue's with / without",
+        "rows": (
+            Row("from scratch", (), {}, note="the paper reports no row without pretraining"),
+            Row("pretrained", (), _FULL, init="pretrain"),
         ),
     },
     "decision": {
@@ -235,18 +243,65 @@ def world_digest(data: str | os.PathLike, dataset: str) -> str:
     return h.hexdigest()
 
 
-def key_inputs(cfg: NavConfig, dataset: str, world: str, stores: dict[str, str]) -> dict:
-    """What a navigator run's key hashes (``train.threads`` left out: an execution setting)."""
+def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> dict:
+    """What a navigator (or pretraining) run's key hashes (``train.threads`` left out: an execution setting);
+    ``init`` the key of the pretraining run it starts from, when it does."""
     config = to_dict(cfg)
     config["train"] = {k: v for k, v in config["train"].items() if k != "threads"}
-    return {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
+    inputs = {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
+    return inputs | ({"init": init} if init else {})
 
 
-def nav_key(cfg: NavConfig, dataset: str, world: str, stores: dict[str, str]) -> str:
+def nav_key(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> str:
     """16 hex digits naming the run of ``cfg`` on ``dataset`` of the world with digest ``world`` reading the stores
-    with digests ``stores`` (name -> digest)."""
-    blob = json.dumps(key_inputs(cfg, dataset, world, stores), sort_keys=True)
+    with digests ``stores`` (name -> digest), started from the pretraining run with key ``init`` (if any)."""
+    blob = json.dumps(key_inputs(cfg, dataset, world, stores, init), sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def pretrain_config(pre_base, cfg: NavConfig, index: int, pre_seeds: int):
+    """The pretraining config of navigator seed ``index``: ``pre_base`` with the navigator's model and policy (so
+    that ``--init`` loads strictly) and ``train.seed`` = base seed + ``index mod pre_seeds``."""
+    return replace(
+        pre_base,
+        model=cfg.model,
+        policy=cfg.policy,
+        train=replace(pre_base.train, seed=pre_base.train.seed + index % pre_seeds),
+    )
+
+
+def pretrain_stores(dataset: str, bev, pano, objects) -> dict[str, str]:
+    """The stores pretraining reads: BEV and panoramic, and the object store whenever given (MRC's labels on every
+    dataset, the object tokens on REVERIE)."""
+    return {k: str(v) for k, v in (("bev", bev), ("pano", pano), ("objects", objects)) if v}
+
+
+def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, str], folder: Path, inputs: dict,
+                          progress: bool = False) -> bool:  # fmt: skip
+    """Pretrain (or resume) ``pre_cfg`` into ``folder`` unless it is finished; whether it trained now."""
+    from bsg.navigator.pretrain import pretrain
+
+    state = run_state(folder)
+    if state == "finished":
+        return False
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(
+        folder / "ablate.json", {**inputs, "store_paths": {k: provenance_path(v, folder) for k, v in stores.items()}}
+    )
+    summary = pretrain(
+        pre_cfg,
+        data,
+        dataset,
+        open_stores(stores.get("bev"), stores.get("pano"), stores.get("objects")),
+        folder,
+        resume=state == "partial",
+        store_paths=stores,
+        progress=progress,
+        echo=print if progress else lambda s: None,
+    )
+    if not summary.get("finished"):
+        raise InputError(f"{folder}: pretraining stopped by {summary.get('stopped_by')}, not finished")
+    return True
 
 
 def row_configs(base: NavConfig, row: Row, seeds: int) -> list[NavConfig]:
@@ -277,6 +332,7 @@ class NavSteps:
     evaluated: int = 0
     det: object = None
     untrained: int = 0
+    pretrained: int = 0
 
     def add(self, other: NavSteps) -> None:
         self.trained += other.trained
@@ -292,6 +348,7 @@ class NavRun:
     cfg: NavConfig
     stores: dict
     inputs: dict
+    init: str | None = None  # the pretraining checkpoint it starts from (train-nav --init)
 
 
 def run_state(run: Path) -> str:
@@ -333,7 +390,15 @@ def complete_nav_run(
         write_json(run / "ablate.json", {**spec.inputs, "store_paths": store_paths})
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
-            spec.cfg, data, dataset, stores, run, resume=state == "partial", store_paths=spec.stores, **quiet
+            spec.cfg,
+            data,
+            dataset,
+            stores,
+            run,
+            resume=state == "partial",
+            init=spec.init,
+            store_paths=spec.stores,
+            **quiet,
         )
         if not summary.get("finished"):
             raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
@@ -507,6 +572,8 @@ def run_ablation(
     jobs: int = 1,
     only: tuple[str, ...] = (),
     seeds_for: dict[str, int] | None = None,
+    pre_base=None,
+    pre_seeds: int = 1,
     split: str = "val_unseen",
     budget: str = "",
     dry_run: bool = False,
@@ -523,9 +590,9 @@ def run_ablation(
     seeds_for = dict(seeds_for or {})
     if dataset not in DATASETS:
         raise InputError(f"--dataset {dataset}: expected one of {', '.join(DATASETS)}")
-    if seeds < 1 or det_seeds < 1 or jobs < 1 or any(n < 1 for n in seeds_for.values()):
+    if seeds < 1 or det_seeds < 1 or pre_seeds < 1 or jobs < 1 or any(n < 1 for n in seeds_for.values()):
         raise InputError(
-            f"--seeds {seeds} / --det-seeds {det_seeds} / --jobs {jobs} / --seeds-for "
+            f"--seeds {seeds} / --det-seeds {det_seeds} / --pretrain-seeds {pre_seeds} / --jobs {jobs} / --seeds-for "
             f"{' '.join(f'{k}={n}' for k, n in seeds_for.items()) or '-'}: expected >= 1"
         )
     for flag, names in (("--rows", set(only)), ("--seeds-for", set(seeds_for))):
@@ -552,6 +619,9 @@ def run_ablation(
             raise InputError(f"--shards {shards}: no such build folder (expected a 'm3d2 build' output)")
         if det_base is None:
             raise InputError(f"--table {table}: row(s) {names} need a detector config (--det-config)")
+    pre_rows = [r.name for r in rows if r.init == "pretrain"]
+    if pre_rows and pre_base is None:
+        raise InputError(f"--table {table}: row(s) {', '.join(pre_rows)} need a pretraining config (--pretrain-config)")
     if depth_shards is None and any(r.det is not None and r.det.depth for r in rows):
         raise InputError(
             f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
@@ -596,6 +666,7 @@ def run_ablation(
 
     plan: list[tuple[Row, list[NavRun], list[dict]]] = []
     specs: dict[str, NavRun] = {}
+    pretrains: dict[str, tuple] = {}  # key -> (config, stores, folder, inputs): the pretraining runs, trained first
     for r in rows:
         runs, infos = [], []
         for i, cfg in enumerate(row_configs(base, r, seeds_for.get(r.name, seeds))):
@@ -609,8 +680,20 @@ def run_ablation(
                 row_bev = info["store"]
             paths = needed_stores(cfg, dataset, row_bev, pano, objects)
             store_digests = {k: (digest(p) if Path(p).exists() else p) for k, p in paths.items()}
-            key = nav_key(cfg, dataset, world, store_digests)
-            spec = specs.setdefault(key, NavRun(key, cfg, paths, key_inputs(cfg, dataset, world, store_digests)))
+            init_key = init = None
+            if r.init == "pretrain":
+                pre_cfg = pretrain_config(pre_base, cfg, i, pre_seeds)
+                pre_paths = pretrain_stores(dataset, row_bev, pano, objects)
+                pre_digests = {k: (digest(p) if Path(p).exists() else p) for k, p in pre_paths.items()}
+                init_key = nav_key(pre_cfg, dataset, world, pre_digests)
+                folder = out / "pretrain" / init_key
+                pre_inputs = key_inputs(pre_cfg, dataset, world, pre_digests)
+                pretrains.setdefault(init_key, (pre_cfg, pre_paths, folder, pre_inputs))
+                init = str(folder)  # its checkpoint once it is trained (below)
+                info = {**info, "pretrain_run": _rel(folder, out), "pretrain_seed": pre_cfg.train.seed}
+            key = nav_key(cfg, dataset, world, store_digests, init_key)
+            inputs = key_inputs(cfg, dataset, world, store_digests, init_key)
+            spec = specs.setdefault(key, NavRun(key, cfg, paths, inputs, init))
             runs.append(spec)
             infos.append(info)
         plan.append((r, runs, infos))
@@ -625,15 +708,29 @@ def run_ablation(
         f"{len(specs)} distinct: {counts['finished']} finished, {counts['partial']} to resume, "
         f"{counts['missing']} to train; {_estimate(out, states, base, jobs)}"
     )
+    if pretrains:
+        todo = [pre for pre in pretrains.values() if run_state(pre[2]) != "finished"]
+        minutes = sum(pre[0].train.max_minutes for pre in todo)
+        echo(
+            f"first {len(pretrains)} pretraining run{'s' if len(pretrains) > 1 else ''} in this process, "
+            f"{len(todo)} to train" + (f" (at most {minutes:.1f} min: train.max_minutes)" if todo and minutes else "")
+        )
     if dry_run:
         for key, spec in specs.items():
             write_text_atomic(out / "configs" / f"{key}.yaml", to_yaml(spec.cfg))
+        for key, (pre_cfg, *_) in pretrains.items():
+            write_text_atomic(out / "configs" / f"pretrain-{key}.yaml", to_yaml(pre_cfg))
         echo(
-            f"dry run: wrote {len(specs)} configs to {out / 'configs'} (keys of the detector rows are final only "
-            f"once their stores exist)"
+            f"dry run: wrote {len(specs)} configs to {out / 'configs'}"
+            + (f" and {len(pretrains)} pretraining configs (pretrain-<key>.yaml)" if pretrains else "")
+            + " (keys of the detector rows are final only once their stores exist)"
         )
         return {"table": table, "dry_run": True, "runs": {k: s.stores for k, s in specs.items()}}, steps
 
+    for n, (pre_cfg, pre_paths, folder, pre_inputs) in enumerate(pretrains.values(), 1):
+        echo(f"pretraining {n}/{len(pretrains)} (seed {pre_cfg.train.seed}): {_rel(folder, out)} ({run_state(folder)})")
+        steps.pretrained += complete_pretrain_run(pre_cfg, data, dataset, pre_paths, folder, pre_inputs, progress)
+    specs = {k: replace(s, init=str(checkpoint_of(Path(s.init)))) if s.init else s for k, s in specs.items()}
     results, nav_steps = run_pending(list(specs.values()), data, dataset, out, split, jobs, progress, echo)
     steps.add(nav_steps)
     metrics = NAV_METRICS[dataset]
@@ -652,7 +749,9 @@ def run_ablation(
                 "metrics": {k: float(summary[k]) for k in metrics},
                 "summary": {k: float(v) for k, v in summary.items()},  # every eval-nav metric (TL, NE, OSR, ...)
             }
-            entry |= {k: v for k, v in info.items() if k in ("det_run", "det_seed", "det")}
+            entry |= {
+                k: v for k, v in info.items() if k in ("det_run", "det_seed", "det", "pretrain_run", "pretrain_seed")
+            }
             if r.bev != "given":
                 entry["bev_store"] = _rel(Path(info["store"]), out)
             per_seed.append(entry)
@@ -661,6 +760,7 @@ def run_ablation(
             "name": r.name,
             "overrides": list(r.overrides),
             "bev": r.bev,
+            "init": r.init,
             "seeds": [e["seed"] for e in per_seed],
             "runs": [e["run"] for e in per_seed],
             "configs": [e["config"] for e in per_seed],
@@ -698,6 +798,7 @@ def run_ablation(
         "det_metrics": list(DET_METRICS) if table in DET_TABLES else [],
         "base_config": to_dict(base),
         "det_base_config": None if not det_rows else _det_dict(det_base),
+        "pretrain_base_config": to_dict(pre_base) if pre_rows else None,
         "world": {"path": provenance_path(data, out), "digest": world},
         "stores": {
             k: {"path": provenance_path(p, out), "digest": digest(str(p))}

@@ -67,6 +67,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a navigator config field for every row (repeatable)",
     )
     parser.add_argument(
+        "--pretrain-config",
+        help="pretraining base config of the pretrained rows instead of the budget's (pretrain_demo, pretrain_paper)",
+    )
+    parser.add_argument(
+        "--pretrain-set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a pretraining config field (repeatable; model and policy always follow the navigator's)",
+    )
+    parser.add_argument(
+        "--pretrain-seeds",
+        type=int,
+        default=1,
+        help="pretraining runs; navigator seed i starts from pretraining seed i mod N (default 1)",
+    )
+    parser.add_argument(
         "--det-set",
         action="append",
         default=[],
@@ -86,13 +103,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.table not in TABLES:
         raise InputError(f"--table {args.table}: unknown (choose from {', '.join(TABLES)})")
-    nav_name, det_name = BUDGETS[args.budget]
+    nav_name, det_name, pre_name = BUDGETS[args.budget]
     base = load_config(NavConfig, args.config or nav_name, args.set)
     det_base = None
     if args.shards or args.det_config or args.det_set:
         from bsg.det.config import DetConfig
 
         det_base = load_config(DetConfig, args.det_config or det_name, args.det_set)
+    pre_base = None
+    if args.table == "pretraining" or args.pretrain_config or args.pretrain_set:
+        from bsg.navigator.pretrain_config import PretrainConfig
+
+        pre_base = load_config(PretrainConfig, args.pretrain_config or pre_name, args.pretrain_set)
     result, steps = run_ablation(
         args.table,
         base,
@@ -110,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         only=tuple(args.rows),
         seeds_for=parse_seeds_for(args.seeds_for, "row"),
+        pre_base=pre_base,
+        pre_seeds=args.pretrain_seeds,
         split=args.split,
         budget=args.budget,
         dry_run=args.dry_run,
@@ -126,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(
         f"ran: {steps.trained} navigator trainings, {steps.navigated} navigations, {steps.evaluated} evaluations"
-        f"{det_line}, {steps.untrained} untrained BEV stores; wrote {', '.join(map(str, paths))}"
+        f"{det_line}, {steps.untrained} untrained BEV stores, {steps.pretrained} pretrainings; wrote "
+        f"{', '.join(map(str, paths))}"
     )
     return 0

@@ -32,8 +32,9 @@ from bsg.det.config import load_config as load_det_config
 from bsg.det.table import TABLES as DET_VARIANTS
 from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
 from bsg.nav.world import NavWorld
-from bsg.navigator.config import load_config
+from bsg.navigator.config import load_config, to_dict
 from bsg.navigator.engine import train
+from bsg.navigator.pretrain_config import load_config as load_pretrain_config
 from bsg.navigator.stores import open_stores
 from m3d2.errors import InputError
 
@@ -41,9 +42,12 @@ from m3d2.errors import InputError
 NAV = [*TINY_NAVIGATOR, "train.max_steps=1", "train.batch_size=2", "train.eval_every=1000", "train.ckpt_every=1000",
        "train.log_every=1", "train.max_minutes=0", "data.val_episodes=2", "policy.max_actions=2"]  # fmt: skip
 DET = ["train.max_steps=2", "train.eval_every=1000", "train.ckpt_every=1000", "train.log_every=1"]
-ROW_KEYS = {"name", "overrides", "bev", "seeds", "runs", "configs", "checkpoints", "mean", "std", "per_seed", "paper"}
+ROW_KEYS = {"name", "overrides", "bev", "init", "seeds", "runs", "configs", "checkpoints", "mean", "std", "per_seed",
+            "paper"}  # fmt: skip
 TABLE_KEYS = {"table", "source", "dataset", "split", "budget", "units", "metrics", "det_metrics", "base_config",
-              "det_base_config", "world", "stores", "rows"}  # fmt: skip
+              "det_base_config", "pretrain_base_config", "world", "stores", "rows"}  # fmt: skip
+PRE = ["train.max_steps=2", "train.batch_size=2", "train.eval_every=2", "train.ckpt_every=2", "train.log_every=1",
+       "train.max_minutes=0", "data.val_episodes=2"]  # fmt: skip
 QUIET = {"echo": lambda s: None}
 
 
@@ -76,7 +80,10 @@ def _mtimes(out):
 
 
 def test_tables_hold_the_papers_rows():
-    assert TABLES == ("components", "neighbourhood", "bev-update", "decision", "bev-models", "z", "targets")
+    assert TABLES == ("components", "neighbourhood", "bev-update", "pretraining", "decision", "bev-models", "z",
+                      "targets")  # fmt: skip
+    scratch, pretrained = table_rows("pretraining")[0]
+    assert (scratch.init, pretrained.init) == ("", "pretrain") and scratch.overrides == pretrained.overrides == ()
     rows, source = table_rows("components")
     assert "table:Component" in source
     assert [r.paper["reverie"]["sr"] for r in rows] == [0.4698, 0.3903, 0.4925, 0.5212]
@@ -220,6 +227,42 @@ def test_an_interrupted_run_resumes_and_finished_ones_are_kept(tiny_world, store
     records = [json.loads(line) for line in open(folder / "log.jsonl")]
     assert [r["step"] for r in records if "loss" in r] == [1, 2]  # step 1 kept, step 2 trained on resume
     assert {p: p.stat().st_mtime_ns for p in kept.rglob("*") if p.is_file()} == before
+
+
+def test_pretraining_table_finetunes_every_seed_from_a_content_addressed_pretraining(tiny_world, stores, tmp_path):
+    torch.set_num_threads(1)
+    base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
+    out = tmp_path / "ablate"
+    run = dict(seeds=2, pre_base=load_pretrain_config("pretrain_demo", PRE), **stores, **QUIET)
+    result, steps = run_ablation("pretraining", base, "r2r", str(tiny_world), out, **run)
+    assert (steps.pretrained, steps.trained) == (1, 4)
+    scratch, pretrained = result["rows"]
+    assert (scratch["init"], pretrained["init"]) == ("", "pretrain")
+    assert set(scratch["runs"]).isdisjoint(pretrained["runs"])  # same config and seed, another start: another key
+    assert all("pretrain_run" not in e for e in scratch["per_seed"])
+    (pre_run,) = {e["pretrain_run"] for e in pretrained["per_seed"]}  # both seeds start from the one pretraining
+    pre_cfg = yaml.safe_load((out / pre_run / "config.yaml").read_text())
+    assert pre_cfg["model"] == to_dict(base.model) and pre_cfg["policy"] == to_dict(base.policy)
+    assert pre_cfg["train"]["max_steps"] == 2 and pre_cfg["optim"]["lr"] == 1e-4  # pretrain_demo's, not nav_demo's
+    for e in pretrained["per_seed"]:
+        init = json.loads((out / e["run"] / "run.json").read_text())["init"]
+        assert (out / e["run"] / init).resolve() == (out / pre_run / "best.pt").resolve()
+    for e in scratch["per_seed"]:
+        assert json.loads((out / e["run"] / "run.json").read_text())["init"] is None
+    # the first losses differ only by the start: the pretrained weights against a fresh initialisation
+    logs = [(out / r["runs"][0] / "log.jsonl").read_text().splitlines() for r in (scratch, pretrained)]
+    first = [json.loads(lines[0])["loss"] for lines in logs]
+    assert first[0] != first[1]
+    again, steps = run_ablation("pretraining", base, "r2r", str(tiny_world), out, **run)
+    assert (steps.pretrained, steps.trained) == (0, 0) and again == result
+    # a pretraining run per navigator seed: seed 1 gets its own, seed 0 keeps the one it had
+    two, steps = run_ablation("pretraining", base, "r2r", str(tiny_world), out, **{**run, "pre_seeds": 2},
+                              only=("pretrained",))  # fmt: skip
+    assert (steps.pretrained, steps.trained) == (1, 1)
+    assert [e["pretrain_seed"] for e in two["rows"][0]["per_seed"]] == [0, 1]
+    assert two["rows"][0]["runs"][0] == pretrained["runs"][0] and two["rows"][0]["runs"][1] != pretrained["runs"][1]
+    with pytest.raises(InputError, match="need a pretraining config"):
+        run_ablation("pretraining", base, "r2r", str(tiny_world), out, seeds=1, **stores, **QUIET)
 
 
 def test_bad_input_is_one_line_naming_what_was_expected(tiny_world, stores, tmp_path, capsys):

@@ -64,8 +64,9 @@ def decision_overrides(cfg: NavConfig, overrides) -> NavConfig:
     return apply_overrides(cfg, overrides)
 
 
-def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu",
-             overrides=()) -> list[dict]:
+def navigate(
+    ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu", overrides=()
+) -> list[dict]:
     """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``)."""
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
     if overrides:
@@ -79,8 +80,9 @@ def navigate(ckpt: str, data, dataset: str, split: str, stores, batch_size: int 
     world = NavWorld(data)
     episodes = load_episodes(world, dataset, split)
     budget = budget_of(cfg, dataset)
-    agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
-                  budget)
+    agent = Agent(
+        model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
+    )
     return run_policy(agent, episodes, batch_size)
 
 
@@ -88,8 +90,9 @@ def run(args: argparse.Namespace) -> int:
     if args.batch_size < 1:
         raise InputError("--batch-size must be >= 1")
     stores = open_stores(args.bev, args.pano, args.objects)
-    entries = navigate(args.ckpt, args.data, args.dataset, args.split, stores, args.batch_size,
-                       resolve_device(args.device), args.set)
+    entries = navigate(
+        args.ckpt, args.data, args.dataset, args.split, stores, args.batch_size, resolve_device(args.device), args.set
+    )
     write_submission(args.out, entries)
     print(f"navigator on {args.dataset} {args.split}: {len(entries)} trajectories -> {args.out}")
     return 0
