@@ -13,6 +13,7 @@ dataset, a digest of the world's task and connectivity files and a digest of eve
     DIR/runs/<key>/eval/<split>.json  ``bsg eval-nav``'s mean metrics (fractions, metres)
     DIR/det/runs/<key>/               detector tables: a ``bsg det-table`` run (train, m3d2 eval, BEV store)
     DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
+    DIR/pretrain/<key>/               the pretraining table: a ``bsg pretrain`` run its pretrained row starts from
     DIR/<table>.md, DIR/<table>.json, DIR/<table>.png
 
 Every step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from

@@ -8,10 +8,12 @@
     bsg ablate --table z|targets --shards BUILD ... --out ablate/      # retrain the detector per variant
     bsg ablate --table bev-models --shards BUILD --depth-shards BUILD_DEPTH ... --out ablate/
     bsg ablate --table decision --budget paper ... --out ablate_gpu/ --dry-run   # write the configs only
+    bsg ablate --table pretraining ... --objects OBJ --out ablate/     # from scratch vs finetuned from bsg pretrain
 
-``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows); ``--budget paper``: ``nav_paper`` /
-``det_paper``, the same code. Runs are content-addressed under DIR/runs/ (DIR/det/ for detectors) and every step
-is resumable (:mod:`bsg.ablate`); the table is DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
+``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows, ``pretrain_demo`` for the pretrained one);
+``--budget paper``: ``nav_paper`` / ``det_paper`` / ``pretrain_paper``, the same code. Runs are content-addressed
+under DIR/runs/ (DIR/det/ for detectors, DIR/pretrain/ for pretraining) and every step is resumable
+(:mod:`bsg.ablate`); the table is DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
 """
 
 from __future__ import annotations
