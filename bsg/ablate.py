@@ -713,7 +713,7 @@ def run_ablation(
         todo = [pre for pre in pretrains.values() if run_state(pre[2]) != "finished"]
         minutes = sum(pre[0].train.max_minutes for pre in todo)
         echo(
-            f"first {len(pretrains)} pretraining run{'s' if len(pretrains) > 1 else ''} in this process, "
+            f"pretraining first, in this process: {len(pretrains)} run{'s' if len(pretrains) > 1 else ''}, "
             f"{len(todo)} to train" + (f" (at most {minutes:.1f} min: train.max_minutes)" if todo and minutes else "")
         )
     if dry_run:
