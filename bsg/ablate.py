@@ -221,12 +221,17 @@ def file_fingerprint(path: str | os.PathLike) -> str:
 
 
 def store_digest(path: str | os.PathLike) -> str:
-    """A store folder: sha256 of its ``meta.json`` (what wrote it: checkpoint, config, revision) and the fingerprint
-    of ``features.npy``; a store file (a DUET ``.hdf5``): its fingerprint."""
+    """A store folder: sha256 of its ``meta.json`` (what wrote it: checkpoint, config, grid, views) without the
+    code revision it records (``git``), and the fingerprint of ``features.npy``; a store file (a DUET ``.hdf5``): its
+    fingerprint. The revision is left out so that a store extracted again at a later commit, byte for byte the same
+    features from the same checkpoint, keeps the keys of the runs that read it (their committed records resume a
+    table on a fresh machine); changed features change the fingerprint."""
     path = Path(path)
     if path.is_file():
         return file_fingerprint(path)
-    h = hashlib.sha256((path / "meta.json").read_bytes())
+    meta = json.loads((path / "meta.json").read_text())
+    meta.pop("git", None)
+    h = hashlib.sha256(json.dumps(meta, sort_keys=True).encode())
     h.update(file_fingerprint(path / "features.npy").encode())
     return h.hexdigest()
 
@@ -406,6 +411,11 @@ def complete_nav_run(
         steps.trained += 1
     _learning_curve(run)
     ckpt = checkpoint_of(run)
+    if not sub.exists() and not ckpt.exists():
+        raise InputError(
+            f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
+            "cannot be scored; remove the folder to retrain it"
+        )
     if not sub.exists():
         from bsg.nav.submission import write_submission
 

@@ -109,6 +109,24 @@ def test_tables_hold_the_papers_rows():
     assert "AABB annotations" in targets[1].paper["note"]
 
 
+def test_a_store_extracted_again_at_another_commit_keeps_its_digest(tiny_world, tmp_path):
+    """The digest ignores the code revision in meta.json, and sees the checkpoint and the features."""
+    bev = FakeBev(NavWorld(tiny_world))
+    keys = sorted(bev.keys())
+    feats = np.stack([bev.get(*k) for k in keys])
+
+    def store(name, meta, features=feats):
+        write_bev_store(tmp_path / name, keys, [features], bev.cell_centres, "float32", meta)
+        return store_digest(tmp_path / name)
+
+    first = store("a", {"checkpoint": "../det/best.pt", "git": "1111111"})
+    assert store("b", {"checkpoint": "../det/best.pt", "git": "2222222-dirty"}) == first
+    assert store("c", {"checkpoint": "../det2/best.pt", "git": "1111111"}) != first
+    changed = feats.copy()
+    changed[0, 0, 0] += 1.0
+    assert store("d", {"checkpoint": "../det/best.pt", "git": "1111111"}, changed) != first
+
+
 def test_the_default_switches_are_one_run_in_every_navigator_table(tiny_world, stores):
     base = load_config("nav_demo", NAV)
     world = world_digest(tiny_world, "r2r")
@@ -227,6 +245,33 @@ def test_an_interrupted_run_resumes_and_finished_ones_are_kept(tiny_world, store
     records = [json.loads(line) for line in open(folder / "log.jsonl")]
     assert [r["step"] for r in records if "loss" in r] == [1, 2]  # step 1 kept, step 2 trained on resume
     assert {p: p.stat().st_mtime_ns for p in kept.rglob("*") if p.is_file()} == before
+
+
+def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, stores, tmp_path, monkeypatch):
+    """The files a table commits (config, log, run.json, eval; no checkpoints) are a finished run in a new folder."""
+    import shutil
+
+    torch.set_num_threads(1)
+    base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
+    run = dict(seeds=1, only=("w/ BEV updating",), **stores, **QUIET)
+    first, _ = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", **run)
+    (name,) = first["rows"][0]["runs"]
+    record = tmp_path / "b" / name
+    record.mkdir(parents=True)
+    for f in ("config.yaml", "log.jsonl", "run.json"):
+        shutil.copy(tmp_path / "a" / name / f, record / f)
+    shutil.copytree(tmp_path / "a" / name / "eval", record / "eval")
+
+    def boom(*a, **k):
+        raise AssertionError("a restored record was recomputed")
+
+    monkeypatch.setattr(ablate, "train_nav", boom)
+    monkeypatch.setattr(ablate, "navigate", boom)
+    again, steps = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", **run)
+    assert (steps.trained, steps.navigated, steps.evaluated) == (0, 0, 0)
+    assert again["rows"][0]["mean"] == first["rows"][0]["mean"]
+    with pytest.raises(InputError, match="no best.pt or last.pt .* test cannot be scored"):
+        run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
 
 
 def test_pretraining_table_finetunes_every_seed_from_a_content_addressed_pretraining(tiny_world, stores, tmp_path):
