@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -239,3 +240,18 @@ def test_ray_local_mode_gives_the_same_bytes(built, build_world, tmp_path):
         ray.shutdown()
     assert result["complete"]
     assert tree_bytes(tmp_path / "ray") == tree_bytes(built)
+
+
+def test_a_folder_named_m3d2_where_the_build_runs_does_not_shadow_the_package(build_world, tmp_path):
+    """``m3d2 build --out m3d2 --workers 2`` in the folder that holds the output: the workers import the package,
+    not the output folder (Python 3.11's fork server puts its working directory first on its path)."""
+    script = Path(sys.executable).with_name("m3d2")
+    if not script.exists():
+        pytest.skip("no m3d2 console script next to this interpreter")
+    (tmp_path / "m3d2").mkdir()
+    scans = str(WorldPaths(build_world).scans_root)
+    done = subprocess.run([str(script), "build", "--scans", scans, "--out", "m3d2", "--workers", "2", "--quiet"],
+                          cwd=tmp_path, capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    manifest = json.loads((tmp_path / "m3d2" / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["totals"]["scans_ok"] == 3

@@ -163,20 +163,33 @@ if sys.platform != "win32":
         Process = _ForkServerWorker
 
 
-def pool_context(start: bool = False) -> mp_context.BaseContext:
-    """The multiprocessing context of the worker pool; ``start`` also starts its server now, so that its imports
-    run while this process plans the build. forkserver: workers fork from a clean server that imported the
-    builder once (no inherited Open3D or BLAS threads, no per-worker import cost); spawn where there is none.
-    Either way the workers skip the parent's ``__main__`` (:func:`_launch_without_main`)."""
+def pool_context() -> mp_context.BaseContext:
+    """The multiprocessing context of the worker pool, its server started now (so that its imports run while this
+    process plans the build; :func:`_start_server_away_from_cwd`). forkserver: workers fork from a clean server that
+    imported the builder once (no inherited Open3D or BLAS threads, no per-worker import cost); spawn where there is
+    none. Either way the workers skip the parent's ``__main__`` (:func:`_launch_without_main`)."""
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return _SpawnWorkerContext()
     ctx = _ForkServerWorkerContext()
     ctx.set_forkserver_preload(POOL_PRELOAD)
-    if start:
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+    _start_server_away_from_cwd()
     return ctx
+
+
+def _start_server_away_from_cwd() -> None:
+    """Start the fork server in the folder that holds the ``m3d2`` package. Python 3.11's server ignores the
+    parent's ``sys.path`` and keeps ``''`` (its working directory) first, so a folder named ``m3d2`` where the
+    command runs (``m3d2 build --out m3d2``) would be imported as the package by the server's preload, and every
+    worker would die on its first task. The workers still run in the caller's directory: each one changes to it
+    before its task (``multiprocessing.spawn.prepare``)."""
+    from multiprocessing import forkserver
+
+    here = os.getcwd()
+    os.chdir(Path(__file__).resolve().parents[2])
+    try:
+        forkserver.ensure_running()
+    finally:
+        os.chdir(here)
 
 
 def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tuple[str, dict, bool]]:
@@ -205,7 +218,7 @@ def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     One build at a time writes into a folder (InputError for a second one, see m3d2.build.lifeline)."""
     selected = select_scans(cfg, run.scan_ids)
     if run.executor == "local" and run.workers > 1 and len(selected) > 1:
-        pool_context(start=True)  # the pool's imports overlap the resume checks below
+        pool_context()  # the pool's imports overlap the resume checks below
     Path(run.out).mkdir(parents=True, exist_ok=True)
     with build_lock(run.out):
         # no other writer holds the folder, so every temporary in it is a leftover of a killed build
