@@ -208,13 +208,14 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
         raise AssertionError("recomputed")
 
     before = _mtimes(out)
-    curves[0].unlink()  # a finished run without its curve (an older ablate) gets it on the rerun
+    curve = out / full[0] / "learning_curve.png"  # a run of the components table, which the CLI reruns below
+    curve.unlink()  # a finished run without its curve (an older ablate) gets it on the rerun
     monkeypatch.setattr(ablate, "train_nav", boom)
     monkeypatch.setattr(ablate, "navigate", boom)
     monkeypatch.setattr("bsg.det.extract.extract", boom)
     assert bsg_main(args) == 0
     assert "ran: 0 navigator trainings, 0 navigations, 0 evaluations" in capsys.readouterr().out
-    assert curves[0].read_bytes()[:4] == b"\x89PNG"
+    assert curve.read_bytes()[:4] == b"\x89PNG"
     for table in ("neighbourhood", "bev-update", "decision"):
         again, steps = run_ablation(table, base, "r2r", str(tiny_world), out, seeds=1, **stores, **QUIET)
         assert (steps.trained, steps.navigated, steps.evaluated) == (0, 0, 0) and again == results[table]
