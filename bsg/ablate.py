@@ -38,6 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -958,6 +959,35 @@ def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
     return write_table_files(result, out, markdown, plot)
 
 
+RECORD_DIRS = ("eval",)  # the run folder's sub-folders a record keeps (not tb/, submission/ or a BEV store)
+
+
+def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest: str | os.PathLike) -> list[str]:
+    """Copy a written table (``paths``) and the record of every run it names into ``dest``, in the table folder's
+    layout: each navigator and pretraining run's top-level files but its checkpoints (``*.pt``), and its ``eval/``.
+    Small enough to commit, and copied back into a table folder the runs count as finished (their keys are
+    content-addressed), so the same ``ablate`` command on another machine trains only what is missing. Detector runs
+    are left out: the BEV store a navigator row reads is made from the detector's checkpoint, so a fresh machine
+    trains them again either way. Returns the run folders copied, relative to ``dest``."""
+    out, dest = Path(out), Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    for p in paths:
+        shutil.copy2(p, dest / p.name)
+    folders = set()
+    for row in result["rows"]:
+        for e in row["per_seed"]:
+            folders.update(e[k] for k in ("run", "pretrain_run") if e.get(k))
+    for rel in sorted(folders):
+        src, dst = out / rel, dest / rel
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in src.iterdir():
+            if f.is_file() and f.suffix != ".pt":
+                shutil.copy2(f, dst / f.name)
+            elif f.is_dir() and f.name in RECORD_DIRS:
+                shutil.copytree(f, dst / f.name, dirs_exist_ok=True)
+    return sorted(folders)
+
+
 __all__ = [
     "TABLES",
     "NAV_TABLES",
@@ -982,4 +1012,5 @@ __all__ = [
     "markdown",
     "plot",
     "write_table",
+    "export_records",
 ]

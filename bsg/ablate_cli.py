@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 
-from bsg.ablate import BUDGETS, DATASETS, TABLES, run_ablation, write_table
+from bsg.ablate import BUDGETS, DATASETS, TABLES, export_records, run_ablation, write_table
 from bsg.det.table_cli import parse_seeds_for
 from bsg.navigator.config import NavConfig
 from bsg.runtime.config import load_config
@@ -99,6 +99,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print the plan and write DIR/configs/<key>.yaml (e.g. for a GPU machine); run nothing",
     )
+    parser.add_argument(
+        "--export",
+        metavar="DIR",
+        help="also copy the table and every run's record (no checkpoints) into DIR, e.g. docs/; copied back into a "
+        "table folder, those runs count as finished",
+    )
     parser.add_argument("--progress", action="store_true", help="show the training progress")
 
 
@@ -144,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         return 0
     paths = write_table(result, args.out)
+    if args.export:
+        copied = export_records(result, paths, args.out, args.export)
+        print(f"exported the table and {len(copied)} run records to {args.export}")
     det = steps.det
     det_line = (
         f", detector: {det.trained} trainings, {det.evaluated} evaluations, {det.extracted} BEV stores"

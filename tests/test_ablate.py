@@ -17,6 +17,7 @@ from bsg.ablate import (
     DET_METRICS,
     NAV_TABLES,
     TABLES,
+    export_records,
     markdown,
     nav_key,
     needed_stores,
@@ -249,7 +250,8 @@ def test_an_interrupted_run_resumes_and_finished_ones_are_kept(tiny_world, store
 
 
 def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, stores, tmp_path, monkeypatch):
-    """The files a table commits (config, log, run.json, eval; no checkpoints) are a finished run in a new folder."""
+    """What ``--export`` copies (the table; per run config, log, run.json, eval; no checkpoints) is, copied back into a
+    new table folder, a finished run there."""
     import shutil
 
     torch.set_num_threads(1)
@@ -257,11 +259,12 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
     run = dict(seeds=1, only=("w/ BEV updating",), **stores, **QUIET)
     first, _ = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", **run)
     (name,) = first["rows"][0]["runs"]
-    record = tmp_path / "b" / name
-    record.mkdir(parents=True)
-    for f in ("config.yaml", "log.jsonl", "run.json"):
-        shutil.copy(tmp_path / "a" / name / f, record / f)
-    shutil.copytree(tmp_path / "a" / name / "eval", record / "eval")
+    docs = tmp_path / "docs"
+    assert export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", docs) == [name]
+    assert (docs / "bev-update.md").is_file() and (docs / name / "eval" / "val_unseen.json").is_file()
+    assert {"config.yaml", "log.jsonl", "run.json"} <= {p.name for p in (docs / name).iterdir()}
+    assert not list(docs.rglob("*.pt")) and (tmp_path / "a" / name / "best.pt").is_file()
+    shutil.copytree(docs / "runs", tmp_path / "b" / "runs")
 
     def boom(*a, **k):
         raise AssertionError("a restored record was recomputed")
