@@ -412,13 +412,14 @@ def complete_nav_run(
         steps.trained += 1
     _learning_curve(run)
     ckpt = checkpoint_of(run)
-    if not sub.exists() and not ckpt.exists():
-        raise InputError(
-            f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
-            "cannot be scored; remove the folder to retrain it"
-        )
     if not sub.exists():
         from bsg.nav.submission import write_submission
+
+        if not ckpt.exists():
+            raise InputError(
+                f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
+                "cannot be scored; remove the folder to retrain it"
+            )
 
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         threads = torch.get_num_threads()
@@ -648,6 +649,9 @@ def run_ablation(
             digests[path] = store_digest(path)
         return digests[path]
 
+    def digests_of(paths: dict[str, str]) -> dict[str, str]:  # a store not made yet keys by its path (dry run)
+        return {k: (digest(p) if Path(p).exists() else p) for k, p in paths.items()}
+
     # the BEV store(s) of each row, per navigator seed
     det_info: dict[str, list[dict]] = {}  # row name -> per detector seed: store, run, metrics
     if det_rows and not dry_run:
@@ -691,12 +695,12 @@ def run_ablation(
                 info = det_info[r.name][i % len(det_info[r.name])]
                 row_bev = info["store"]
             paths = needed_stores(cfg, dataset, row_bev, pano, objects)
-            store_digests = {k: (digest(p) if Path(p).exists() else p) for k, p in paths.items()}
+            store_digests = digests_of(paths)
             init_key = init = None
             if r.init == "pretrain":
                 pre_cfg = pretrain_config(pre_base, cfg, i, pre_seeds)
                 pre_paths = pretrain_stores(dataset, row_bev, pano, objects)
-                pre_digests = {k: (digest(p) if Path(p).exists() else p) for k, p in pre_paths.items()}
+                pre_digests = digests_of(pre_paths)
                 init_key = nav_key(pre_cfg, dataset, world, pre_digests)
                 folder = out / "pretrain" / init_key
                 pre_inputs = key_inputs(pre_cfg, dataset, world, pre_digests)
