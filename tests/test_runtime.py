@@ -58,6 +58,27 @@ def test_time_budget_stops_the_run_and_is_recorded(tmp_path, monkeypatch):
     assert again["step"] == 1 and again["stopped_by"] == "time budget"
 
 
+def test_a_run_stopped_by_its_time_budget_continues_exactly_under_a_longer_one(tmp_path):
+    torch.set_num_threads(1)
+    reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
+    run = ["model.dropout=0.1", "data.max_rotation=180", "data.mirror_prob=0.5", "train.max_steps=4"]  # draws RNG
+    whole = load_config("det_tiny", run + ["train.max_minutes=0"])
+    train(whole, reader, tmp_path / "a", **QUIET)
+    short = train(load_config("det_tiny", run + ["train.max_minutes=0.0001"]), reader, tmp_path / "b", **QUIET)
+    assert short["stopped_by"] == "time budget" and short["step"] == 1
+    longer = train(whole, reader, tmp_path / "b", resume=True, **QUIET)  # only the budget changed: accepted
+    assert longer["step"] == 4 and longer["stopped_by"] != "time budget"
+
+    def curve(folder):
+        return [(r["step"], r["loss"]) for r in map(json.loads, open(folder / "log.jsonl")) if "loss" in r]
+
+    assert curve(tmp_path / "a") == curve(tmp_path / "b") and len(curve(tmp_path / "a")) == 4
+    assert yaml.safe_load((tmp_path / "b" / "config.yaml").read_text())["train"]["max_minutes"] == 0
+    other = load_config("det_tiny", run[:-1] + ["train.max_steps=6", "train.max_minutes=0"])
+    with pytest.raises(InputError, match=r"differs .*\(train\.max_steps\).*only train\.max_minutes may change"):
+        train(other, reader, tmp_path / "b", resume=True, **QUIET)  # the schedule depends on max_steps: refused
+
+
 def test_checkpoint_of_another_kind_or_format_is_refused(tmp_path):
     from bsg.runtime.checkpoint import save_checkpoint
 

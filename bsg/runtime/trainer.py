@@ -11,7 +11,8 @@ the model on the validation split (main process only). The :class:`Trainer` owns
 - ``last.pt`` every ``ckpt_every`` steps and at the end, with the RNG states of every process and the log
   accumulator, so :meth:`Trainer.resume` continues the exact loss curve of an uninterrupted run;
 - the stop: ``max_steps``, or the wall-clock budget ``max_minutes`` (cumulative over resumes), whichever comes
-  first; non-finite losses stop before the update (:class:`NonFiniteLoss`); ``run.json`` records how it stopped;
+  first; a resume may change ``max_minutes`` (and nothing else), so a run stopped by its budget goes on; non-finite
+  losses stop before the update (:class:`NonFiniteLoss`); ``run.json`` records how it stopped;
 - under ``torchrun``, logs averaged over the processes and every collective taken by all of them.
 """
 
@@ -77,6 +78,20 @@ class Schedule:
     max_minutes: float = 0.0  # 0: no wall-clock budget
 
 
+RESUME_FREE = ("train.max_minutes",)  # fields a --resume may change: the wall-clock budget, which no step depends on
+
+
+def _without_budget(config: dict) -> dict:
+    """``config`` less the ``RESUME_FREE`` fields: a run stopped by its time budget continues under a longer one
+    exactly as one uninterrupted run under that budget (the schedule depends on max_steps, never on the minutes)."""
+    out = {s: dict(sec) if isinstance(sec, dict) else sec for s, sec in config.items()}
+    for name in RESUME_FREE:
+        section, key = name.split(".")
+        if isinstance(out.get(section), dict):
+            out[section].pop(key, None)
+    return out
+
+
 class Trainer:
     """Drive ``task`` with ``optimizer`` / ``scheduler`` on ``model`` (``net`` is its DDP wrapper, or itself)."""
 
@@ -97,11 +112,13 @@ class Trainer:
     def resume(self, path: Path) -> None:
         """Restore model, optimiser, scheduler, step, best, log accumulator, training time and RNG streams."""
         ckpt = load_checkpoint(path, map_location=self.device, kind=self.kind)
-        if ckpt["config"] != self.config:
-            diff = sorted(f"{s}.{k}" for s, sec in self.config.items() if isinstance(sec, dict)
-                          for k, v in sec.items() if ckpt["config"].get(s, {}).get(k) != v)
+        saved, now = _without_budget(ckpt["config"]), _without_budget(self.config)
+        if saved != now:
+            diff = sorted(f"{s}.{k}" for s, sec in now.items() if isinstance(sec, dict)
+                          for k, v in sec.items() if saved.get(s, {}).get(k) != v)
             raise InputError(f"--resume {path.parent}: the config differs from the one in {path.name} "
-                             f"({', '.join(diff) or 'sections'}); resume without changes")
+                             f"({', '.join(diff) or 'sections'}); resume without changes (only "
+                             f"{', '.join(RESUME_FREE)} may change)")
         self.model.load_state_dict(ckpt["model"])
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
