@@ -35,6 +35,21 @@ def test_encode_pads_truncates_and_marks():
     assert tok.decode(ids[0]) == "walk past the kitchen"
 
 
+def test_lengths_count_untruncated_tokens_and_the_note_names_the_cut_ones():
+    tok = InstructionTokenizer.train(TEXTS, vocab_size=200)
+    texts = TEXTS[:4]
+    n = tok.lengths(texts)
+    assert n.tolist() == [len(tok.tokens(t)) for t in texts] and n.min() > 10  # [CLS] ... [SEP], nothing cut
+    ids, mask = tok.encode(texts, max_len=8)
+    assert mask.sum(1).tolist() == [8, 8, 8, 8]
+    assert tok.truncation_note(texts, int(n.max()), "train instructions") is None
+    cut = int(n.max()) - 1  # only the longest text(s) lose their end
+    note = tok.truncation_note(texts, cut, "train instructions")
+    longest = int((n > cut).sum())
+    assert note.startswith(f"warning: {longest} of 4 train instructions") and f"max_text_len={cut}" in note
+    assert f"longest {int(n.max())}" in note and "--set model.max_text_len=N" in note
+
+
 def test_save_and_reload_gives_the_same_ids(tmp_path):
     tok = InstructionTokenizer.train(TEXTS, vocab_size=200)
     vocab_file = tok.save(tmp_path / "run")

@@ -375,6 +375,19 @@ def test_object_grounding_overfits_a_few_reverie_episodes(nav):
     assert picked == [ep.obj_id for ep in episodes]
 
 
+def test_train_nav_warns_when_instructions_are_longer_than_the_model_reads(nav, tiny_world, tmp_path):
+    world, stores = nav
+    lines = []
+    cfg = load_config(None, SMALL + ["train.max_steps=1", "train.eval_every=1000", "model.max_text_len=6"])
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "short", progress=False, echo=lines.append)
+    warned = [x for x in lines if x.startswith("warning: ") and "model.max_text_len=6" in x]
+    assert len(warned) == 2 and "train instructions" in warned[0] and "validation instructions" in warned[1]
+    lines.clear()
+    cfg = load_config(None, SMALL + ["train.max_steps=1", "train.eval_every=1000", "model.max_text_len=512"])
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "long", progress=False, echo=lines.append)
+    assert not any(x.startswith("warning: ") for x in lines)
+
+
 def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
     world, stores = nav
     cfg = load_config(

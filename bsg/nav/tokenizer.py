@@ -30,8 +30,9 @@ SPECIAL_TOKENS = (PAD, UNK, CLS, SEP, MASK)
 
 def _assemble(model: WordPiece, lowercase: bool) -> Tokenizer:
     tok = Tokenizer(model)
-    tok.normalizer = normalizers.BertNormalizer(clean_text=True, handle_chinese_chars=True, strip_accents=None,
-                                                lowercase=lowercase)
+    tok.normalizer = normalizers.BertNormalizer(
+        clean_text=True, handle_chinese_chars=True, strip_accents=None, lowercase=lowercase
+    )
     tok.pre_tokenizer = pre_tokenizers.BertPreTokenizer()
     tok.decoder = decoders.WordPiece(prefix="##")
     return tok
@@ -51,8 +52,9 @@ class InstructionTokenizer:
         self.pad_id = vocab[PAD]
 
     @classmethod
-    def train(cls, texts: Iterable[str], vocab_size: int = 4000, min_frequency: int = 1,
-              lowercase: bool = True) -> InstructionTokenizer:
+    def train(
+        cls, texts: Iterable[str], vocab_size: int = 4000, min_frequency: int = 1, lowercase: bool = True
+    ) -> InstructionTokenizer:
         """Build a vocabulary from ``texts``: the special tokens, every character ``c`` and ``##c``, then the words
         seen at least ``min_frequency`` times, most frequent first (ties alphabetical), up to ``vocab_size`` entries
         (exceeded only when the characters alone need more)."""
@@ -61,8 +63,9 @@ class InstructionTokenizer:
         for text in texts:
             counts.update(w for w, _ in probe.pre_tokenizer.pre_tokenize_str(probe.normalizer.normalize_str(text)))
         chars = sorted({c for word in counts for c in word})
-        words = [w for w, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
-                 if n >= min_frequency and len(w) > 1]
+        words = [
+            w for w, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])) if n >= min_frequency and len(w) > 1
+        ]
         tokens = list(SPECIAL_TOKENS) + chars + [f"##{c}" for c in chars]
         tokens += words[: max(vocab_size - len(tokens), 0)]
         return cls(_assemble(WordPiece(vocab={t: i for i, t in enumerate(tokens)}, unk_token=UNK), lowercase))
@@ -97,6 +100,24 @@ class InstructionTokenizer:
     def tokens(self, text: str) -> list[str]:
         return self._tok.encode(text).tokens
 
+    def lengths(self, texts: Sequence[str]) -> np.ndarray:
+        """(N,) number of tokens of each text with ``[CLS]`` and ``[SEP]``, untruncated (what :meth:`encode`
+        cuts to ``max_len``)."""
+        return np.array([len(e.ids) for e in self._tok.encode_batch(list(texts))], dtype=np.int64)
+
+    def truncation_note(self, texts: Sequence[str], max_len: int, what: str) -> str | None:
+        """A one-line warning when some of ``texts`` are longer than ``max_len`` tokens (their ends, often the
+        goal, are cut off), else None. R4R's joined instructions need about twice R2R's length."""
+        n = self.lengths(texts)
+        over = int((n > max_len).sum())
+        if not over:
+            return None
+        return (
+            f"warning: {over} of {len(n)} {what} ({100 * over / len(n):.1f} %) are longer than "
+            f"model.max_text_len={max_len} tokens and lose their ends (longest {int(n.max())}, 99th percentile "
+            f"{int(np.percentile(n, 99))}): raise it with --set model.max_text_len=N"
+        )
+
     def encode(self, texts: Sequence[str], max_len: int = 80) -> tuple[np.ndarray, np.ndarray]:
         """(B, L) int64 token ids and (B, L) bool mask, L = min(max_len, longest); ``[CLS] ... [SEP]``, truncated
         to ``max_len`` (keeping the final ``[SEP]``), right-padded with ``[PAD]``."""
@@ -116,8 +137,9 @@ class InstructionTokenizer:
         return self._tok.decode(list(ids), skip_special_tokens=True)
 
 
-def build_tokenizer(vocab_file: str | os.PathLike | None, train_texts: Iterable[str] = (),
-                    vocab_size: int = 4000) -> InstructionTokenizer:
+def build_tokenizer(
+    vocab_file: str | os.PathLike | None, train_texts: Iterable[str] = (), vocab_size: int = 4000
+) -> InstructionTokenizer:
     """The run's tokenizer: loaded from ``vocab_file`` when given, else trained on ``train_texts``."""
     if vocab_file:
         return InstructionTokenizer.from_vocab(vocab_file)

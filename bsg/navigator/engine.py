@@ -298,6 +298,14 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     episodes, val_episodes = run_episodes(world, dataset, cfg, info.world)
     start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
     tokenizer = start.tokenizer if start is not None else make_tokenizer(cfg, episodes)
+    if info.is_main:
+        for texts, what in (
+            ([e.instruction for e in episodes], "train instructions"),
+            ([e.instruction for e in val_episodes], "validation instructions"),
+        ):
+            note = tokenizer.truncation_note(texts, cfg.model.max_text_len, what)
+            if note:
+                echo(note)
     if spec.object_goal and stores.objects is None:
         echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
 

@@ -65,9 +65,10 @@ def decision_overrides(cfg: NavConfig, overrides) -> NavConfig:
 
 
 def navigate(
-    ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu", overrides=()
+    ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu", overrides=(), echo=None
 ) -> list[dict]:
-    """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``)."""
+    """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``); ``echo`` gets
+    the warning when instructions are longer than the model reads."""
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
     if overrides:
         cfg = decision_overrides(cfg, overrides)
@@ -79,6 +80,9 @@ def navigate(
     check_stores(cfg, dataset, stores)
     world = NavWorld(data)
     episodes = load_episodes(world, dataset, split)
+    note = tokenizer.truncation_note([e.instruction for e in episodes], cfg.model.max_text_len, f"{split} instructions")
+    if note and echo is not None:
+        echo(note)
     budget = budget_of(cfg, dataset)
     agent = Agent(
         model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
@@ -91,7 +95,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--batch-size must be >= 1")
     stores = open_stores(args.bev, args.pano, args.objects)
     entries = navigate(
-        args.ckpt, args.data, args.dataset, args.split, stores, args.batch_size, resolve_device(args.device), args.set
+        args.ckpt,
+        args.data,
+        args.dataset,
+        args.split,
+        stores,
+        args.batch_size,
+        resolve_device(args.device),
+        args.set,
+        echo=print,
     )
     write_submission(args.out, entries)
     print(f"navigator on {args.dataset} {args.split}: {len(entries)} trajectories -> {args.out}")
