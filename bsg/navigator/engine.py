@@ -247,6 +247,16 @@ def make_tokenizer(cfg: NavConfig, episodes: list[Episode]) -> InstructionTokeni
     return build_tokenizer(cfg.model.vocab_file or None, [ep.instruction for ep in episodes], cfg.model.vocab_size)
 
 
+def warn_long_instructions(tokenizer: InstructionTokenizer, cfg: NavConfig, groups: dict[str, list], echo) -> None:
+    """Echo one warning per group of episodes (``{"train": [...]}``) whose instructions are longer than
+    ``model.max_text_len`` tokens: train-nav, pretrain and navigate read them cut."""
+    for name, episodes in groups.items():
+        texts = [ep.instruction for ep in episodes]
+        note = tokenizer.truncation_note(texts, cfg.model.max_text_len, f"{name} instructions")
+        if note:
+            echo(note)
+
+
 def train(
     cfg: NavConfig,
     data: str | os.PathLike,
@@ -299,13 +309,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
     tokenizer = start.tokenizer if start is not None else make_tokenizer(cfg, episodes)
     if info.is_main:
-        for texts, what in (
-            ([e.instruction for e in episodes], "train instructions"),
-            ([e.instruction for e in val_episodes], "validation instructions"),
-        ):
-            note = tokenizer.truncation_note(texts, cfg.model.max_text_len, what)
-            if note:
-                echo(note)
+        warn_long_instructions(tokenizer, cfg, {"train": episodes, "validation": val_episodes}, echo)
     if spec.object_goal and stores.objects is None:
         echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
 

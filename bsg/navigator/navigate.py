@@ -20,7 +20,7 @@ from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
 from bsg.navigator.config import NavConfig
-from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy
+from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy, warn_long_instructions
 from bsg.navigator.stores import add_store_arguments, open_stores
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
@@ -80,9 +80,8 @@ def navigate(
     check_stores(cfg, dataset, stores)
     world = NavWorld(data)
     episodes = load_episodes(world, dataset, split)
-    note = tokenizer.truncation_note([e.instruction for e in episodes], cfg.model.max_text_len, f"{split} instructions")
-    if note and echo is not None:
-        echo(note)
+    if echo is not None:
+        warn_long_instructions(tokenizer, cfg, {split: episodes}, echo)
     budget = budget_of(cfg, dataset)
     agent = Agent(
         model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget

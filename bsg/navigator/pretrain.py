@@ -68,6 +68,7 @@ from bsg.navigator.engine import (
     run_episodes,
     seed_all,
     store_dims,
+    warn_long_instructions,
 )
 from bsg.navigator.model import Navigator
 from bsg.navigator.pretrain_config import PretrainConfig
@@ -506,6 +507,8 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
     world = NavWorld(data)
     episodes, val_episodes = run_episodes(world, dataset, nav_cfg, info.world)
     tokenizer = make_tokenizer(nav_cfg, episodes)
+    if info.is_main:
+        warn_long_instructions(tokenizer, nav_cfg, {"train": episodes, "validation": val_episodes}, echo)
     tasks = resolve_tasks(
         cfg, dataset, stores.objects is not None, cfg.policy.branch != "bsg", echo if info.is_main else (lambda s: None)
     )
