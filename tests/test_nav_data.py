@@ -4,7 +4,10 @@ import json
 
 import pytest
 
-from bsg.nav.data import load_episodes
+from bsg.nav.baselines import run_baseline
+from bsg.nav.data import load_episodes, load_references
+from bsg.nav.evaluate import evaluate_file
+from bsg.nav.submission import write_submission
 from bsg.nav.toy import LINE_SCAN, write_line_world, write_toy_world
 from bsg.nav.world import NavWorld
 from m3d2.errors import FormatError, InputError
@@ -75,3 +78,31 @@ def test_test_split_has_no_goal(tmp_path):
     with pytest.raises(InputError, match="no reference path"):
         _ = eps[0].goal
     assert not any(e.has_goal for e in load_episodes(world, "reverie", "test"))
+
+
+def test_the_test_split_is_scored_against_answers_and_refused_without_them(tmp_path):
+    """Navigation reads tasks/ (starts only); scoring reads answers/, which must describe the same instructions."""
+    write_toy_world(tmp_path, n_scans=1, paths_per_split=2, splits=("val_unseen", "test"))
+    world = NavWorld(tmp_path)
+    hidden, full = load_episodes(world, "r2r", "test"), load_references(world, "r2r", "test")
+    assert [e.instr_id for e in full] == [e.instr_id for e in hidden] and all(e.has_goal for e in full)
+    assert [e.start for e in full] == [e.start for e in hidden] and all(len(e.path) >= 4 for e in full)
+    assert load_references(world, "r2r", "val_unseen") == load_episodes(world, "r2r", "val_unseen")
+    for dataset in ("r2r", "reverie"):
+        sub = tmp_path / f"{dataset}.json"
+        entries = run_baseline(tmp_path, "forward", dataset, "test")
+        write_submission(sub, entries)
+        summary, rows = evaluate_file(tmp_path, dataset, "test", sub)
+        assert len(rows) == len(entries) and 0 <= summary["sr"] <= 1 and summary["tl"] > 0
+    answers = world.paths.answer("R2R", "test")
+    original = answers.read_text()
+    _rewrite(answers, lambda d: d[1]["instructions"].__setitem__(0, "another instruction"))
+    with pytest.raises(FormatError, match=r"answers/R2R_test.json: field 'instruction 3 \(\d+_0\)'.*R2R_test.json's"):
+        load_references(NavWorld(tmp_path), "r2r", "test")
+    answers.write_text(original)
+    _rewrite(answers, lambda d: d.pop())
+    with pytest.raises(FormatError, match="answers/R2R_test.json.*the 6 instructions of R2R_test.json"):
+        load_references(NavWorld(tmp_path), "r2r", "test")
+    answers.unlink()
+    with pytest.raises(InputError, match="R2R_test.json: the test split hides its reference paths .*m3d2 synth"):
+        evaluate_file(tmp_path, "r2r", "test", tmp_path / "r2r.json")

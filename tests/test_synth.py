@@ -16,7 +16,7 @@ from m3d2.io.house import read_house, write_house
 from m3d2.io.images import parse_image_name, read_color, read_depth
 from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import read_house_ply
-from m3d2.io.tasks import read_bboxes, read_r2r, read_reverie
+from m3d2.io.tasks import hide_goal, read_bboxes, read_r2r, read_reverie
 from m3d2.synth.render import build_scene
 from m3d2.synth.world import SynthConfig, house_splits, scan_ids, synth_world
 
@@ -206,6 +206,20 @@ def test_paths_follow_unobstructed_edges(any_world):
                 assert len(it.instructions) == 3 and all(len(s.split()) >= 4 for s in it.instructions)
     test = read_r2r(w.task("R2R", "test"))
     assert test and all(len(it.path) == 1 and it.distance is None for it in test)
+
+
+def test_the_test_split_hides_its_goals_in_tasks_and_keeps_them_in_answers(any_world):
+    """tasks/*_test.json has the official form (start only); answers/ the same entries with full paths."""
+    w = WorldPaths(any_world)
+    graphs = {s: nav_graph(read_connectivity(w.connectivity(s))) for s in scans_of(any_world)}
+    for dataset, reader in (("R2R", read_r2r), ("REVERIE", read_reverie)):
+        hidden, full = reader(w.task(dataset, "test")), reader(w.answer(dataset, "test"))
+        assert hidden and [hide_goal(it) for it in full] == hidden
+        for it in full:
+            assert len(it.path) >= 3 and it.distance > 0 and it.path_id is not None
+            assert all(graphs[it.scan].has_edge(a, b) for a, b in zip(it.path, it.path[1:]))
+        assert {it.scan for it in full}.isdisjoint(it.scan for it in reader(w.task(dataset, "train")))
+    assert sorted(p.name for p in w.answers_dir.iterdir()) == ["R2R_test.json", "REVERIE_test.json"]
 
 
 def test_reverie_targets_are_seen_from_the_goal(any_world):

@@ -102,6 +102,34 @@ def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
     path = world.paths.task(spec.file_prefix, split)
     if not path.exists():
         raise InputError(f"{path}: no {spec.file_prefix} file for split '{split}'")
+    return _read_episodes(world, spec, path)
+
+
+def load_references(world: NavWorld, dataset: str, split: str) -> list[Episode]:
+    """The episodes of ``split`` with their reference paths, for scoring: those of :func:`load_episodes`, or, where
+    the task file hides the goals (a test split) and the world has ``answers/<PREFIX>_<split>.json`` (``m3d2 synth``
+    writes it), the answers file's, which must hold the task file's instructions in its order with the same starts.
+    Without an answers file the hidden episodes are returned as they are (scoring them is then an error)."""
+    episodes = load_episodes(world, dataset, split)
+    spec = get_spec(dataset)
+    answers = world.paths.answer(spec.file_prefix, split)
+    if all(ep.has_goal for ep in episodes) or not answers.exists():
+        return episodes
+    full = _read_episodes(world, spec, answers)
+    task = world.paths.task(spec.file_prefix, split).name
+    if len(full) != len(episodes):
+        raise FormatError(answers, None, "entries", f"the {len(episodes)} instructions of {task}",
+                          f"{len(full)} instructions")
+    for i, (ep, ref) in enumerate(zip(episodes, full)):
+        if (ref.instr_id, ref.scan, ref.start, ref.instruction) != (ep.instr_id, ep.scan, ep.start, ep.instruction):
+            raise FormatError(answers, None, f"instruction {i} ({ref.instr_id})",
+                              f"{task}'s instruction {ep.instr_id} (same scan, start and text)", "another one")
+        if not ref.has_goal:
+            raise FormatError(answers, None, f"instruction {ref.instr_id}", "a full reference path", "its start only")
+    return full
+
+
+def _read_episodes(world: NavWorld, spec: TaskSpec, path) -> list[Episode]:
     episodes: list[Episode] = []
     for i, item in enumerate(spec.reader(path)):
         _validate(world, path, i, item)

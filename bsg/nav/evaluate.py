@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 from tqdm import tqdm
 
-from bsg.nav.data import Episode, add_task_arguments, get_spec, load_episodes
+from bsg.nav.data import Episode, add_task_arguments, get_spec, load_references
 from bsg.nav.metrics import MARGIN, collapse_repeats, grounding, score_path
 from bsg.nav.submission import Prediction, read_submission
 from bsg.nav.world import NavWorld
@@ -93,10 +93,17 @@ def format_table(rows: Sequence[tuple[str, dict[str, float]]], first: str = "age
 
 def evaluate_file(data: str | os.PathLike, dataset: str, split: str,
                   preds: str | os.PathLike) -> tuple[dict[str, float], list[dict]]:
-    """Load the world, the split and the submission file and score it."""
+    """Load the world, the split's reference paths (``answers/`` for a hidden split, see
+    :func:`~bsg.nav.data.load_references`) and the submission file and score it."""
     spec = get_spec(dataset)
     world = NavWorld(data)
-    episodes = load_episodes(world, dataset, split)
+    episodes = load_references(world, dataset, split)
+    if not all(ep.has_goal for ep in episodes):
+        raise InputError(
+            f"{world.paths.task(spec.file_prefix, split)}: the {split} split hides its reference paths (start "
+            f"viewpoints only) and {world.paths.answer(spec.file_prefix, split)} does not exist: a procedural world "
+            "gets it from 'm3d2 synth'; the official test split is scored by its leaderboard"
+        )
     predictions = read_submission(preds, objects=spec.object_goal)
     return evaluate(world, episodes, predictions, objects=spec.object_goal, source=preds,
                     split_name=world.paths.task(spec.file_prefix, split).name)

@@ -16,7 +16,7 @@ import numpy as np
 from bsg.nav.graph import ScanGraph
 from m3d2.io.connectivity import ConnectivityNode, write_connectivity, write_scans_txt
 from m3d2.io.layout import WorldPaths
-from m3d2.io.tasks import BBoxEntry, R2RItem, ReverieItem, write_bboxes, write_r2r, write_reverie
+from m3d2.io.tasks import BBoxEntry, R2RItem, ReverieItem, hide_goal, write_bboxes, write_r2r, write_reverie
 
 _ROOMS = ("kitchen", "hallway", "bedroom", "bathroom", "living room", "office", "stairs", "dining room")
 _THINGS = ("chair", "table", "sofa", "lamp", "plant", "picture", "sink", "cabinet")
@@ -77,12 +77,12 @@ def _sample_paths(graph: ScanGraph, rng: np.random.Generator, count: int, min_ed
 def write_toy_world(root: str | os.PathLike, n_scans: int = 2, rows: int = 4, cols: int = 5, spacing: float = 2.0,
                     paths_per_split: int = 6, seed: int = 0,
                     splits: tuple[str, ...] = ("train", "val_seen", "val_unseen", "test")) -> list[str]:
-    """Write connectivity, ``scans.txt``, ``R2R_<split>.json``, ``REVERIE_<split>.json`` and ``BBoxes.json``.
+    """Write connectivity, ``scans.txt``, ``R2R_<split>.json``, ``REVERIE_<split>.json``, ``BBoxes.json``, ``answers/``.
 
     R2R paths are shortest paths of 3 to 6 edges (fewer on small grids) with 3 instructions each; the test split
-    keeps only the start viewpoint and no distance. Each scan has ``rows`` objects, each visible from the
-    viewpoint it stands at and that viewpoint's neighbours; REVERIE paths lead to the object's viewpoint.
-    Returns the scan ids. The same arguments write the same bytes.
+    keeps only the start viewpoint and no distance in ``tasks/`` and its full entries in ``answers/``. Each scan
+    has ``rows`` objects, each visible from the viewpoint it stands at and that viewpoint's neighbours; REVERIE
+    paths lead to the object's viewpoint. Returns the scan ids. The same arguments write the same bytes.
     """
     rng = np.random.default_rng(seed)
     paths = WorldPaths(root)
@@ -113,24 +113,26 @@ def write_toy_world(root: str | os.PathLike, n_scans: int = 2, rows: int = 4, co
                 vps = [graph.ids[i] for i in walk]
                 heading = float(rng.uniform(0, 2 * np.pi))
                 texts = [_instruction(rng, 1 + len(walk) // 3) for _ in range(3)]
-                test = split == "test"
-                r2r.append(R2RItem(path_id=path_id, scan=scan, path=vps[:1] if test else vps, heading=heading,
-                                   instructions=texts, distance=None if test else graph.path_length(walk)))
+                r2r.append(R2RItem(path_id=path_id, scan=scan, path=vps, heading=heading, instructions=texts,
+                                   distance=graph.path_length(walk)))
                 path_id += 1
             for obj_id, name, at in objects[scan]:
                 far = np.flatnonzero(np.isfinite(graph.dist[at]) & (graph.dist[at] > 1.5 * spacing))
                 start = int(far[rng.integers(len(far))]) if len(far) else int(graph.neighbours(at)[0])
                 walk = graph.shortest_path(start, at)
                 vps = [graph.ids[i] for i in walk]
-                test = split == "test"
                 room = _ROOMS[rng.integers(len(_ROOMS))]
                 reverie.append(ReverieItem(
-                    path_id=path_id, scan=scan, path=vps[:1] if test else vps, heading=float(rng.uniform(0, 6.28)),
+                    path_id=path_id, scan=scan, path=vps, heading=float(rng.uniform(0, 6.28)),
                     instructions=[f"go to the {room} and touch the {name}", f"find the {name} near the {room}"],
-                    distance=None if test else graph.path_length(walk), obj_id=obj_id, id=f"{path_id}_{obj_id}",
+                    distance=graph.path_length(walk), obj_id=obj_id, id=f"{path_id}_{obj_id}",
                     instructions_l=[f"walk to the {room} , then find the {name} and touch it"],
                 ))
                 path_id += 1
+        if split == "test":  # the official form in tasks/, the reference paths in answers/ (as m3d2 synth)
+            write_r2r(paths.answer("R2R", split), r2r)
+            write_reverie(paths.answer("REVERIE", split), reverie)
+            r2r, reverie = [hide_goal(it) for it in r2r], [hide_goal(it) for it in reverie]
         write_r2r(paths.task("R2R", split), r2r)
         write_reverie(paths.task("REVERIE", split), reverie)
     return scans

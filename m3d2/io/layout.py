@@ -82,6 +82,17 @@ class WorldPaths:
         return self.tasks_dir / f"{dataset}_{split}.json"
 
     @property
+    def answers_dir(self) -> Path:
+        """The hidden splits' reference paths: the official test files give only each path's start (a leaderboard
+        scores them); ``m3d2 synth`` writes the full entries here, outside ``tasks/``, so that the test split of a
+        procedural world can be scored locally while the navigator, which reads ``tasks/``, never sees them."""
+        return self.root / "answers"
+
+    def answer(self, dataset: str, split: str) -> Path:
+        """``answers/<dataset>_<split>.json``: ``split``'s entries with their full paths (the task file's format)."""
+        return self.answers_dir / f"{dataset}_{split}.json"
+
+    @property
     def bboxes(self) -> Path:
         return self.tasks_dir / "BBoxes.json"
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from m3d2.errors import FormatError
 from m3d2.io.atomic import write_text_atomic
@@ -226,6 +226,13 @@ def write_r2r(path: str | os.PathLike, items: list[R2RItem]) -> None:
 def write_reverie(path: str | os.PathLike, items: list[ReverieItem]) -> None:
     """Write items as a REVERIE file (same layout as :func:`write_r2r`)."""
     write_r2r(path, items)
+
+
+def hide_goal(item: R2RItem) -> R2RItem:
+    """The official test-split form of ``item``: the start viewpoint only, no distance and, for REVERIE, no
+    ``path_id`` (the entry keeps its ``id``, so its instruction ids do not change); every other field as it is."""
+    hidden = replace(item, path=item.path[:1], distance=None)
+    return replace(hidden, path_id=None) if isinstance(item, ReverieItem) else hidden
 
 
 def split_scan_viewpoint(key: str) -> tuple[str, str] | None:

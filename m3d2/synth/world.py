@@ -26,7 +26,7 @@ from m3d2.io.house import write_house
 from m3d2.io.images import ImageWriter, color_image_name, depth_image_name
 from m3d2.io.layout import WorldPaths
 from m3d2.io.ply import write_house_ply
-from m3d2.io.tasks import BBoxEntry, write_bboxes, write_r2r, write_reverie
+from m3d2.io.tasks import BBoxEntry, hide_goal, write_bboxes, write_r2r, write_reverie
 from m3d2.synth.catalog import LEVEL_STRUCTURE, STRUCTURE
 from m3d2.synth.instructions import LANGUAGES, HouseTasks, sample_r2r, sample_reverie, view_boxes
 from m3d2.synth.layout import generate_layout
@@ -37,6 +37,7 @@ from m3d2.synth.render import Renderer, assemble, cast_threads, pixels_by_object
 from m3d2.synth.rig import panorama_rig, sample_intrinsics
 
 TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
+HIDDEN_SPLITS = ("test",)  # written as the official test files are: each path's start only
 MIN_INCLUDED = 8
 MIN_INCLUDED_LARGE, MAX_INCLUDED_LARGE = 60, 150  # real scans: about 117 included viewpoints on average
 PLANS = ("small", "large")
@@ -238,11 +239,14 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         room_levels=[r.level for r in layout.rooms],
     )
     base = (house_index + 1) * 10000
-    hide = split == "test"
     r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), "language": cfg.language}
     rev_kw = {"hops": tuple(cfg.reverie_hops), "language": cfg.language}
-    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, hide, **r2r_kw)
-    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, hide, **rev_kw)
+    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, False, **r2r_kw)
+    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, False, **rev_kw)
+    answers = {}
+    if split in HIDDEN_SPLITS:  # tasks/ gets the official form (start only), answers/ the full entries
+        answers = {"r2r": {split: r2r}, "reverie": {split: reverie}}
+        r2r, reverie = [hide_goal(it) for it in r2r], [hide_goal(it) for it in reverie]
     if split == "train":
         n_vs = _held_out(len(r2r), cfg.val_seen_fraction)
         m_vs = _held_out(len(reverie), cfg.val_seen_fraction)
@@ -267,7 +271,14 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         "rooms": [r.type for r in layout.rooms],
         "levels": len({r.level for r in layout.rooms}),
     }
-    return {"r2r": r2r_by, "reverie": rev_by, "bboxes": bboxes, "summary": summary, "aug": (aug_r2r, aug_rev)}
+    return {
+        "r2r": r2r_by,
+        "reverie": rev_by,
+        "answers": answers,
+        "bboxes": bboxes,
+        "summary": summary,
+        "aug": (aug_r2r, aug_rev),
+    }
 
 
 def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, progress: bool = True) -> dict:
@@ -292,6 +303,9 @@ def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, pro
     for split in TASK_SPLITS:
         write_r2r(paths.task("R2R", split), [it for r in results for it in r["r2r"].get(split, [])])
         write_reverie(paths.task("REVERIE", split), [it for r in results for it in r["reverie"].get(split, [])])
+    for split in HIDDEN_SPLITS:  # the reference paths the test files hide, for scoring the test split locally
+        for prefix, key, write in (("R2R", "r2r", write_r2r), ("REVERIE", "reverie", write_reverie)):
+            write(paths.answer(prefix, split), [it for r in results for it in r["answers"].get(key, {}).get(split, [])])
     if cfg.aug_paths_per_house > 0:  # speaker-style augmentation: train houses only, the train_aug pseudo-split
         write_r2r(paths.task("R2R", "train_aug"), [it for r in results for it in r["aug"][0]])
         write_reverie(paths.task("REVERIE", "train_aug"), [it for r in results for it in r["aug"][1]])
