@@ -141,7 +141,7 @@ def test_an_ambiguous_target_is_singled_out(second, colour_tells):
     stands; never by a colour both share."""
     house = two_chairs(second)
     assert "the chair" not in Referrer(house, np.random.default_rng(0)).objects(0)
-    items = sample_reverie(house, np.random.default_rng(1), 6, 0, False, language="grammar")
+    items = sample_reverie(house, np.random.default_rng(1), 6, 0, language="grammar")
     short = [s.lower() for it in items if it.obj_id == 0 for s in it.instructions]
     red = tuple(COLOUR_WORDS["red"])
     assert short and all(any(m in s for m in PLACE + (red if colour_tells else ())) for s in short), short
@@ -171,9 +171,9 @@ def test_climbing_a_storey_is_said_upwards():
 def test_unknown_language_raises():
     house = corridor_turning(1.0)
     with pytest.raises(ValueError, match="templates, grammar"):
-        sample_r2r(house, np.random.default_rng(0), 1, 0, False, language="speaker")
+        sample_r2r(house, np.random.default_rng(0), 1, 0, language="speaker")
     with pytest.raises(ValueError, match="templates, grammar"):
-        sample_reverie(house, np.random.default_rng(0), 1, 0, False, language="poetry")
+        sample_reverie(house, np.random.default_rng(0), 1, 0, language="poetry")
 
 
 def _vocabulary(root) -> set[str]:

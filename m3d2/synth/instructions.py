@@ -14,7 +14,7 @@ import networkx as nx
 import numpy as np
 
 from m3d2.annotations import class_by_mpcat40
-from m3d2.io.tasks import BBoxEntry, R2RItem, ReverieItem, hide_goal
+from m3d2.io.tasks import BBoxEntry, R2RItem, ReverieItem
 from m3d2.synth.catalog import KINDS
 
 NOT_LANDMARKS = {"wall", "floor", "ceiling", "rug", "ceiling lamp", "box"}
@@ -227,14 +227,13 @@ def sample_r2r(
     rng,
     count: int,
     first_path_id: int,
-    hidden: bool,
     hops=(3, 6),
     distance=(3.0, float("inf")),
     language: str = "templates",
 ) -> list[R2RItem]:
-    """``count`` R2R items of ``hops`` (min, max) edges and ``distance`` (min, max) metres; ``hidden`` writes the
-    test-split form (start viewpoint only, no distance). ``language``: "templates" (the fixed phrasings above) or
-    "grammar" (:mod:`m3d2.synth.grammar`)."""
+    """``count`` R2R items of ``hops`` (min, max) edges and ``distance`` (min, max) metres, full entries
+    (:func:`~m3d2.io.tasks.hide_goal` gives the test-split form). ``language``: "templates" (the fixed phrasings
+    above) or "grammar" (:mod:`m3d2.synth.grammar`)."""
     _check_language(language)
     from m3d2.synth import grammar  # grammar builds on this module
 
@@ -250,11 +249,11 @@ def sample_r2r(
         instr = write(path, heading)
         vps = [house.names[v] for v in path]
         items.append(R2RItem(first_path_id + k, house.scan, vps, heading, instr, _distance(house, path)))
-    return [hide_goal(it) for it in items] if hidden else items
+    return items
 
 
 def sample_reverie(
-    house: HouseTasks, rng, count: int, first_path_id: int, hidden: bool, hops=(2, 6), language: str = "templates"
+    house: HouseTasks, rng, count: int, first_path_id: int, hops=(2, 6), language: str = "templates"
 ) -> list[ReverieItem]:
     """REVERIE items: a target object of the 17 classes, reached at the viewpoint that sees it from closest.
     ``language`` as in :func:`sample_r2r`."""
@@ -305,7 +304,7 @@ def sample_reverie(
                 instructions_l=long,
             )
         )
-    return [hide_goal(it) for it in items] if hidden else items
+    return items
 
 
 def _reverie_templates(house: HouseTasks, path: list[int], obj: int, desc: Describer, classes, rng):

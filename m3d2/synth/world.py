@@ -241,8 +241,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     base = (house_index + 1) * 10000
     r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), "language": cfg.language}
     rev_kw = {"hops": tuple(cfg.reverie_hops), "language": cfg.language}
-    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, False, **r2r_kw)
-    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, False, **rev_kw)
+    r2r = sample_r2r(tasks, rng_tasks, cfg.r2r_paths_per_house, base, **r2r_kw)
+    reverie = sample_reverie(tasks, rng_tasks, cfg.reverie_paths_per_house, base + 5000, **rev_kw)
     answers = {}
     if split in HIDDEN_SPLITS:  # tasks/ gets the official form (start only), answers/ the full entries
         answers = {"r2r": {split: r2r}, "reverie": {split: reverie}}
@@ -258,8 +258,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
     if split == "train" and cfg.aug_paths_per_house > 0:  # a stream of its own: the official splits do not change
         rng_aug = np.random.default_rng(np.random.SeedSequence([cfg.seed, house_index, 0xA06]))
         aug_base = 1_000_000 + house_index * 10000
-        aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, False, **r2r_kw)
-        aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, False, **rev_kw)
+        aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, **r2r_kw)
+        aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, **rev_kw)
     bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
     summary = {
         "scan": scan,
