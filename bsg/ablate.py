@@ -100,6 +100,11 @@ _BOTH_UNIFORM = (
     "text's 'Gaussian vs uniform' compares row 4* with the full model, row 5)"
 )
 
+_LEARNED = (
+    "not in the paper: the full model with W_f and the branch weight learned per step from the fused encoders' "
+    "stop tokens (policy.fusion=learned, DUET's dynamic fusion), starting at the paper's 0.5 and 0.7"
+)
+
 NAV_TABLES: dict[str, dict] = {
     "components": {
         "source": "Table 4 (table:Component), val unseen",
@@ -152,6 +157,7 @@ NAV_TABLES: dict[str, dict] = {
             ),
             Row("both, uniform", ("policy.decision=both", "policy.pooling=uniform"), {}, note=_BOTH_UNIFORM),
             Row("full model (both, gaussian)", ("policy.decision=both", "policy.pooling=gaussian"), _FULL),
+            Row("both, learned fusion", ("policy.fusion=learned",), {}, note=_LEARNED),
         ),
     },
 }
@@ -250,11 +256,20 @@ def world_digest(data: str | os.PathLike, dataset: str) -> str:
     return h.hexdigest()
 
 
+# Config fields added after runs were recorded, with the value every earlier run had: left out of the key while
+# they hold it, so the recorded runs keep their keys (and a table rebuilt from their records trains nothing).
+KEY_NEUTRAL = {"policy": {"fusion": "fixed"}}
+
+
 def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> dict:
-    """What a navigator (or pretraining) run's key hashes (``train.threads`` left out: an execution setting);
-    ``init`` the key of the pretraining run it starts from, when it does."""
+    """What a navigator (or pretraining) run's key hashes (``train.threads`` left out: an execution setting; the
+    fields of :data:`KEY_NEUTRAL` left out at their old value); ``init`` the key of the pretraining run it starts
+    from, when it does."""
     config = to_dict(cfg)
     config["train"] = {k: v for k, v in config["train"].items() if k != "threads"}
+    for section, fields in KEY_NEUTRAL.items():
+        if section in config:
+            config[section] = {k: v for k, v in config[section].items() if fields.get(k, object()) != v}
     inputs = {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
     return inputs | ({"init": init} if init else {})
 

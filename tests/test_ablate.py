@@ -95,7 +95,8 @@ def test_tables_hold_the_papers_rows():
     bev_update, _ = table_rows("bev-update")
     assert bev_update[0].paper["reverie"]["sr"] == 0.5030 and bev_update[1].paper == rows[3].paper
     decision, _ = table_rows("decision")
-    assert [r.paper.get("reverie", {}).get("sr") for r in decision] == [0.4698, 0.5018, 0.4825, 0.5127, None, 0.5212]
+    paper_sr = [r.paper.get("reverie", {}).get("sr") for r in decision]
+    assert paper_sr == [0.4698, 0.5018, 0.4825, 0.5127, None, 0.5212, None]
     z, _ = table_rows("z")
     assert [r.det for r in z] == list(DET_VARIANTS["z"])
     assert [r.paper["r2r"]["sr"] for r in z] == [0.7281, 0.7373, 0.7230]
@@ -108,6 +109,14 @@ def test_tables_hold_the_papers_rows():
                                                                           "OBB, sincos4": None}  # fmt: skip
     assert targets[2].det.overrides == ("model.box_mode=obb", "model.yaw_code=sincos4")
     assert "AABB annotations" in targets[1].paper["note"]
+
+
+def test_the_shipped_configs_keep_the_run_keys_of_the_recorded_tables():
+    """The committed tables' runs (docs/bench_nav) are found again by key: a field added to the navigator's config
+    must leave these keys as they were (bsg.ablate.KEY_NEUTRAL), or every table would retrain from scratch."""
+    stores = {"bev": "b", "pano": "p"}
+    assert nav_key(load_config("nav_demo"), "reverie", "w", stores) == "1d5e87d655965088"
+    assert nav_key(load_config("nav_paper"), "reverie", "w", stores) == "89b265b7ec717378"
 
 
 def test_a_store_extracted_again_at_another_commit_keeps_its_digest(tiny_world, tmp_path):
@@ -172,10 +181,11 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
     for table in ("neighbourhood", "bev-update", "decision"):
         results[table], _ = run_ablation(table, base, "r2r", str(tiny_world), out, seeds=1, **stores, **QUIET)
         write_table(results[table], out)
-    # 4 + 2 (Omega^n 4, 16) + 1 (w/o BEV updating) + 4 (graph, grid, grid uniform, both uniform): shared rows once
-    assert len(list(out.glob("runs/*/eval/val_unseen.json"))) == 11
+    # 4 + 2 (Omega^n 4, 16) + 1 (w/o BEV updating) + 5 (graph, grid, grid uniform, both uniform, learned fusion):
+    # shared rows once
+    assert len(list(out.glob("runs/*/eval/val_unseen.json"))) == 12
     curves = list(out.glob("runs/*/learning_curve.png"))  # each run's, as train-nav writes it
-    assert len(curves) == 11 and all(p.read_bytes()[:4] == b"\x89PNG" for p in curves)
+    assert len(curves) == 12 and all(p.read_bytes()[:4] == b"\x89PNG" for p in curves)
     full = results["components"]["rows"][3]["runs"]
     assert full == results["neighbourhood"]["rows"][1]["runs"] == results["bev-update"]["rows"][1]["runs"]
     assert full == results["decision"]["rows"][5]["runs"]
@@ -339,9 +349,9 @@ def test_bad_input_is_one_line_naming_what_was_expected(tiny_world, stores, tmp_
 def test_dry_run_writes_the_configs_and_runs_nothing(tiny_world, stores, tmp_path, capsys):
     args = _args("decision", tiny_world, tmp_path, stores, "--dry-run", "--budget", "paper")
     assert bsg_main(args) == 0
-    assert "6 navigator runs, 6 distinct: 0 finished" in capsys.readouterr().out
+    assert "7 navigator runs, 7 distinct: 0 finished" in capsys.readouterr().out
     configs = sorted((tmp_path / "configs").glob("*.yaml"))
-    assert len(configs) == 6 and "max_steps: 1" in configs[0].read_text()  # nav_paper + the tests' --set
+    assert len(configs) == 7 and "max_steps: 1" in configs[0].read_text()  # nav_paper + the tests' --set
     assert not (tmp_path / "runs").exists()
 
 

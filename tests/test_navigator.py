@@ -252,6 +252,45 @@ def test_stop_at_current_puts_the_stop_token_at_the_current_node_in_the_distance
     assert moved  # walks leave the start: the row is not all zero
 
 
+def test_learned_fusion_starts_as_the_fixed_fusion_and_trains_its_gates(nav):
+    """policy.fusion=learned: with the same seed the model has the fixed fusion's parameters plus two gates whose
+    sigmoid is the constants at initialisation, so the untrained model walks and scores as the fixed one does; the
+    gates get gradients (they learn), a constant of 0 or 1 is refused, and the run key of the fixed fusion is the
+    one it had before the switch existed."""
+    from bsg.ablate import key_inputs, nav_key
+
+    world, stores = nav
+    episodes = load_episodes(world, "r2r", "val_unseen")[:4]
+    train_eps = load_episodes(world, "r2r", "train")
+    agents = {
+        f: _agent(world, stores, load_config(None, SMALL + [f"policy.fusion={f}"]), train_eps)
+        for f in ("fixed", "learned")
+    }
+    fixed, learned = (dict(agents[f].model.named_parameters()) for f in ("fixed", "learned"))
+    assert set(learned) - set(fixed) == {"fuse_grid.weight", "fuse_grid.bias", "fuse_branch.weight", "fuse_branch.bias"}
+    assert all(torch.equal(fixed[n], learned[n]) for n in fixed)
+    assert torch.sigmoid(learned["fuse_grid.bias"]).item() == pytest.approx(0.5)
+    assert torch.sigmoid(learned["fuse_branch.bias"]).item() == pytest.approx(0.7)
+    with torch.no_grad():
+        walks = {f: a.rollout(episodes, "argmax")["entries"] for f, a in agents.items()}
+    assert walks["fixed"] == walks["learned"]
+    _, out, grads = _recorded_rollout(agents["learned"], episodes, "teacher")
+    _, out_fixed, _ = _recorded_rollout(agents["fixed"], episodes, "teacher")
+    assert out["loss"].item() == pytest.approx(out_fixed["loss"].item(), rel=1e-5)
+    for gate in ("fuse_grid.weight", "fuse_branch.weight"):
+        assert grads[gate].abs().sum() > 0, gate
+    with pytest.raises(InputError, match="policy.bsg_weight"):
+        load_config(None, ["policy.fusion=learned", "policy.bsg_weight=1.0"])
+    cfg = {f: load_config(None, SMALL + [f"policy.fusion={f}"]) for f in ("fixed", "learned")}
+    assert "fusion" not in key_inputs(cfg["fixed"], "r2r", "w", {})["config"]["policy"]
+    assert key_inputs(cfg["learned"], "r2r", "w", {})["config"]["policy"]["fusion"] == "learned"
+    assert nav_key(cfg["fixed"], "r2r", "w", {}) != nav_key(cfg["learned"], "r2r", "w", {})
+    # navigate cannot re-weight a learned fusion (the constants are only its starting point)
+    with pytest.raises(InputError, match="learned its fusion weights"):
+        navigate_module.decision_overrides(cfg["learned"], ["policy.bsg_weight=1.0"])
+    assert navigate_module.decision_overrides(cfg["fixed"], ["policy.bsg_weight=1.0"]).policy.bsg_weight == 1.0
+
+
 def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(nav):
     """model.object_classes: each object token gets its store class id's embedding, so objects that differ only in
     class get different grounding scores; without the switch, identical features and angles mean identical scores.

@@ -56,6 +56,9 @@ class PolicyConfig:
     decision: str = "both"  # both (graph + grid, Eq. 10) | graph (s^g only) | grid (s_hat^c only)
     fuse_weight: float = 0.5  # W_f of Eq. 10: s = W_f s_hat^c + (1 - W_f) s^g
     bsg_weight: float = 0.7  # the two branches: 0.7 BSG / 0.3 panoramic (paper); the released script uses 0.5
+    fusion: str = "fixed"  # fixed: the constants fuse_weight and bsg_weight (paper) | learned: each weight is
+    #   sigmoid(Linear([stop tokens of the two fused encoders])) per episode step, as DUET fuses its local and global
+    #   scores, initialised to the constants (zero weights, bias logit(constant)); not in the paper
     max_actions: int = 15  # DUET's budget; R4R episodes get twice as many (longer paths)
     return_to_best: bool = True  # at the step limit, go back to the visited node with the highest stop score
     progress_feature: bool = False  # add the action count t / limit to every stop token (not in the paper)
@@ -72,6 +75,10 @@ class PolicyConfig:
         check(self.decision in ("both", "graph", "grid"), "policy.decision", "both, graph or grid")
         check(0.0 <= self.fuse_weight <= 1.0, "policy.fuse_weight", "in [0, 1]")
         check(0.0 <= self.bsg_weight <= 1.0, "policy.bsg_weight", "in [0, 1]")
+        check(self.fusion in ("fixed", "learned"), "policy.fusion", "fixed or learned")
+        if self.fusion == "learned":  # the weights start at the constants: logit(0) and logit(1) are infinite
+            check(0.0 < self.fuse_weight < 1.0, "policy.fuse_weight", "in (0, 1) with policy.fusion=learned")
+            check(0.0 < self.bsg_weight < 1.0, "policy.bsg_weight", "in (0, 1) with policy.fusion=learned")
         check(self.max_actions >= 1, "policy.max_actions", ">= 1")
 
 

@@ -14,11 +14,16 @@ is the stop action), Q BEV cells, M objects, D hidden size. All scores are logit
   over [stop, cells (, objects)] -> s^l (Eq. 6-7) pooled to candidates by Gaussian weights (Eq. 7-8), backtracked
   to the map (Eq. 9) and fused ``s = W_f s_hat^c + (1 - W_f) s^g`` (Eq. 10).
 - The branches combine as ``bsg_weight * s_bsg + (1 - bsg_weight) * s_pano``.
+- ``policy.fusion=learned`` (not in the paper): W_f and the branch weight become, per step, sigmoid(Linear) of the
+  two fused encoders' stop tokens ([graph, grid] and [BSG graph, panoramic global]), DUET's dynamic fusion; the
+  linear layers start at zero weights and bias logit(constant), so an untrained model fuses as ``fixed`` does.
 - REVERIE: object tokens (feature + direction) join the panoramic local encoder and the grid-level encoder; each
   gives object scores and the two are averaged.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
@@ -32,6 +37,14 @@ NEG = -1e4  # logit of a masked entry (finite: weighted sums of masked logits st
 
 def ffn_head(d: int, out: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.LayerNorm(d), nn.Linear(d, out))
+
+
+def _constant_gate(d_in: int, value: float) -> nn.Linear:
+    """A Linear(d_in, 1) whose sigmoid is ``value`` for every input until it trains (zero weights, logit bias)."""
+    gate = nn.Linear(d_in, 1)
+    nn.init.zeros_(gate.weight)
+    nn.init.constant_(gate.bias, math.log(value / (1 - value)))
+    return gate
 
 
 class CrossModalLayer(nn.Module):
@@ -152,6 +165,11 @@ class Navigator(nn.Module):
                 self.grid_obj_type = nn.Parameter(torch.zeros(d))
                 self.grid_obj_head = ffn_head(d)
         nn.init.normal_(self.text.tok.weight, std=0.02)
+        if p.fusion == "learned":  # created last: the fixed fusion's parameters and RNG draws stay as they were
+            if self.use_bsg and p.decision == "both":
+                self.fuse_grid = _constant_gate(2 * d, p.fuse_weight)
+            if self.use_pano and self.use_bsg:
+                self.fuse_branch = _constant_gate(2 * d, p.bsg_weight)
 
     # -- per-observation encoders -----------------------------------------------------------------------------------
     def encode_text(self, ids, mask):
@@ -214,7 +232,7 @@ class Navigator(nn.Module):
         if self.use_bsg:
             p = self.cfg.policy
             b, q = s["bev"].shape[:2]
-            graph, _ = self.graph(s["bsg_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"], text,
+            graph, graph_stop = self.graph(s["bsg_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"], text,
                                   text_mask, extra)
             parts = [self.grid_stop.expand(b, 1, -1) + stop_add, s["bev"]]
             masks = [node_mask.new_ones(b, 1 + q)]
@@ -233,12 +251,15 @@ class Navigator(nn.Module):
             elif p.decision == "grid":
                 bsg = grid
             else:
-                bsg = p.fuse_weight * grid + (1 - p.fuse_weight) * graph
+                wf = (torch.sigmoid(self.fuse_grid(torch.cat([graph_stop, x[:, 0]], dim=-1)))
+                      if hasattr(self, "fuse_grid") else p.fuse_weight)  # (B, 1) or the constant
+                bsg = wf * grid + (1 - wf) * graph
             out["bsg"] = bsg.masked_fill(~valid, NEG)
             if has_obj:
                 obj_scores.append(self.grid_obj_head(x[:, 1 + q:]).squeeze(-1))
         if self.use_pano and self.use_bsg:
-            wb = self.cfg.policy.bsg_weight
+            wb = (torch.sigmoid(self.fuse_branch(torch.cat([graph_stop, g_stop], dim=-1)))
+                  if hasattr(self, "fuse_branch") else self.cfg.policy.bsg_weight)
             logits = wb * out["bsg"] + (1 - wb) * out["pano"]
         else:
             logits = out["pano"] if self.use_pano else out["bsg"]

@@ -61,6 +61,8 @@ def decision_overrides(cfg: NavConfig, overrides) -> NavConfig:
             raise InputError(
                 f"--set {item}: {key} cannot change after training (choose from {', '.join(INFERENCE_FIELDS)})"
             )
+        if cfg.policy.fusion == "learned" and key in ("policy.bsg_weight", "policy.fuse_weight"):
+            raise InputError(f"--set {item}: the checkpoint learned its fusion weights (policy.fusion=learned)")
     return apply_overrides(cfg, overrides)
 
 
