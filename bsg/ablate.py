@@ -227,20 +227,41 @@ def file_fingerprint(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+# meta.json fields that say where a store came from (the code revision, the paths of the checkpoint, shards and
+# BBoxes.json it read), not what it holds: left out of its digest, so the same features extracted at another commit
+# or in another folder layout keep the keys of the runs that read them (their committed records resume a table on a
+# fresh machine); what the features are is in the fingerprint of features.npy and the rest of meta.json.
+PROVENANCE_FIELDS = ("git", "checkpoint", "shards", "bboxes")
+
+
 def store_digest(path: str | os.PathLike) -> str:
-    """A store folder: sha256 of its ``meta.json`` (what wrote it: checkpoint, config, grid, views) without the
-    code revision it records (``git``), and the fingerprint of ``features.npy``; a store file (a DUET ``.hdf5``): its
-    fingerprint. The revision is left out so that a store extracted again at a later commit, byte for byte the same
-    features from the same checkpoint, keeps the keys of the runs that read it (their committed records resume a
-    table on a fresh machine); changed features change the fingerprint."""
+    """A store folder: sha256 of its ``meta.json`` (the detector config, grid, views, ...) without the
+    :data:`PROVENANCE_FIELDS`, and the fingerprint of ``features.npy``; a store file (a DUET ``.hdf5``): its
+    fingerprint. Changed features change the fingerprint; a store extracted again from the same checkpoint, byte for
+    byte the same features, keeps its digest wherever the checkpoint and the store lie."""
     path = Path(path)
     if path.is_file():
         return file_fingerprint(path)
     meta = json.loads((path / "meta.json").read_text())
-    meta.pop("git", None)
+    for name in PROVENANCE_FIELDS:
+        meta.pop(name, None)
     h = hashlib.sha256(json.dumps(meta, sort_keys=True).encode())
     h.update(file_fingerprint(path / "features.npy").encode())
     return h.hexdigest()
+
+
+def store_identity(path: str | os.PathLike) -> str:
+    """What a store is, without its bytes: sha256 of ``meta.json`` without the :data:`PROVENANCE_FIELDS` (its kind,
+    shape and dtype, the detector config, grid, views, ...); a store file: its fingerprint. Two extractions with the
+    same identity and other feature bytes (another CPU, another regenerated checkpoint of the same config) are the same
+    experiment's input; ``--adopt`` relies on it (:func:`adopt_records`)."""
+    path = Path(path)
+    if path.is_file():
+        return file_fingerprint(path)
+    meta = json.loads((path / "meta.json").read_text())
+    return hashlib.sha256(
+        json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
+    ).hexdigest()
 
 
 def world_digest(data: str | os.PathLike, dataset: str) -> str:
@@ -292,6 +313,16 @@ def pretrain_config(pre_base, cfg: NavConfig, index: int, pre_seeds: int):
     )
 
 
+def run_record(inputs: dict, stores: dict[str, str], folder: Path) -> dict:
+    """A run's ``ablate.json``: what its key hashes (``inputs``), where the stores were (relative to the run) and their
+    identities (:func:`store_identity`, what ``--adopt`` compares; not part of the key)."""
+    return {
+        **inputs,
+        "store_paths": {k: provenance_path(v, folder) for k, v in stores.items()},
+        "store_identities": {k: store_identity(v) for k, v in stores.items()},
+    }
+
+
 def pretrain_stores(dataset: str, bev, pano, objects) -> dict[str, str]:
     """The stores pretraining reads: BEV and panoramic, and the object store whenever given (MRC's labels on every
     dataset, the object tokens on REVERIE)."""
@@ -307,9 +338,7 @@ def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, st
     if state == "finished":
         return False
     folder.mkdir(parents=True, exist_ok=True)
-    write_json(
-        folder / "ablate.json", {**inputs, "store_paths": {k: provenance_path(v, folder) for k, v in stores.items()}}
-    )
+    write_json(folder / "ablate.json", run_record(inputs, stores, folder))
     summary = pretrain(
         pre_cfg,
         data,
@@ -386,6 +415,69 @@ def checkpoint_of(run: Path) -> Path:
     return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
 
 
+def _experiment(inputs: dict) -> str:
+    """What ``--adopt`` compares between a run and a record: the key's inputs without the store digests (their kinds
+    stay) and without the pretraining key (compared through the adopted pretraining runs)."""
+    same = {k: inputs[k] for k in ("config", "dataset", "world")}
+    return json.dumps({**same, "stores": sorted(inputs["stores"]), "pretrained": "init" in inputs}, sort_keys=True)
+
+
+def adopt_records(specs: dict, pretrains: dict, out: Path, move: bool = True, echo=print) -> dict[str, str]:
+    """``--adopt``: each run of the plan that is not finished takes over a finished record under ``out`` (``runs/``,
+    ``pretrain/``) that is the same experiment on stores of other bytes: equal config, dataset, world and store
+    kinds, equal store identities (:func:`store_identity`) where the record has them, and for a finetuned run the
+    record's pretraining adopted (or equal) as this run's. That is a committed record on a machine whose regenerated
+    stores differ in the last bits (another CPU's kernels): the record moves to the run's key, its ``ablate.json``
+    says ``adopted`` (the old key and digests) and the table marks it. Pretraining runs first. Returns
+    {new key: old key}; ``move`` False (dry run) only counts."""
+    moved: dict[str, str] = {}  # old key -> new key
+
+    def index(root: Path) -> dict[str, list]:
+        found: dict[str, list] = {}
+        for path in sorted(root.glob("*/ablate.json")):
+            if run_state(path.parent) == "finished":
+                info = json.loads(path.read_text())
+                found.setdefault(_experiment(info), []).append((path.parent, info))
+        return found
+
+    def take(folder: Path, inputs: dict, paths: dict, records: dict) -> None:
+        if run_state(folder) == "finished" or not all(Path(v).exists() for v in paths.values()):
+            return
+        ids = {k: store_identity(v) for k, v in paths.items()}
+        for old, info in records.get(_experiment(inputs), []):
+            if old.name in moved or ("init" in inputs and moved.get(info["init"], info["init"]) != inputs["init"]):
+                continue
+            if info.get("store_identities", ids) != ids:
+                continue
+            moved[old.name] = folder.name
+            note = "" if "store_identities" in info else " (the record predates store identities)"
+            echo(f"adopt {_rel(old, out)} -> {_rel(folder, out)}: the same experiment on stores of other bytes{note}")
+            if move:
+                if folder.exists():  # an unfinished attempt of this run: the record replaces it
+                    shutil.rmtree(folder)
+                old.rename(folder)
+                adopted = {
+                    "from": old.name,
+                    "stores": info["stores"],
+                    **({"init": info["init"]} if "init" in info else {}),
+                }
+                write_json(folder / "ablate.json", {**run_record(inputs, paths, folder), "adopted": adopted})
+                run_json = folder / "run.json"
+                meta = json.loads(run_json.read_text())
+                if isinstance(meta.get("init"), str) and "init" in info:  # the pretraining checkpoint it started from
+                    meta["init"] = meta["init"].replace(info["init"], inputs["init"])
+                    write_json(run_json, meta)
+            return
+
+    pre_records = index(out / "pretrain")
+    for _, paths, folder, inputs in pretrains.values():
+        take(folder, inputs, paths, pre_records)
+    records = index(out / "runs")
+    for key, spec in specs.items():
+        take(out / "runs" / key, spec.inputs, spec.stores, records)
+    return {new: old for old, new in moved.items()}
+
+
 def _learning_curve(run: Path) -> None:
     """The run's learning_curve.png, as train-nav writes it (drawn once, from log.jsonl)."""
     if (run / "log.jsonl").exists() and not (run / "learning_curve.png").exists():
@@ -408,8 +500,7 @@ def complete_nav_run(
     state = run_state(run)
     if state != "finished":
         run.mkdir(parents=True, exist_ok=True)
-        store_paths = {k: provenance_path(v, run) for k, v in spec.stores.items()}
-        write_json(run / "ablate.json", {**spec.inputs, "store_paths": store_paths})
+        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run))
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
             spec.cfg,
@@ -605,6 +696,7 @@ def run_ablation(
     split: str = "val_unseen",
     budget: str = "",
     dry_run: bool = False,
+    adopt: bool = False,
     progress: bool = False,
     echo: Callable[[str], None] = print,
 ) -> tuple[dict, NavSteps]:
@@ -613,7 +705,7 @@ def run_ablation(
     (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
     detector seed ``i mod det_seeds``; ``seeds_for[name]`` replaces ``seeds`` for that row (e.g. three seeds for the
     comparison the table is about, one for the others). ``dry_run``: print the plan, write ``out/configs/<key>.yaml``,
-    run nothing."""
+    run nothing. ``adopt``: :func:`adopt_records` before anything runs."""
     rows, source = table_rows(table)
     seeds_for = dict(seeds_for or {})
     if dataset not in DATASETS:
@@ -729,6 +821,12 @@ def run_ablation(
             infos.append(info)
         plan.append((r, runs, infos))
 
+    if adopt:
+        adopted = adopt_records(specs, pretrains, out, move=not dry_run, echo=echo)
+        echo(
+            f"--adopt: {len(adopted)} record{'s' if len(adopted) != 1 else ''} "
+            + ("would be adopted" if dry_run else "adopted")
+        )
     states = {k: run_state(out / "runs" / k) for k in specs}
     counts = {s: sum(v == s for v in states.values()) for s in ("finished", "partial", "missing")}
     total = sum(len(runs) for _, runs, _ in plan)
@@ -785,6 +883,9 @@ def run_ablation(
             }
             if r.bev != "given":
                 entry["bev_store"] = _rel(Path(info["store"]), out)
+            record = folder / "ablate.json"
+            if record.exists() and "adopted" in (recorded := json.loads(record.read_text())):
+                entry["adopted_from"] = recorded["adopted"]["from"]
             per_seed.append(entry)
         stats = {k: _mean_std([e["metrics"][k] for e in per_seed]) for k in metrics}
         row = {
@@ -907,6 +1008,12 @@ def markdown(result: dict) -> str:
         lines.append("| " + " | ".join(cells) + " |")
         if r.get("note"):
             notes.append(f"- {r['name']}: {r['note']}.")
+    adopted = [e["run"] for r in result["rows"] for e in r["per_seed"] if "adopted_from" in e]
+    if adopted:
+        notes.append(
+            f"- adopted (`--adopt`): {', '.join(dict.fromkeys(adopted))}, records trained on stores of the "
+            "same identity with other bytes (another extraction); their ablate.json names the original key."
+        )
     lines += ["", f"Percent; mean ± sample std over seeds. Paper: {result['source']}; {result['paper_note']}.", *notes]
     return "\n".join(lines) + "\n"
 
@@ -1019,7 +1126,10 @@ __all__ = [
     "NavSteps",
     "table_rows",
     "file_fingerprint",
+    "PROVENANCE_FIELDS",
     "store_digest",
+    "store_identity",
+    "adopt_records",
     "world_digest",
     "nav_key",
     "row_configs",

@@ -100,6 +100,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="print the plan and write DIR/configs/<key>.yaml (e.g. for a GPU machine); run nothing",
     )
     parser.add_argument(
+        "--adopt",
+        action="store_true",
+        help="a run not finished takes over a finished record in DIR of the same config, dataset and world whose "
+        "stores have the same identity but other bytes (committed records on a machine whose regenerated stores "
+        "differ in the last bits); the table marks them",
+    )
+    parser.add_argument(
         "--export",
         metavar="DIR",
         help="also copy the table and every run's record (no checkpoints) into DIR, e.g. docs/; copied back into a "
@@ -145,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         split=args.split,
         budget=args.budget,
         dry_run=args.dry_run,
+        adopt=args.adopt,
         progress=args.progress,
     )
     if args.dry_run:

@@ -119,22 +119,26 @@ def test_the_shipped_configs_keep_the_run_keys_of_the_recorded_tables():
     assert nav_key(load_config("nav_paper"), "reverie", "w", stores) == "89b265b7ec717378"
 
 
-def test_a_store_extracted_again_at_another_commit_keeps_its_digest(tiny_world, tmp_path):
-    """The digest ignores the code revision in meta.json, and sees the checkpoint and the features."""
+def test_a_store_extracted_again_at_another_commit_or_place_keeps_its_digest(tiny_world, tmp_path):
+    """The digest ignores where the store came from (code revision, checkpoint / shards / BBoxes.json paths in
+    meta.json) and sees what it holds: the features and the rest of meta.json."""
     bev = FakeBev(NavWorld(tiny_world))
     keys = sorted(bev.keys())
     feats = np.stack([bev.get(*k) for k in keys])
+    base = {"checkpoint": "../det/best.pt", "git": "1111111", "config": {"model": {"embed_dim": 16}}}
 
     def store(name, meta, features=feats):
         write_bev_store(tmp_path / name, keys, [features], bev.cell_centres, "float32", meta)
         return store_digest(tmp_path / name)
 
-    first = store("a", {"checkpoint": "../det/best.pt", "git": "1111111"})
-    assert store("b", {"checkpoint": "../det/best.pt", "git": "2222222-dirty"}) == first
-    assert store("c", {"checkpoint": "../det2/best.pt", "git": "1111111"}) != first
+    first = store("a", base)
+    assert store("b", {**base, "git": "2222222-dirty"}) == first
+    moved = {**base, "checkpoint": "../../dt40/runs/k/best.pt", "shards": "m3d2", "bboxes": "../world/BBoxes.json"}
+    assert store("c", moved) == first
+    assert store("d", {**base, "config": {"model": {"embed_dim": 32}}}) != first
     changed = feats.copy()
     changed[0, 0, 0] += 1.0
-    assert store("d", {"checkpoint": "../det/best.pt", "git": "1111111"}, changed) != first
+    assert store("e", base, changed) != first
 
 
 def test_the_default_switches_are_one_run_in_every_navigator_table(tiny_world, stores):
@@ -288,6 +292,78 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
         run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
 
 
+def _regenerated(stores: dict, root, scale: float = 1.0 + 1e-6, meta: dict | None = None) -> dict:
+    """Copies of the test stores whose features differ in the last bits (another CPU's extraction), same meta.json
+    but what the writer derives from the data, unless ``meta`` replaces it."""
+    import shutil
+
+    out = {}
+    for kind, src in stores.items():
+        dst = root / kind
+        shutil.copytree(src, dst)
+        feats = np.load(dst / "features.npy")
+        np.save(dst / "features.npy", (feats * scale).astype(feats.dtype))
+        if meta is not None:
+            info = json.loads((dst / "meta.json").read_text())
+            (dst / "meta.json").write_text(json.dumps({**info, **meta}))
+        out[kind] = str(dst)
+    return out
+
+
+def test_adopt_moves_committed_records_to_the_keys_of_regenerated_stores(tiny_world, stores, tmp_path, monkeypatch):
+    """Records trained on stores with other bytes but the same identity: not found by key; ``adopt`` moves each
+    (pretraining first, then the run finetuned from it) to the new key and the table marks it; stores of another
+    identity adopt nothing."""
+    import shutil
+
+    torch.set_num_threads(1)
+    base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
+    run = dict(seeds=1, pre_base=load_pretrain_config("pretrain_demo", PRE))
+    first, _ = run_ablation("pretraining", base, "r2r", str(tiny_world), tmp_path / "a", **stores, **run, **QUIET)
+    docs = tmp_path / "docs"
+    export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", docs)
+    new = _regenerated(stores, tmp_path / "new")
+    assert all(store_digest(new[k]) != store_digest(stores[k]) for k in stores)
+    out = tmp_path / "b"
+    shutil.copytree(docs / "runs", out / "runs")
+    shutil.copytree(docs / "pretrain", out / "pretrain")
+    lines = []
+    echo = {"echo": lines.append}
+    run_ablation("pretraining", base, "r2r", str(tiny_world), out, **new, **run, dry_run=True, **echo)
+    assert "0 finished" in lines[0] and "2 to train" in lines[0]
+    other = _regenerated(stores, tmp_path / "other", meta={"config": {"model": {"embed_dim": 99}}})
+    lines.clear()
+    run_ablation("pretraining", base, "r2r", str(tiny_world), out, **other, **run, dry_run=True, adopt=True, **echo)
+    assert "--adopt: 0 records would be adopted" in lines
+
+    def boom(*a, **k):
+        raise AssertionError("an adopted record was recomputed")
+
+    monkeypatch.setattr(ablate, "train_nav", boom)
+    monkeypatch.setattr(ablate, "navigate", boom)
+    monkeypatch.setattr("bsg.navigator.pretrain.pretrain", boom)
+    lines.clear()
+    again, steps = run_ablation("pretraining", base, "r2r", str(tiny_world), out, **new, **run, adopt=True, **echo)
+    assert "--adopt: 3 records adopted" in lines  # the pretraining and the two finetuned runs (scratch, pretrained)
+    assert (steps.pretrained, steps.trained, steps.navigated) == (0, 0, 0)
+    assert [r["mean"] for r in again["rows"]] == [r["mean"] for r in first["rows"]]
+    old_runs = [e["run"] for r in first["rows"] for e in r["per_seed"]]
+    new_entries = [e for r in again["rows"] for e in r["per_seed"]]
+    assert [e["run"] for e in new_entries] != old_runs
+    assert ["runs/" + e["adopted_from"] for e in new_entries] == old_runs
+    pretrained = new_entries[1]
+    record = json.loads((out / pretrained["run"] / "ablate.json").read_text())
+    assert record["init"] == Path(pretrained["pretrain_run"]).name != record["adopted"]["init"]
+    assert record["stores"] == {k: store_digest(new[k]) for k in ("bev", "pano")}
+    init = json.loads((out / pretrained["run"] / "run.json").read_text())["init"]
+    assert (out / pretrained["run"] / init).resolve() == (out / pretrained["pretrain_run"] / "best.pt").resolve()
+    assert "adopted (`--adopt`)" in markdown(again)
+    # adopted runs are finished runs of the new key: a second pass finds them without --adopt
+    lines.clear()
+    run_ablation("pretraining", base, "r2r", str(tiny_world), out, **new, **run, dry_run=True, **echo)
+    assert "2 finished" in lines[0]
+
+
 def test_pretraining_table_finetunes_every_seed_from_a_content_addressed_pretraining(tiny_world, stores, tmp_path):
     torch.set_num_threads(1)
     base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
@@ -353,6 +429,8 @@ def test_dry_run_writes_the_configs_and_runs_nothing(tiny_world, stores, tmp_pat
     configs = sorted((tmp_path / "configs").glob("*.yaml"))
     assert len(configs) == 7 and "max_steps: 1" in configs[0].read_text()  # nav_paper + the tests' --set
     assert not (tmp_path / "runs").exists()
+    assert bsg_main([*args, "--adopt"]) == 0  # nothing to adopt in an empty folder, and nothing made
+    assert "--adopt: 0 records would be adopted" in capsys.readouterr().out and not (tmp_path / "runs").exists()
 
 
 def test_seeds_for_gives_one_row_its_own_number_of_seeds(tiny_world, stores, tmp_path, capsys):
