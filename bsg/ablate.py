@@ -883,6 +883,10 @@ def run_ablation(
             }
             if r.bev != "given":
                 entry["bev_store"] = _rel(Path(info["store"]), out)
+            run_json = folder / "run.json"
+            if run_json.exists():  # the steps a time budget gave (they differ between CPUs) and the selected one
+                meta = json.loads(run_json.read_text())
+                entry |= {"steps": meta.get("steps"), "best_step": (meta.get("best") or {}).get("step")}
             record = folder / "ablate.json"
             if record.exists() and "adopted" in (recorded := json.loads(record.read_text())):
                 entry["adopted_from"] = recorded["adopted"]["from"]
@@ -967,6 +971,13 @@ def _per_seed(row: dict) -> str:
     return ", ".join(parts) or "—"
 
 
+def _steps(row: dict) -> str:
+    """Each seed's optimiser steps and the step of its selected checkpoint: under a time budget (``max_minutes``)
+    they depend on the CPU, so runs of two machines compare at these steps, not at their minutes."""
+    parts = [f"{e['steps']} ({e.get('best_step') or '-'})" for e in row.get("per_seed", []) if e.get("steps")]
+    return ", ".join(parts) or "—"
+
+
 def markdown(result: dict) -> str:
     """The table as GitHub markdown: our mean ± std per metric (percent), the paper's row, the run folders."""
     metrics, det = result["metrics"], result.get("det_metrics") or []
@@ -980,6 +991,7 @@ def markdown(result: dict) -> str:
         *(f"paper {LABELS[k]}" for k in paper_keys),
         *(f"paper {k}" for k in det if k.endswith("0.50")),
         "seeds' SR / TL (m)",
+        "seeds' steps (best)",
         "runs",
     ]
     lines = [
@@ -1003,6 +1015,7 @@ def markdown(result: dict) -> str:
             *dets,
             *paper,
             _per_seed(r),
+            _steps(r),
             ", ".join(dict.fromkeys(r["runs"])),
         ]
         lines.append("| " + " | ".join(cells) + " |")

@@ -273,6 +273,8 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
     run = dict(seeds=1, only=("w/ BEV updating",), **stores, **QUIET)
     first, _ = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", **run)
     (name,) = first["rows"][0]["runs"]
+    (entry,) = first["rows"][0]["per_seed"]
+    assert (entry["steps"], entry["best_step"]) == (2, 2)  # max_steps 2, validated at the end
     docs = tmp_path / "docs"
     assert export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", docs) == [name]
     assert (docs / "bev-update.md").is_file() and (docs / name / "eval" / "val_unseen.json").is_file()
@@ -451,14 +453,16 @@ def test_seeds_for_gives_one_row_its_own_number_of_seeds(tiny_world, stores, tmp
 def test_markdown_shows_percent_mean_std_and_the_paper():
     row = {"name": "a|b", "overrides": ["policy.branch=pano"], "seeds": [0, 1], "runs": ["runs/x", "runs/y"],
            "mean": {"sr": 0.5, "spl": 0.25}, "std": {"sr": 0.1, "spl": 0.0}, "paper": {"sr": 0.7152},
-           "per_seed": [{"metrics": {"sr": 0.6, "spl": 0.25}, "summary": {"sr": 0.6, "tl": 8.4}},
-                        {"metrics": {"sr": 0.4, "spl": 0.25}, "summary": {"sr": 0.4, "tl": 30.0}}],
+           "per_seed": [{"metrics": {"sr": 0.6, "spl": 0.25}, "summary": {"sr": 0.6, "tl": 8.4}, "steps": 487,
+                         "best_step": 400},
+                        {"metrics": {"sr": 0.4, "spl": 0.25}, "summary": {"sr": 0.4, "tl": 30.0}, "steps": 2151,
+                         "best_step": None}],
            "note": "n"}  # fmt: skip
     md = markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "Table 4", "paper_note": "p",
                    "metrics": ["sr", "spl"], "det_metrics": [], "rows": [row]})  # fmt: skip
-    assert "| SR | SPL | paper SR | seeds' SR / TL (m) | runs |" in md
+    assert "| SR | SPL | paper SR | seeds' SR / TL (m) | seeds' steps (best) | runs |" in md
     assert ("| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | 60.0 / 8.4, 40.0 / 30.0 | "
-            "runs/x, runs/y |") in md  # fmt: skip
+            "487 (400), 2151 (-) | runs/x, runs/y |") in md  # fmt: skip
     assert "- a|b: n." in md
 
 
