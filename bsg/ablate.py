@@ -242,10 +242,7 @@ def store_digest(path: str | os.PathLike) -> str:
     path = Path(path)
     if path.is_file():
         return file_fingerprint(path)
-    meta = json.loads((path / "meta.json").read_text())
-    for name in PROVENANCE_FIELDS:
-        meta.pop(name, None)
-    h = hashlib.sha256(json.dumps(meta, sort_keys=True).encode())
+    h = hashlib.sha256(_description(path))
     h.update(file_fingerprint(path / "features.npy").encode())
     return h.hexdigest()
 
@@ -256,12 +253,13 @@ def store_identity(path: str | os.PathLike) -> str:
     same identity and other feature bytes (another CPU, another regenerated checkpoint of the same config) are the same
     experiment's input; ``--adopt`` relies on it (:func:`adopt_records`)."""
     path = Path(path)
-    if path.is_file():
-        return file_fingerprint(path)
-    meta = json.loads((path / "meta.json").read_text())
-    return hashlib.sha256(
-        json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
-    ).hexdigest()
+    return file_fingerprint(path) if path.is_file() else hashlib.sha256(_description(path)).hexdigest()
+
+
+def _description(store: Path) -> bytes:
+    """A store folder's ``meta.json`` without the :data:`PROVENANCE_FIELDS`, as canonical JSON bytes."""
+    meta = json.loads((store / "meta.json").read_text())
+    return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
 
 
 def world_digest(data: str | os.PathLike, dataset: str) -> str:
@@ -473,8 +471,8 @@ def adopt_records(specs: dict, pretrains: dict, out: Path, move: bool = True, ec
     for _, paths, folder, inputs in pretrains.values():
         take(folder, inputs, paths, pre_records)
     records = index(out / "runs")
-    for key, spec in specs.items():
-        take(out / "runs" / key, spec.inputs, spec.stores, records)
+    for spec in specs.values():
+        take(out / "runs" / spec.key, spec.inputs, spec.stores, records)
     return {new: old for old, new in moved.items()}
 
 
