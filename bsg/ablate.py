@@ -262,16 +262,41 @@ def _description(store: Path) -> bytes:
     return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
 
 
-def world_digest(data: str | os.PathLike, dataset: str) -> str:
-    """sha256 over the dataset's task files (``tasks/<PREFIX>_*.json``, ``BBoxes.json``) and the connectivity files."""
-    root = Path(data)
+def _world_files(root: Path, dataset: str) -> list[Path]:
+    """The dataset's task files (``tasks/<PREFIX>_*.json``, ``BBoxes.json``) and the connectivity files."""
     prefix = get_spec(dataset).file_prefix
     files = sorted((root / "tasks").glob(f"{prefix}_*.json")) + sorted((root / "connectivity").glob("*.json"))
     if (root / "tasks" / "BBoxes.json").exists():
         files.append(root / "tasks" / "BBoxes.json")
+    return files
+
+
+def world_digest(data: str | os.PathLike, dataset: str) -> str:
+    """sha256 over the dataset's task files (``tasks/<PREFIX>_*.json``, ``BBoxes.json``) and the connectivity files."""
+    root = Path(data)
     h = hashlib.sha256()
-    for p in files:
+    for p in _world_files(root, dataset):
         h.update(f"{p.relative_to(root).as_posix()}\0{file_fingerprint(p)}\0".encode())
+    return h.hexdigest()
+
+
+WORLD_DIGITS = 9  # significant digits of every number in world_identity
+
+
+def world_identity(data: str | os.PathLike, dataset: str) -> str:
+    """What :func:`world_digest` hashes, parsed, with every float rounded to :data:`WORLD_DIGITS` significant digits:
+    the same world written on another CPU (measured: the benchmark world on an Intel Ice Lake Xeon has other task and
+    connectivity bytes than on the AMD EPYCs, and the same forward baseline to every digit; numpy's vectorised math
+    differs in the last bits between instruction sets) has the same identity. ``--adopt`` compares it."""
+
+    def rounded(text: str) -> str:
+        return f"{float(text):.{WORLD_DIGITS}g}"
+
+    root = Path(data)
+    h = hashlib.sha256()
+    for p in _world_files(root, dataset):
+        content = json.dumps(json.loads(p.read_text(), parse_float=rounded), sort_keys=True)
+        h.update(f"{p.relative_to(root).as_posix()}\0{content}\0".encode())
     return h.hexdigest()
 
 
@@ -311,13 +336,15 @@ def pretrain_config(pre_base, cfg: NavConfig, index: int, pre_seeds: int):
     )
 
 
-def run_record(inputs: dict, stores: dict[str, str], folder: Path) -> dict:
-    """A run's ``ablate.json``: what its key hashes (``inputs``), where the stores were (relative to the run) and their
-    identities (:func:`store_identity`, what ``--adopt`` compares; not part of the key)."""
+def run_record(inputs: dict, stores: dict[str, str], folder: Path, world: str) -> dict:
+    """A run's ``ablate.json``: what its key hashes (``inputs``), where the stores were (relative to the run), their
+    identities (:func:`store_identity`) and the world's identity ``world`` (:func:`world_identity`): what ``--adopt``
+    compares, not part of the key."""
     return {
         **inputs,
         "store_paths": {k: provenance_path(v, folder) for k, v in stores.items()},
         "store_identities": {k: store_identity(v) for k, v in stores.items()},
+        "world_identity": world,
     }
 
 
@@ -336,7 +363,7 @@ def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, st
     if state == "finished":
         return False
     folder.mkdir(parents=True, exist_ok=True)
-    write_json(folder / "ablate.json", run_record(inputs, stores, folder))
+    write_json(folder / "ablate.json", run_record(inputs, stores, folder, world_identity(data, dataset)))
     summary = pretrain(
         pre_cfg,
         data,
@@ -416,18 +443,19 @@ def checkpoint_of(run: Path) -> Path:
 def _experiment(inputs: dict) -> str:
     """What ``--adopt`` compares between a run and a record: the key's inputs without the store digests (their kinds
     stay) and without the pretraining key (compared through the adopted pretraining runs)."""
-    same = {k: inputs[k] for k in ("config", "dataset", "world")}
+    same = {k: inputs[k] for k in ("config", "dataset")}
     return json.dumps({**same, "stores": sorted(inputs["stores"]), "pretrained": "init" in inputs}, sort_keys=True)
 
 
-def adopt_records(specs: dict, pretrains: dict, out: Path, move: bool = True, echo=print) -> dict[str, str]:
+def adopt_records(specs: dict, pretrains: dict, out: Path, world: str, move: bool = True, echo=print) -> dict:
     """``--adopt``: each run of the plan that is not finished takes over a finished record under ``out`` (``runs/``,
-    ``pretrain/``) that is the same experiment on stores of other bytes: equal config, dataset, world and store
-    kinds, equal store identities (:func:`store_identity`) where the record has them, and for a finetuned run the
-    record's pretraining adopted (or equal) as this run's. That is a committed record on a machine whose regenerated
-    stores differ in the last bits (another CPU's kernels): the record moves to the run's key, its ``ablate.json``
-    says ``adopted`` (the old key and digests) and the table marks it. Pretraining runs first. Returns
-    {new key: old key}; ``move`` False (dry run) only counts."""
+    ``pretrain/``) that is the same experiment on a world and stores of other bytes: equal config, dataset and store
+    kinds, the world's identity ``world`` (:func:`world_identity`; a record without one: the same world digest),
+    equal store identities (:func:`store_identity`) where the record has them, and for a finetuned run the record's
+    pretraining adopted (or equal) as this run's. That is a committed record on a machine whose regenerated world and
+    stores differ in the last bits (another CPU's vectorised math): the record moves to the run's key, its
+    ``ablate.json`` says ``adopted`` (the old key and digests) and the table marks it. Pretraining runs first.
+    Returns {new key: old key}; ``move`` False (dry run) only counts."""
     moved: dict[str, str] = {}  # old key -> new key
 
     def index(root: Path) -> dict[str, list]:
@@ -445,10 +473,14 @@ def adopt_records(specs: dict, pretrains: dict, out: Path, move: bool = True, ec
         for old, info in records.get(_experiment(inputs), []):
             if old.name in moved or ("init" in inputs and moved.get(info["init"], info["init"]) != inputs["init"]):
                 continue
-            if info.get("store_identities", ids) != ids:
+            same_world = (
+                info["world_identity"] == world if "world_identity" in info else info["world"] == inputs["world"]
+            )
+            if not same_world or info.get("store_identities", ids) != ids:
                 continue
             moved[old.name] = folder.name
-            note = "" if "store_identities" in info else " (the record predates store identities)"
+            missing = [k.replace("_", " ") for k in ("world_identity", "store_identities") if k not in info]
+            note = f" (the record predates {' and '.join(missing)})" if missing else ""
             echo(f"adopt {_rel(old, out)} -> {_rel(folder, out)}: the same experiment on stores of other bytes{note}")
             if move:
                 if folder.exists():  # an unfinished attempt of this run: the record replaces it
@@ -456,10 +488,12 @@ def adopt_records(specs: dict, pretrains: dict, out: Path, move: bool = True, ec
                 old.rename(folder)
                 adopted = {
                     "from": old.name,
+                    "world": info["world"],
                     "stores": info["stores"],
                     **({"init": info["init"]} if "init" in info else {}),
                 }
-                write_json(folder / "ablate.json", {**run_record(inputs, paths, folder), "adopted": adopted})
+                record = {**run_record(inputs, paths, folder, world), "adopted": adopted}
+                write_json(folder / "ablate.json", record)
                 run_json = folder / "run.json"
                 meta = json.loads(run_json.read_text())
                 if isinstance(meta.get("init"), str) and "init" in info:  # the pretraining checkpoint it started from
@@ -498,7 +532,7 @@ def complete_nav_run(
     state = run_state(run)
     if state != "finished":
         run.mkdir(parents=True, exist_ok=True)
-        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run))
+        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run, world_identity(data, dataset)))
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
             spec.cfg,
@@ -820,7 +854,7 @@ def run_ablation(
         plan.append((r, runs, infos))
 
     if adopt:
-        adopted = adopt_records(specs, pretrains, out, move=not dry_run, echo=echo)
+        adopted = adopt_records(specs, pretrains, out, world_identity(data, dataset), move=not dry_run, echo=echo)
         echo(
             f"--adopt: {len(adopted)} record{'s' if len(adopted) != 1 else ''} "
             + ("would be adopted" if dry_run else "adopted")
@@ -1142,6 +1176,7 @@ __all__ = [
     "store_identity",
     "adopt_records",
     "world_digest",
+    "world_identity",
     "nav_key",
     "row_configs",
     "needed_stores",

@@ -26,6 +26,7 @@ from bsg.ablate import (
     store_digest,
     table_rows,
     world_digest,
+    world_identity,
     write_table,
 )
 from bsg.cli import main as bsg_main
@@ -139,6 +140,24 @@ def test_a_store_extracted_again_at_another_commit_or_place_keeps_its_digest(tin
     changed = feats.copy()
     changed[0, 0, 0] += 1.0
     assert store("e", base, changed) != first
+
+
+def test_a_world_written_again_with_last_bit_differences_keeps_its_identity(tiny_world, tmp_path):
+    """world_identity rounds every number to WORLD_DIGITS significant digits: a world whose floats differ in the last
+    bits (another CPU) has another digest and the same identity; another instruction changes both."""
+    import shutil
+
+    copy = tmp_path / "w"
+    shutil.copytree(tiny_world, copy)
+    task = sorted((copy / "tasks").glob("R2R_val_unseen*.json"))[0]
+    entries = json.loads(task.read_text())
+    entries[0]["distance"] = float(entries[0]["distance"]) * (1 + 1e-15) + 1e-12
+    task.write_text(json.dumps(entries))
+    assert world_digest(copy, "r2r") != world_digest(tiny_world, "r2r")
+    assert world_identity(copy, "r2r") == world_identity(tiny_world, "r2r")
+    entries[0]["instructions"][0] += " Then stop."
+    task.write_text(json.dumps(entries))
+    assert world_identity(copy, "r2r") != world_identity(tiny_world, "r2r")
 
 
 def test_the_default_switches_are_one_run_in_every_navigator_table(tiny_world, stores):
@@ -337,6 +356,13 @@ def test_adopt_moves_committed_records_to_the_keys_of_regenerated_stores(tiny_wo
     lines.clear()
     run_ablation("pretraining", base, "r2r", str(tiny_world), out, **other, **run, dry_run=True, adopt=True, **echo)
     assert "--adopt: 0 records would be adopted" in lines
+    elsewhere = tmp_path / "c"  # the same records from another world (its identity recorded)
+    shutil.copytree(out, elsewhere)
+    for record in elsewhere.glob("*/*/ablate.json"):
+        record.write_text(json.dumps({**json.loads(record.read_text()), "world_identity": "another world"}))
+    lines.clear()
+    run_ablation("pretraining", base, "r2r", str(tiny_world), elsewhere, **new, **run, dry_run=True, adopt=True, **echo)
+    assert "--adopt: 0 records would be adopted" in lines
 
     def boom(*a, **k):
         raise AssertionError("an adopted record was recomputed")
@@ -357,6 +383,7 @@ def test_adopt_moves_committed_records_to_the_keys_of_regenerated_stores(tiny_wo
     record = json.loads((out / pretrained["run"] / "ablate.json").read_text())
     assert record["init"] == Path(pretrained["pretrain_run"]).name != record["adopted"]["init"]
     assert record["stores"] == {k: store_digest(new[k]) for k in ("bev", "pano")}
+    assert record["world_identity"] == world_identity(tiny_world, "r2r")
     init = json.loads((out / pretrained["run"] / "run.json").read_text())["init"]
     assert (out / pretrained["run"] / init).resolve() == (out / pretrained["pretrain_run"] / "best.pt").resolve()
     assert "adopted (`--adopt`)" in markdown(again)
