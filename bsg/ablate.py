@@ -355,15 +355,16 @@ def pretrain_stores(dataset: str, bev, pano, objects) -> dict[str, str]:
 
 
 def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, str], folder: Path, inputs: dict,
-                          progress: bool = False) -> bool:  # fmt: skip
-    """Pretrain (or resume) ``pre_cfg`` into ``folder`` unless it is finished; whether it trained now."""
+                          world: str, progress: bool = False) -> bool:  # fmt: skip
+    """Pretrain (or resume) ``pre_cfg`` into ``folder`` unless it is finished; whether it trained now. ``world``: the
+    world's identity, for its ``ablate.json``."""
     from bsg.navigator.pretrain import pretrain
 
     state = run_state(folder)
     if state == "finished":
         return False
     folder.mkdir(parents=True, exist_ok=True)
-    write_json(folder / "ablate.json", run_record(inputs, stores, folder, world_identity(data, dataset)))
+    write_json(folder / "ablate.json", run_record(inputs, stores, folder, world))
     summary = pretrain(
         pre_cfg,
         data,
@@ -425,6 +426,7 @@ class NavRun:
     stores: dict
     inputs: dict
     init: str | None = None  # the pretraining checkpoint it starts from (train-nav --init)
+    world: str = ""  # the world's identity (world_identity), recorded in its ablate.json
 
 
 def run_state(run: Path) -> str:
@@ -532,7 +534,7 @@ def complete_nav_run(
     state = run_state(run)
     if state != "finished":
         run.mkdir(parents=True, exist_ok=True)
-        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run, world_identity(data, dataset)))
+        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run, spec.world))
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
             spec.cfg,
@@ -781,6 +783,7 @@ def run_ablation(
     out = Path(out)
     steps = NavSteps()
     world = world_digest(data, dataset)
+    world_id = world_identity(data, dataset)  # what --adopt compares, recorded in every run's ablate.json
     digests: dict[str, str] = {}
 
     def digest(path: str) -> str:
@@ -848,13 +851,13 @@ def run_ablation(
                 info = {**info, "pretrain_run": _rel(folder, out), "pretrain_seed": pre_cfg.train.seed}
             key = nav_key(cfg, dataset, world, store_digests, init_key)
             inputs = key_inputs(cfg, dataset, world, store_digests, init_key)
-            spec = specs.setdefault(key, NavRun(key, cfg, paths, inputs, init))
+            spec = specs.setdefault(key, NavRun(key, cfg, paths, inputs, init, world_id))
             runs.append(spec)
             infos.append(info)
         plan.append((r, runs, infos))
 
     if adopt:
-        adopted = adopt_records(specs, pretrains, out, world_identity(data, dataset), move=not dry_run, echo=echo)
+        adopted = adopt_records(specs, pretrains, out, world_id, move=not dry_run, echo=echo)
         echo(
             f"--adopt: {len(adopted)} record{'s' if len(adopted) != 1 else ''} "
             + ("would be adopted" if dry_run else "adopted")
@@ -890,7 +893,9 @@ def run_ablation(
 
     for n, (pre_cfg, pre_paths, folder, pre_inputs) in enumerate(pretrains.values(), 1):
         echo(f"pretraining {n}/{len(pretrains)} (seed {pre_cfg.train.seed}): {_rel(folder, out)} ({run_state(folder)})")
-        steps.pretrained += complete_pretrain_run(pre_cfg, data, dataset, pre_paths, folder, pre_inputs, progress)
+        steps.pretrained += complete_pretrain_run(
+            pre_cfg, data, dataset, pre_paths, folder, pre_inputs, world_id, progress
+        )
     specs = {k: replace(s, init=str(checkpoint_of(Path(s.init)))) if s.init else s for k, s in specs.items()}
     results, nav_steps = run_pending(list(specs.values()), data, dataset, out, split, jobs, progress, echo)
     steps.add(nav_steps)
