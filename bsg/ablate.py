@@ -286,8 +286,8 @@ WORLD_DIGITS = 9  # significant digits of every number in world_identity
 def world_identity(data: str | os.PathLike, dataset: str) -> str:
     """What :func:`world_digest` hashes, parsed, with every float rounded to :data:`WORLD_DIGITS` significant digits:
     the same world written on another CPU (measured: the benchmark world on an Intel Ice Lake Xeon has other task and
-    connectivity bytes than on the AMD EPYCs, and the same forward baseline to every digit; numpy's vectorised math
-    differs in the last bits between instruction sets) has the same identity. ``--adopt`` compares it."""
+    connectivity bytes than on the AMD EPYCs, and the same forward baseline to every digit: last-bit differences of
+    floating-point results between instruction sets) has the same identity. ``--adopt`` compares it."""
 
     def rounded(text: str) -> str:
         return f"{float(text):.{WORLD_DIGITS}g}"
@@ -455,7 +455,7 @@ def adopt_records(specs: dict, pretrains: dict, out: Path, world: str, move: boo
     kinds, the world's identity ``world`` (:func:`world_identity`; a record without one: the same world digest),
     equal store identities (:func:`store_identity`) where the record has them, and for a finetuned run the record's
     pretraining adopted (or equal) as this run's. That is a committed record on a machine whose regenerated world and
-    stores differ in the last bits (another CPU's vectorised math): the record moves to the run's key, its
+    stores differ in the last bits (another CPU's floating point): the record moves to the run's key, its
     ``ablate.json`` says ``adopted`` (the old key and digests) and the table marks it. Pretraining runs first.
     Returns {new key: old key}; ``move`` False (dry run) only counts."""
     moved: dict[str, str] = {}  # old key -> new key
