@@ -426,7 +426,7 @@ class NavRun:
     stores: dict
     inputs: dict
     init: str | None = None  # the pretraining checkpoint it starts from (train-nav --init)
-    world: str = ""  # the world's identity (world_identity), recorded in its ablate.json
+    world: str = ""  # the world's identity (world_identity), recorded in its ablate.json; set before it trains
 
 
 def run_state(run: Path) -> str:
@@ -783,7 +783,13 @@ def run_ablation(
     out = Path(out)
     steps = NavSteps()
     world = world_digest(data, dataset)
-    world_id = world_identity(data, dataset)  # what --adopt compares, recorded in every run's ablate.json
+    identity: list[str] = []
+
+    def world_id() -> str:  # what --adopt compares and each trained run records; parsed once, only when needed
+        if not identity:
+            identity.append(world_identity(data, dataset))
+        return identity[0]
+
     digests: dict[str, str] = {}
 
     def digest(path: str) -> str:
@@ -851,13 +857,13 @@ def run_ablation(
                 info = {**info, "pretrain_run": _rel(folder, out), "pretrain_seed": pre_cfg.train.seed}
             key = nav_key(cfg, dataset, world, store_digests, init_key)
             inputs = key_inputs(cfg, dataset, world, store_digests, init_key)
-            spec = specs.setdefault(key, NavRun(key, cfg, paths, inputs, init, world_id))
+            spec = specs.setdefault(key, NavRun(key, cfg, paths, inputs, init))
             runs.append(spec)
             infos.append(info)
         plan.append((r, runs, infos))
 
     if adopt:
-        adopted = adopt_records(specs, pretrains, out, world_id, move=not dry_run, echo=echo)
+        adopted = adopt_records(specs, pretrains, out, world_id(), move=not dry_run, echo=echo)
         echo(
             f"--adopt: {len(adopted)} record{'s' if len(adopted) != 1 else ''} "
             + ("would be adopted" if dry_run else "adopted")
@@ -893,10 +899,14 @@ def run_ablation(
 
     for n, (pre_cfg, pre_paths, folder, pre_inputs) in enumerate(pretrains.values(), 1):
         echo(f"pretraining {n}/{len(pretrains)} (seed {pre_cfg.train.seed}): {_rel(folder, out)} ({run_state(folder)})")
+        world_now = world_id() if run_state(folder) != "finished" else ""  # the identity, only when it trains
         steps.pretrained += complete_pretrain_run(
-            pre_cfg, data, dataset, pre_paths, folder, pre_inputs, world_id, progress
+            pre_cfg, data, dataset, pre_paths, folder, pre_inputs, world_now, progress
         )
     specs = {k: replace(s, init=str(checkpoint_of(Path(s.init)))) if s.init else s for k, s in specs.items()}
+    specs = {
+        k: s if run_state(out / "runs" / k) == "finished" else replace(s, world=world_id()) for k, s in specs.items()
+    }
     results, nav_steps = run_pending(list(specs.values()), data, dataset, out, split, jobs, progress, echo)
     steps.add(nav_steps)
     metrics = NAV_METRICS[dataset]
@@ -1061,8 +1071,8 @@ def markdown(result: dict) -> str:
     adopted = [e["run"] for r in result["rows"] for e in r["per_seed"] if "adopted_from" in e]
     if adopted:
         notes.append(
-            f"- adopted (`--adopt`): {', '.join(dict.fromkeys(adopted))}, records trained on stores of the "
-            "same identity with other bytes (another extraction); their ablate.json names the original key."
+            f"- adopted (`--adopt`): {', '.join(dict.fromkeys(adopted))}, records trained on a world and "
+            "stores of the same identities with other bytes (another CPU); their ablate.json names the original key."
         )
     lines += ["", f"Percent; mean ± sample std over seeds. Paper: {result['source']}; {result['paper_note']}.", *notes]
     return "\n".join(lines) + "\n"
