@@ -227,11 +227,12 @@ def file_fingerprint(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-# meta.json fields that say where a store came from (the code revision, the paths of the checkpoint, shards and
-# BBoxes.json it read), not what it holds: left out of its digest, so the same features extracted at another commit
-# or in another folder layout keep the keys of the runs that read them (their committed records resume a table on a
-# fresh machine); what the features are is in the fingerprint of features.npy and the rest of meta.json.
-PROVENANCE_FIELDS = ("git", "checkpoint", "shards", "bboxes")
+# meta.json fields that say where a store came from (the code revision, the paths of the checkpoint, shards,
+# BBoxes.json or learned store (gt-bev --with) it read), not what it holds: left out of its digest, so the same
+# features extracted at another commit or in another folder layout keep the keys of the runs that read them (their
+# committed records resume a table on a fresh machine); what the features are is in the fingerprint of features.npy
+# and the rest of meta.json.
+PROVENANCE_FIELDS = ("git", "checkpoint", "shards", "bboxes", "store")
 
 
 def store_digest(path: str | os.PathLike) -> str:

@@ -14,6 +14,7 @@ COMMANDS = {
     "extract-bev": ("bsg.det.extract", "write the BEV feature store of a trained detector"),
     "det-table": ("bsg.det.table_cli", "detector ablation table: train, eval, extract variants (view, Z, targets)"),
     "extract-pano": ("bsg.det.extract_pano", "write the panoramic store: 18 raw views per viewpoint, pooled backbone"),
+    "gt-bev": ("bsg.det.gt_bev", "write a BEV store from the build's ground-truth boxes (perfect-detection input)"),
     "extract-objects": ("bsg.det.extract_objects", "write the object store: box-pooled features of visible objects"),
     "show-det": ("bsg.det.render", "draw predicted and ground-truth boxes in BEV and on the images (PNG)"),
     "pretrain": ("bsg.navigator.pretrain_cli", "pretrain the BSG navigator (MLM, MRC, SAP-PM, OG) on expert paths"),
