@@ -134,7 +134,8 @@ def test_a_store_extracted_again_at_another_commit_or_place_keeps_its_digest(tin
 
     first = store("a", base)
     assert store("b", {**base, "git": "2222222-dirty"}) == first
-    moved = {**base, "checkpoint": "../../dt40/runs/k/best.pt", "shards": "m3d2", "bboxes": "../world/BBoxes.json"}
+    moved = {**base, "checkpoint": "../../dt40/runs/k/best.pt", "shards": "m3d2", "bboxes": "../world/BBoxes.json",
+             "store": "../bev_store"}  # gt-bev --with: the learned store's folder
     assert store("c", moved) == first
     assert store("d", {**base, "config": {"model": {"embed_dim": 32}}}) != first
     changed = feats.copy()
