@@ -80,7 +80,7 @@ def rasterise(
     c, s = np.cos(boxes[:, 6]), np.sin(boxes[:, 6])
     lx = c[:, None, None] * d[..., 0] + s[:, None, None] * d[..., 1]  # the point in the box's frame
     ly = -s[:, None, None] * d[..., 0] + c[:, None, None] * d[..., 1]
-    half = np.maximum(boxes[:, 3:5], np.array([[cell[0] / sub, cell[1] / sub]]).max()) / 2  # (n, 2), thin sides widened
+    half = np.maximum(boxes[:, 3:5], max(cell) / sub) / 2  # (n, 2) half extents, sides thinner than a sample widened
     inside = (np.abs(lx) <= half[:, 0, None, None]) & (np.abs(ly) <= half[:, 1, None, None])
     frac = inside.mean(axis=2)  # (n, Q)
     np.add.at(out, (slice(None), classes), frac.T)
