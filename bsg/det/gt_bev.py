@@ -44,8 +44,8 @@ def grid_of(cell_centres: np.ndarray) -> tuple[int, int, tuple[float, float], tu
     xs, ys = np.unique(np.round(cell_centres[:, 0], 6)), np.unique(np.round(cell_centres[:, 1], 6))
     if len(xs) * len(ys) != len(cell_centres):
         raise ValueError(f"{len(cell_centres)} cell centres do not form a regular grid")
-    sx = (xs[-1] - xs[0]) / max(len(xs) - 1, 1) if len(xs) > 1 else 1.0
-    sy = (ys[-1] - ys[0]) / max(len(ys) - 1, 1) if len(ys) > 1 else 1.0
+    sx = (xs[-1] - xs[0]) / (len(xs) - 1) if len(xs) > 1 else 1.0
+    sy = (ys[-1] - ys[0]) / (len(ys) - 1) if len(ys) > 1 else 1.0
     return (
         len(ys),
         len(xs),
@@ -62,12 +62,17 @@ def sample_points(cell_centres: np.ndarray, cell: tuple[float, float], sub: int 
 
 
 def rasterise(
-    boxes: np.ndarray, class_ids: np.ndarray, cell_centres: np.ndarray, num_classes: int, sub: int = SUBCELLS
+    boxes: np.ndarray,
+    class_ids: np.ndarray,
+    cell_centres: np.ndarray,
+    num_classes: int,
+    sub: int = SUBCELLS,
+    grid: tuple | None = None,
 ) -> np.ndarray:
     """(Q, 2 C) float32 ground-truth BEV of one viewpoint: footprint fractions per class, then centre counts per
     class (see the module docstring). ``boxes`` (n, 7) ego frame ``(cx, cy, cz, dx, dy, dz, yaw)``, ``class_ids`` (n,)
-    in [0, C); ``cell_centres`` (Q, 2) a row-major grid."""
-    h, w, xr, yr = grid_of(cell_centres)
+    in [0, C); ``cell_centres`` (Q, 2) a row-major grid; ``grid`` its :func:`grid_of` when the caller has it."""
+    h, w, xr, yr = grid_of(cell_centres) if grid is None else grid
     cell = ((xr[1] - xr[0]) / w, (yr[1] - yr[0]) / h)
     q = len(cell_centres)
     out = np.zeros((q, 2 * num_classes), dtype=np.float64)
@@ -97,13 +102,14 @@ def gt_batches(
 ):
     """Yield (b, Q, [D +] 2 C) batches in the order of ``keys``: the learned features (when given) then the
     ground-truth channels."""
+    grid = grid_of(cell_centres)
     for i in tqdm(
         range(0, len(keys), batch), desc="gt-bev", disable=not progress, leave=False, mininterval=bar_interval()
     ):
         rows = []
         for scan, vp in keys[i : i + batch]:
             s = reader.sample(scan, vp, images=False)
-            gt = rasterise(s.boxes, s.class_ids, cell_centres, num_classes)
+            gt = rasterise(s.boxes, s.class_ids, cell_centres, num_classes, grid=grid)
             rows.append(
                 gt
                 if learned is None
