@@ -11,6 +11,7 @@ dataset, a digest of the world's task and connectivity files and a digest of eve
     DIR/runs/<key>/ablate.json        what the key hashes: config, dataset, world and store digests, store paths
     DIR/runs/<key>/submission/<split>.json   ``bsg navigate`` with best.pt (last.pt when no validation improved)
     DIR/runs/<key>/eval/<split>.json  ``bsg eval-nav``'s mean metrics (fractions, metres)
+    (``<split>-shuffled.json`` for both when the instructions are shuffled, the vision-only probe)
     DIR/det/runs/<key>/               detector tables: a ``bsg det-table`` run (train, m3d2 eval, BEV store)
     DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
     DIR/pretrain/<key>/               the pretraining table: a ``bsg pretrain`` run its pretrained row starts from
@@ -519,16 +520,30 @@ def _learning_curve(run: Path) -> None:
         plot_learning_curve(run / "log.jsonl", run / "learning_curve.png", curves=NAV_CURVES)
 
 
+def scored_name(split: str, instructions: str = "given") -> str:
+    """The name of a run's submission and scores (and the suffix of a table's files) on ``split``: the split, with
+    ``-shuffled`` when the episodes read shuffled instructions (:func:`bsg.nav.data.shuffle_instructions`)."""
+    return split if instructions == "given" else f"{split}-{instructions}"
+
+
 def complete_nav_run(
-    spec: NavRun, data: str, dataset: str, out: str | os.PathLike, split: str = "val_unseen", progress: bool = False
+    spec: NavRun,
+    data: str,
+    dataset: str,
+    out: str | os.PathLike,
+    split: str = "val_unseen",
+    progress: bool = False,
+    instructions: str = "given",
 ) -> tuple[dict, NavSteps]:
     """Train (or resume), navigate ``split`` and score it in ``out/runs/<key>``, skipping complete steps; returns
-    eval-nav's mean metrics and the step counts."""
+    eval-nav's mean metrics and the step counts. ``instructions="shuffled"``: the navigation reads another path's
+    instructions (the vision-only probe), scored under ``<split>-shuffled``."""
     run = Path(out) / "runs" / spec.key
     steps = NavSteps()
     quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
-    sub = run / "submission" / f"{split}.json"
-    scores = run / "eval" / f"{split}.json"
+    name = scored_name(split, instructions)
+    sub = run / "submission" / f"{name}.json"
+    scores = run / "eval" / f"{name}.json"
     if scores.exists():
         _learning_curve(run)
         return json.loads(scores.read_text())["summary"], steps
@@ -565,7 +580,16 @@ def complete_nav_run(
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         threads = torch.get_num_threads()
         try:
-            entries = navigate(str(ckpt), data, dataset, split, stores, 16, resolve_device(spec.cfg.train.device))
+            entries = navigate(
+                str(ckpt),
+                data,
+                dataset,
+                split,
+                stores,
+                16,
+                resolve_device(spec.cfg.train.device),
+                instructions=instructions,
+            )
         finally:
             torch.set_num_threads(threads)
         write_submission(sub, entries)
@@ -578,6 +602,7 @@ def complete_nav_run(
         "instructions": len(rows),
         "checkpoint": ckpt.name,
         "split": split,
+        "instruction_mode": instructions,
         "dataset": dataset,
     }
     write_text_atomic(scores, json.dumps(record, indent=2, sort_keys=True) + "\n")
@@ -586,9 +611,9 @@ def complete_nav_run(
 
 
 def _pool_run(args: tuple) -> tuple[str, dict, NavSteps]:
-    spec, data, dataset, out, split = args
+    spec, data, dataset, out, split, instructions = args
     torch.set_num_threads(1)
-    summary, steps = complete_nav_run(spec, data, dataset, out, split)
+    summary, steps = complete_nav_run(spec, data, dataset, out, split, instructions=instructions)
     return spec.key, summary, steps
 
 
@@ -601,20 +626,22 @@ def run_pending(
     jobs: int,
     progress: bool,
     echo: Callable[[str], None],
+    instructions: str = "given",
 ) -> tuple[dict[str, dict], NavSteps]:
     """Complete every run of ``specs`` (distinct keys): in this process, or in ``jobs`` processes side by side."""
     results, steps = {}, NavSteps()
-    todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{split}.json").exists()]
+    name = scored_name(split, instructions)
+    todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{name}.json").exists()]
     for s in specs:
         if s not in todo:
-            results[s.key], _ = complete_nav_run(s, data, dataset, out, split)
+            results[s.key], _ = complete_nav_run(s, data, dataset, out, split, instructions=instructions)
     if jobs > 1 and len(todo) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         one = [replace(s, cfg=replace(s.cfg, train=replace(s.cfg.train, threads=1))) for s in todo]
         with ProcessPoolExecutor(min(jobs, len(one)), mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_pool_run, (s, data, dataset, str(out), split)) for s in one]
+            futures = [pool.submit(_pool_run, (s, data, dataset, str(out), split, instructions)) for s in one]
             for n, fut in enumerate(as_completed(futures), 1):
                 key, summary, st = fut.result()
                 results[key] = summary
@@ -623,7 +650,7 @@ def run_pending(
         return results, steps
     for n, s in enumerate(todo, 1):
         echo(f"  run {n}/{len(todo)}: runs/{s.key} ({run_state(out / 'runs' / s.key)})")
-        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress)
+        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress, instructions)
         steps.add(st)
     return results, steps
 
@@ -729,6 +756,7 @@ def run_ablation(
     pre_base=None,
     pre_seeds: int = 1,
     split: str = "val_unseen",
+    instructions: str = "given",
     budget: str = "",
     dry_run: bool = False,
     adopt: bool = False,
@@ -908,7 +936,9 @@ def run_ablation(
     specs = {
         k: s if run_state(out / "runs" / k) == "finished" else replace(s, world=world_id()) for k, s in specs.items()
     }
-    results, nav_steps = run_pending(list(specs.values()), data, dataset, out, split, jobs, progress, echo)
+    results, nav_steps = run_pending(
+        list(specs.values()), data, dataset, out, split, jobs, progress, echo, instructions
+    )
     steps.add(nav_steps)
     metrics = NAV_METRICS[dataset]
     out_rows = []
@@ -922,7 +952,7 @@ def run_ablation(
                 "run": _rel(folder, out),
                 "config": _rel(folder / "config.yaml", out),
                 "checkpoint": _rel(checkpoint_of(folder), out),
-                "eval": _rel(folder / "eval" / f"{split}.json", out),
+                "eval": _rel(folder / "eval" / f"{scored_name(split, instructions)}.json", out),
                 "metrics": {k: float(summary[k]) for k in metrics},
                 "summary": {k: float(v) for k, v in summary.items()},  # every eval-nav metric (TL, NE, OSR, ...)
             }
@@ -976,6 +1006,7 @@ def run_ablation(
         "source": source,
         "dataset": dataset,
         "split": split,
+        "instruction_mode": instructions,
         "budget": budget,
         "units": "rates as fractions in [0, 1] (the markdown and the PNG show percent)",
         "metrics": list(metrics),
@@ -1043,7 +1074,7 @@ def markdown(result: dict) -> str:
         "runs",
     ]
     lines = [
-        f"# {result['table']}: {result['dataset']} {result['split']} ({result['source']})",
+        f"# {result['table']}: {result['dataset']} {result['split']}{_shuffled_note(result)} ({result['source']})",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
@@ -1134,11 +1165,15 @@ def plot(result: dict, path: str | os.PathLike) -> None:
         ax.set_ylim(0, 100)
         ax.set_title(f"{label} (%)", fontsize=9)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle(f"{result['table']}: {result['dataset']} {result['split']}", fontsize=10)
+    fig.suptitle(f"{result['table']}: {result['dataset']} {result['split']}{_shuffled_note(result)}", fontsize=10)
     fig.tight_layout()
     with open(path, "wb") as f:
         fig.savefig(f, format="png", dpi=100)
     plt.close(fig)
+
+
+def _shuffled_note(result: dict) -> str:
+    return ", instructions shuffled (vision-only probe)" if result.get("instruction_mode", "given") != "given" else ""
 
 
 def write_table(result: dict, out: str | os.PathLike) -> list[Path]:

@@ -22,6 +22,7 @@ import argparse
 
 from bsg.ablate import BUDGETS, DATASETS, TABLES, export_records, run_ablation, write_table
 from bsg.det.table_cli import parse_seeds_for
+from bsg.nav.data import INSTRUCTION_MODES
 from bsg.navigator.config import NavConfig
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
@@ -95,6 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rows", nargs="+", default=(), metavar="NAME", help="only these rows (default all)")
     parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to score (default val_unseen)")
     parser.add_argument(
+        "--instructions",
+        default="given",
+        choices=INSTRUCTION_MODES,
+        help="shuffled: score the finished runs with every episode reading another path's instructions (the "
+        "vision-only probe; writes <table>[-<split>]-shuffled.*)",
+    )
+    parser.add_argument(
         "--dry-run",
         action="store_true",
         help="print the plan and write DIR/configs/<key>.yaml (e.g. for a GPU machine); run nothing",
@@ -150,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         pre_base=pre_base,
         pre_seeds=args.pretrain_seeds,
         split=args.split,
+        instructions=args.instructions,
         budget=args.budget,
         dry_run=args.dry_run,
         adopt=args.adopt,

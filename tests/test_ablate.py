@@ -46,8 +46,8 @@ NAV = [*TINY_NAVIGATOR, "train.max_steps=1", "train.batch_size=2", "train.eval_e
 DET = ["train.max_steps=2", "train.eval_every=1000", "train.ckpt_every=1000", "train.log_every=1"]
 ROW_KEYS = {"name", "overrides", "bev", "init", "seeds", "runs", "configs", "checkpoints", "mean", "std", "per_seed",
             "paper"}  # fmt: skip
-TABLE_KEYS = {"table", "source", "dataset", "split", "budget", "units", "metrics", "det_metrics", "base_config",
-              "det_base_config", "pretrain_base_config", "world", "stores", "rows"}  # fmt: skip
+TABLE_KEYS = {"table", "source", "dataset", "split", "instruction_mode", "budget", "units", "metrics", "det_metrics",
+              "base_config", "det_base_config", "pretrain_base_config", "world", "stores", "rows"}  # fmt: skip
 PRE = ["train.max_steps=2", "train.batch_size=2", "train.eval_every=2", "train.ckpt_every=2", "train.log_every=1",
        "train.max_minutes=0", "data.val_episodes=2"]  # fmt: skip
 QUIET = {"echo": lambda s: None}
@@ -312,6 +312,39 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
     assert again["rows"][0]["mean"] == first["rows"][0]["mean"]
     with pytest.raises(InputError, match="no best.pt or last.pt .* test cannot be scored"):
         run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
+
+
+def test_shuffled_instructions_score_the_finished_runs_into_their_own_files(tiny_world, stores, tmp_path, monkeypatch,
+                                                                          capsys):  # fmt: skip
+    """``--instructions shuffled``: the trained runs navigate again with other paths' instructions (the vision-only
+    probe) into ``<split>-shuffled`` files and ``<table>-shuffled.*``; nothing retrains, the table it probes is kept."""
+    torch.set_num_threads(1)
+    out = tmp_path / "ablate"
+    args = _args("bev-update", tiny_world, out, stores, "--rows", "w/ BEV updating")
+    assert bsg_main(args) == 0
+    given = json.loads((out / "bev-update.json").read_text())
+    (run,) = given["rows"][0]["runs"]
+    read = []
+    real = ablate.navigate
+
+    def recording(*a, **k):
+        read.append(k.get("instructions"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(ablate, "train_nav", lambda *a, **k: (_ for _ in ()).throw(AssertionError("retrained")))
+    monkeypatch.setattr(ablate, "navigate", recording)
+    capsys.readouterr()
+    assert bsg_main([*args, "--instructions", "shuffled"]) == 0
+    assert "ran: 0 navigator trainings, 1 navigations, 1 evaluations" in capsys.readouterr().out
+    assert read == ["shuffled"]
+    probe = json.loads((out / "bev-update-shuffled.json").read_text())
+    assert probe["instruction_mode"] == "shuffled" and given["instruction_mode"] == "given"
+    assert probe["rows"][0]["per_seed"][0]["eval"] == f"{run}/eval/val_unseen-shuffled.json"
+    record = json.loads((out / run / "eval" / "val_unseen-shuffled.json").read_text())
+    assert record["instruction_mode"] == "shuffled"
+    assert (out / run / "submission" / "val_unseen-shuffled.json").is_file()
+    assert "instructions shuffled" in (out / "bev-update-shuffled.md").read_text().splitlines()[0]
+    assert json.loads((out / "bev-update.json").read_text()) == given  # the probed table is not rewritten
 
 
 def _regenerated(stores: dict, root, scale: float = 1.0 + 1e-6, meta: dict | None = None) -> dict:

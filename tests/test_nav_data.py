@@ -5,7 +5,7 @@ import json
 import pytest
 
 from bsg.nav.baselines import run_baseline
-from bsg.nav.data import load_episodes, load_references
+from bsg.nav.data import Episode, load_episodes, load_references, shuffle_instructions
 from bsg.nav.evaluate import evaluate_file
 from bsg.nav.submission import write_submission
 from bsg.nav.toy import LINE_SCAN, write_line_world, write_toy_world
@@ -106,3 +106,52 @@ def test_the_test_split_is_scored_against_answers_and_refused_without_them(tmp_p
     answers.unlink()
     with pytest.raises(InputError, match="R2R_test.json: the test split hides its reference paths .*m3d2 synth"):
         evaluate_file(tmp_path, "r2r", "test", tmp_path / "r2r.json")
+
+
+def _episode(scan, item, j, path, obj_id=None, has_goal=True):
+    """An episode of item ``item`` (R2R id ``<item>_<j>``, REVERIE ``<item>_<obj>_<j>``) whose text names it."""
+    instr_id = f"{item}_{j}" if obj_id is None else f"{item}_{obj_id}_{j}"
+    return Episode(instr_id=instr_id, scan=scan, path=tuple(path), heading=0.5, instruction=f"text {item}.{j}",
+                   path_id=item, has_goal=has_goal, obj_id=obj_id)  # fmt: skip
+
+
+def _donor(ep):
+    """(item, j) of the instruction an episode reads (the texts above name their item and index)."""
+    item, j = ep.instruction.split()[1].split(".")
+    return int(item), int(j)
+
+
+def test_shuffled_instructions_come_from_another_path_of_the_scan_with_another_goal():
+    # scan A: items 0 and 1 share their goal g, items 2-5 end elsewhere; item 5 has two instructions, the others three
+    eps = [_episode("A", i, j, ["s", "g" if i < 2 else f"g{i}"]) for i in range(6) for j in range(2 if i == 5 else 3)]
+    items = {e.path_id: e for e in eps}
+    out = shuffle_instructions(eps, seed=0)
+    kept = [(e.instr_id, e.scan, e.path, e.heading) for e in eps]
+    assert [(e.instr_id, e.scan, e.path, e.heading) for e in out] == kept
+    donors = {}
+    for ep, new in zip(eps, out):
+        item, j = _donor(new)
+        donors.setdefault(ep.path_id, set()).add(item)
+        assert item != ep.path_id and items[item].path[-1] != ep.path[-1]  # another path, another goal
+        assert j == int(ep.instr_id.split("_")[-1]) % (2 if item == 5 else 3)  # instruction j, or j mod its count
+    assert all(len(d) == 1 for d in donors.values())  # an item reads one other item's instructions
+    assert sorted(next(iter(d)) for d in donors.values()) == list(range(6))  # a permutation of the items
+    assert shuffle_instructions(eps, seed=0) == out  # seeded
+    assert len({tuple(e.instruction for e in shuffle_instructions(eps, seed=s)) for s in range(5)}) > 1
+
+
+def test_shuffled_instructions_on_reverie_test_and_single_path_scans():
+    # REVERIE: the goal is the target object, whatever the path's end; items 0 and 1 target object 7
+    eps = [_episode("A", i, 0, ["s", f"v{i}"], obj_id=7 if i < 2 else i) for i in range(4)]
+    out = shuffle_instructions(eps)
+    assert all(eps[_donor(n)[0]].obj_id != e.obj_id for e, n in zip(eps, out))
+    # a hidden test split (start only): another path of the scan
+    eps = [_episode("A", i, 0, ["s"], has_goal=False) for i in range(3)]
+    assert all(_donor(n)[0] != e.path_id for e, n in zip(eps, shuffle_instructions(eps)))
+    # scans B and C have one path each: they take each other's; scan A keeps its own
+    eps = [_episode("A", i, 0, ["s", f"g{i}"]) for i in range(3)] + [_episode("B", 3, 0, ["s", "g"]),
+                                                                      _episode("C", 4, 0, ["s", "g"])]  # fmt: skip
+    donors = [_donor(n)[0] for n in shuffle_instructions(eps)]
+    assert all(d in (0, 1, 2) and d != i for i, d in enumerate(donors[:3])) and donors[3:] == [4, 3]
+    with pytest.raises(InputError, match="cannot shuffle the instructions: 1 path"):
+        shuffle_instructions([_episode("A", 0, 0, ["s", "g"])])

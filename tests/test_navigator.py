@@ -13,7 +13,7 @@ import torch.multiprocessing as mp
 from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano, cell_grid
 from nav_reference import ReferenceAgent
 
-from bsg.nav.data import load_episodes
+from bsg.nav.data import load_episodes, shuffle_instructions
 from bsg.nav.env import NavEnv
 from bsg.nav.evaluate import evaluate_file
 from bsg.nav.submission import write_submission
@@ -493,6 +493,34 @@ def test_navigate_changes_the_decision_rule_of_trained_weights(nav, tiny_world, 
                           ("policy.bsg_weight=2", "policy.bsg_weight")):  # fmt: skip
         with pytest.raises(InputError, match=expected):
             navigate(ckpt, tiny_world, "r2r", "val_unseen", stores, overrides=[bad])
+
+
+def test_navigate_with_shuffled_instructions_reads_other_paths_texts_under_its_own_ids(nav, tiny_world, tmp_path,
+                                                                                       monkeypatch):  # fmt: skip
+    world, stores = nav
+    cfg = load_config(None, SMALL + ["train.max_steps=1", "train.eval_every=1000", "data.val_episodes=2"])
+    train(cfg, tiny_world, "r2r", stores, tmp_path / "run", **QUIET)
+    read = []
+    real_run = navigate_module.run_policy
+
+    def recording(agent, episodes, *args):
+        read.append(episodes)
+        return real_run(agent, episodes, *args)
+
+    monkeypatch.setattr(navigate_module, "run_policy", recording)
+    ckpt = str(tmp_path / "run" / "last.pt")
+    given = navigate(ckpt, tiny_world, "r2r", "val_unseen", stores)
+    shuffled = navigate(ckpt, tiny_world, "r2r", "val_unseen", stores, instructions="shuffled")
+    episodes = load_episodes(world, "r2r", "val_unseen")
+    assert [e.instruction for e in read[0]] == [e.instruction for e in episodes]
+    assert [e.instruction for e in read[1]] == [e.instruction for e in shuffle_instructions(episodes, 0)]
+    assert all(a.instruction != b.instruction for a, b in zip(read[0], read[1]))
+    assert [e["instr_id"] for e in shuffled] == [e["instr_id"] for e in given]
+    write_submission(tmp_path / "sub.json", shuffled)
+    _, rows = evaluate_file(tiny_world, "r2r", "val_unseen", tmp_path / "sub.json")  # scored against its own paths
+    assert len(rows) == len(episodes)
+    with pytest.raises(InputError, match="instructions='reversed'"):
+        navigate(ckpt, tiny_world, "r2r", "val_unseen", stores, instructions="reversed")
 
 
 # -- DDP ----------------------------------------------------------------------------------------------------------

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from bsg.nav.world import NAV_SPLITS, NavWorld
 from m3d2.errors import FormatError, InputError
@@ -149,6 +151,70 @@ def _read_episodes(world: NavWorld, spec: TaskSpec, path) -> list[Episode]:
                 instruction=text, path_id=item.path_id, has_goal=has_goal, obj_id=obj_id, goal_viewpoints=goals,
             ))
     return episodes
+
+
+INSTRUCTION_MODES = ("given", "shuffled")
+
+
+def _shift_derangement(groups: list, labels: list, rng: np.random.Generator) -> dict | None:
+    """``groups[i] -> groups[j]`` with ``labels[j] != labels[i]`` for every i, drawn with ``rng``, or None when none
+    exists (a label on more than half of the groups). The groups are laid out label by label (labels and members in
+    random order) and each takes the one ``m`` places further on, m = the largest label's count: a label's block
+    never reaches itself when 2 m <= n."""
+    n = len(groups)
+    by_label: dict = {}
+    for g, lab in zip(groups, labels):
+        by_label.setdefault(lab, []).append(g)
+    m = max((len(v) for v in by_label.values()), default=0)
+    if n < 2 or 2 * m > n:
+        return None
+    order = []
+    for k in rng.permutation(len(by_label)):
+        block = list(by_label.values())[k]
+        order += [block[i] for i in rng.permutation(len(block))]
+    return {order[i]: order[(i + m) % n] for i in range(n)}
+
+
+def shuffle_instructions(episodes: list[Episode], seed: int = 0) -> list[Episode]:
+    """The vision-only probe (Thomason et al., NAACL 2019, "Shifting the Baseline"): every episode keeps its id,
+    start, heading and reference path but reads the instructions of another path of the same scan, one with another
+    goal (viewpoint, or target object on REVERIE; on a split that hides its goals, another path), a seeded
+    derangement of the paths; instruction j takes the other path's instruction j mod its count. An agent that
+    follows the language loses success on these; one that scores the same ignores it. Scans where no such
+    derangement exists (one path, or one goal on most of its paths) draw from a pool of those scans' paths instead;
+    InputError when even the pool has none."""
+    groups: dict[tuple, list[int]] = {}
+    for i, ep in enumerate(episodes):
+        groups.setdefault((ep.scan, ep.instr_id.rsplit("_", 1)[0]), []).append(i)
+
+    def goal(key):
+        ep = episodes[groups[key][0]]
+        return ep.obj_id if ep.obj_id is not None else ep.path[-1] if ep.has_goal else key
+
+    rng = np.random.default_rng(seed)
+    source: dict[tuple, tuple] = {}
+    pool = []
+    for scan in sorted({k[0] for k in groups}):
+        keys = [k for k in groups if k[0] == scan]
+        mapping = _shift_derangement(keys, [goal(k) for k in keys], rng)
+        if mapping is None:
+            pool += keys
+        else:
+            source |= mapping
+    if pool:
+        mapping = _shift_derangement(pool, [(k[0], goal(k)) for k in pool], rng)
+        if mapping is None:
+            raise InputError(
+                f"cannot shuffle the instructions: {len(pool)} path(s) of scan(s) "
+                f"{', '.join(sorted({k[0] for k in pool}))} and no other path with another goal to take them from"
+            )
+        source |= mapping
+    out = list(episodes)
+    for key, members in groups.items():
+        donor = groups[source[key]]
+        for j, i in enumerate(members):
+            out[i] = replace(episodes[i], instruction=episodes[donor[j % len(donor)]].instruction)
+    return out
 
 
 def add_task_arguments(parser: argparse.ArgumentParser, *, split_default: str | None = "val_unseen") -> None:

@@ -3,6 +3,7 @@
 bsg navigate --ckpt RUN/best.pt --data WORLD --dataset r2r --split val_unseen --bev BEV --pano PANO -o sub.json
 bsg eval-nav --data WORLD --dataset r2r --split val_unseen --preds sub.json
 bsg navigate ... --set policy.bsg_weight=1.0 -o bsg_only.json   # the same weights, decided by the BSG branch alone
+bsg navigate ... --instructions shuffled -o blind.json          # another path's instructions: does it read them?
 
 ``--set`` changes the decision rule of a trained model: only the fields of :data:`INFERENCE_FIELDS`, which weigh,
 pool or fall back on the scores the weights produce (no parameter depends on them).
@@ -14,7 +15,7 @@ import argparse
 
 import torch
 
-from bsg.nav.data import add_task_arguments, load_episodes
+from bsg.nav.data import INSTRUCTION_MODES, add_task_arguments, load_episodes, shuffle_instructions
 from bsg.nav.env import NavEnv
 from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
@@ -45,6 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     parser.add_argument(
+        "--instructions",
+        default="given",
+        choices=INSTRUCTION_MODES,
+        help="given (default), or shuffled: every episode reads the instructions of another path of its scan (the "
+        "vision-only probe; eval-nav still scores the episode's own path)",
+    )
+    parser.add_argument("--shuffle-seed", type=int, default=0, help="seed of --instructions shuffled (default 0)")
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -67,10 +76,24 @@ def decision_overrides(cfg: NavConfig, overrides) -> NavConfig:
 
 
 def navigate(
-    ckpt: str, data, dataset: str, split: str, stores, batch_size: int = 16, device="cpu", overrides=(), echo=None
+    ckpt: str,
+    data,
+    dataset: str,
+    split: str,
+    stores,
+    batch_size: int = 16,
+    device="cpu",
+    overrides=(),
+    echo=None,
+    instructions: str = "given",
+    shuffle_seed: int = 0,
 ) -> list[dict]:
     """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``); ``echo`` gets
-    the warning when instructions are longer than the model reads."""
+    the warning when instructions are longer than the model reads. ``instructions="shuffled"``: each episode reads
+    another path's instructions (:func:`~bsg.nav.data.shuffle_instructions`, seed ``shuffle_seed``), under its own
+    instruction id, so that ``eval-nav`` scores it against its own path."""
+    if instructions not in INSTRUCTION_MODES:
+        raise InputError(f"instructions={instructions!r}: expected one of {', '.join(INSTRUCTION_MODES)}")
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
     if overrides:
         cfg = decision_overrides(cfg, overrides)
@@ -82,6 +105,8 @@ def navigate(
     check_stores(cfg, dataset, stores)
     world = NavWorld(data)
     episodes = load_episodes(world, dataset, split)
+    if instructions == "shuffled":
+        episodes = shuffle_instructions(episodes, shuffle_seed)
     if echo is not None:
         warn_long_instructions(tokenizer, cfg, {split: episodes}, echo)
     budget = budget_of(cfg, dataset)
@@ -105,7 +130,10 @@ def run(args: argparse.Namespace) -> int:
         resolve_device(args.device),
         args.set,
         echo=print,
+        instructions=args.instructions,
+        shuffle_seed=args.shuffle_seed,
     )
     write_submission(args.out, entries)
-    print(f"navigator on {args.dataset} {args.split}: {len(entries)} trajectories -> {args.out}")
+    note = f" (instructions shuffled, seed {args.shuffle_seed})" if args.instructions == "shuffled" else ""
+    print(f"navigator on {args.dataset} {args.split}{note}: {len(entries)} trajectories -> {args.out}")
     return 0
