@@ -304,7 +304,7 @@ def world_identity(data: str | os.PathLike, dataset: str) -> str:
 
 # Config fields added after runs were recorded, with the value every earlier run had: left out of the key while
 # they hold it, so the recorded runs keep their keys (and a table rebuilt from their records trains nothing).
-KEY_NEUTRAL = {"policy": {"fusion": "fixed"}}
+KEY_NEUTRAL = {"policy": {"fusion": "fixed"}, "model": {"pos_init_std": 1.0}}
 
 
 def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> dict:

@@ -13,7 +13,7 @@ import torch.multiprocessing as mp
 from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano, cell_grid
 from nav_reference import ReferenceAgent
 
-from bsg.nav.data import load_episodes, shuffle_instructions
+from bsg.nav.data import Episode, load_episodes, shuffle_instructions
 from bsg.nav.env import NavEnv
 from bsg.nav.evaluate import evaluate_file
 from bsg.nav.submission import write_submission
@@ -386,6 +386,48 @@ def test_policy_overfits_a_few_training_episodes(nav, tiny_world, tmp_path):
     assert np.mean(losses[-5:]) < 0.1 * np.mean(losses[:5])
     val = [r for r in log if "val/sr" in r][-1]
     assert val["val/sr"] == 1.0  # the 4 training instructions are the 4 validated ones
+
+
+def test_the_words_decide_three_instructions_from_one_start_reach_three_neighbours(nav):
+    """The language pathway: three episodes with the same start and heading that differ only in their instruction
+    (and goal, a neighbour each) are told apart within 50 teacher-forcing steps, from position embeddings at BERT's
+    scale (``model.pos_init_std=0.02``; at PyTorch's N(0, 1) the positions drown the words and the loss is still
+    near ln 3 there)."""
+    world, stores = nav
+    scan = world.scans()[0]
+    g = world.graph(scan)
+    start = next(v for v in g.ids if sum(g.has_edge(g.index[v], g.index[u]) for u in g.ids) >= 3)
+    goals = [u for u in g.ids if g.has_edge(g.index[start], g.index[u])][:3]
+    texts = ["walk to the red door and wait", "walk to the blue sofa and wait", "walk to the green plant and wait"]
+    episodes = [Episode(instr_id=f"{k}_0", scan=scan, path=(start, goal), heading=0.3, instruction=text, path_id=k,
+                        has_goal=True) for k, (goal, text) in enumerate(zip(goals, texts))]  # fmt: skip
+    cfg = load_config(None, SMALL + ["model.pos_init_std=0.02", "train.threads=1"])
+    agent = _agent(world, stores, cfg, episodes)
+    optimizer = torch.optim.Adam(agent.model.parameters(), lr=cfg.optim.lr)
+    agent.model.train()
+    for _ in range(50):
+        loss = agent.rollout(episodes, "teacher")["loss"]
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert loss.item() < 0.3
+    agent.model.eval()
+    with torch.no_grad():
+        entries = agent.rollout(episodes, "argmax")["entries"]
+    assert [e["trajectory"][-1][0] for e in entries] == goals
+
+
+def test_pos_init_std_scales_the_position_embeddings_and_draws_nothing(nav):
+    world, stores = nav
+    episodes = load_episodes(world, "r2r", "train")
+    models = {}
+    for std in (1.0, 0.02):
+        cfg = load_config(None, SMALL + [f"model.pos_init_std={std}"])
+        models[std] = _agent(world, stores, cfg, episodes).model.state_dict()
+    for name, value in models[1.0].items():
+        expected = value * 0.02 if name == "text.pos.weight" else value
+        torch.testing.assert_close(models[0.02][name], expected, rtol=0, atol=0, msg=name)
+    assert 0.9 < models[1.0]["text.pos.weight"].std().item() < 1.1
 
 
 def test_object_grounding_overfits_a_few_reverie_episodes(nav):

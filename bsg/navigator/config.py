@@ -34,6 +34,10 @@ class ModelConfig:
     object_classes: bool = False  # REVERIE: add a learned embedding of each candidate object's annotated class
     #   (the object store's class_ids, the 17 classes) to its token. Not in the paper, whose ImageNet ViT features of
     #   the annotated boxes already carry the category; a from-scratch CNN's pooled features do not (OG at chance)
+    pos_init_std: float = 1.0  # std of the text encoder's position embeddings at initialisation (the word embeddings
+    #   start at 0.02, as in BERT / LXMERT, whose position embeddings do too). 1.0 is PyTorch's nn.Embedding default:
+    #   the positions then outweigh the words 50 to 1 after the embedding LayerNorm (the former behaviour, kept by
+    #   the recorded tables); 0.02 starts them at the words' scale
 
     def __post_init__(self):
         check(self.hidden % self.num_heads == 0, "model.hidden", "a multiple of model.num_heads")
@@ -41,6 +45,7 @@ class ModelConfig:
             check(getattr(self, name) >= 1, f"model.{name}", ">= 1")
         check(self.text_layers >= 0, "model.text_layers", ">= 0")
         check(0.0 <= self.dropout < 1.0, "model.dropout", "in [0, 1)")
+        check(self.pos_init_std > 0.0, "model.pos_init_std", "> 0")
 
 
 @dataclass(frozen=True)

@@ -165,6 +165,8 @@ class Navigator(nn.Module):
                 self.grid_obj_type = nn.Parameter(torch.zeros(d))
                 self.grid_obj_head = ffn_head(d)
         nn.init.normal_(self.text.tok.weight, std=0.02)
+        with torch.no_grad():  # N(0, 1) scaled in place: no random draw, so 1.0 leaves every parameter as it was
+            self.text.pos.weight.mul_(m.pos_init_std)
         if p.fusion == "learned":  # created last: the fixed fusion's parameters and RNG draws stay as they were
             if self.use_bsg and p.decision == "both":
                 self.fuse_grid = _constant_gate(2 * d, p.fuse_weight)
