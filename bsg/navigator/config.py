@@ -34,10 +34,11 @@ class ModelConfig:
     object_classes: bool = False  # REVERIE: add a learned embedding of each candidate object's annotated class
     #   (the object store's class_ids, the 17 classes) to its token. Not in the paper, whose ImageNet ViT features of
     #   the annotated boxes already carry the category; a from-scratch CNN's pooled features do not (OG at chance)
-    pos_init_std: float = 1.0  # std of the text encoder's position embeddings at initialisation (the word embeddings
-    #   start at 0.02, as in BERT / LXMERT, whose position embeddings do too). 1.0 is PyTorch's nn.Embedding default:
-    #   the positions then outweigh the words 50 to 1 after the embedding LayerNorm (the former behaviour, kept by
-    #   the recorded tables); 0.02 starts them at the words' scale
+    pos_init_std: float = 0.02  # std of the text encoder's position embeddings at initialisation, that of the word
+    #   embeddings (BERT / LXMERT initialise both at 0.02). 1.0, PyTorch's nn.Embedding default and the behaviour
+    #   before this field, makes the positions outweigh the words 50 to 1 after the embedding LayerNorm: the
+    #   navigator then learns to ignore the instruction (README, "Does the navigator read the instruction?"); the
+    #   tables recorded before it were trained so and are found again with --set model.pos_init_std=1.0
 
     def __post_init__(self):
         check(self.hidden % self.num_heads == 0, "model.hidden", "a multiple of model.num_heads")
