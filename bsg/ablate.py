@@ -594,11 +594,13 @@ def complete_nav_run(
             torch.set_num_threads(threads)
         write_submission(sub, entries)
         steps.navigated += 1
-    from bsg.nav.evaluate import evaluate_file
+    from bsg.nav.evaluate import evaluate, load_submission, walk_agreement
 
-    summary, rows = evaluate_file(data, dataset, split, sub)
+    world, episodes, predictions = load_submission(data, dataset, split, sub)
+    summary, rows = evaluate(world, episodes, predictions, objects=get_spec(dataset).object_goal, source=sub)
     record = {
         "summary": summary,
+        "agreement": walk_agreement(episodes, predictions),
         "instructions": len(rows),
         "checkpoint": ckpt.name,
         "split": split,

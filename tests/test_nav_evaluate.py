@@ -107,3 +107,39 @@ def test_format_table():
 def test_pred_obj_id_may_be_a_decimal_string(line):
     preds = _write(line, [{"instr_id": "1_7_0", "trajectory": _traj("v0", "v1", "v2", "v3"), "predObjId": "7"}])
     assert evaluate_file(line, "reverie", "val_seen", preds)[0]["rgs"] == 1.0
+
+
+def _episode(instr_id, scan="s"):
+    from bsg.nav.data import Episode
+
+    return Episode(instr_id, scan, ("a", "b"), 0.0, "go", None, True)
+
+
+def test_walk_agreement_counts_paths_whose_instructions_are_walked_alike():
+    from bsg.nav.evaluate import walk_agreement
+    from bsg.nav.submission import Prediction
+
+    def pred(instr_id, *vps):
+        return Prediction(instr_id, tuple((v, 0.0, 0.0) for v in vps))
+
+    episodes = [_episode(i) for i in ("1_0", "1_1", "1_2", "2_0", "2_1", "3_0", "4_9_0", "4_9_1")]
+    episodes.append(_episode("1_0", scan="t"))  # another scan's path 1: a path of its own, with one instruction
+    preds = [
+        pred("1_0", "a", "b", "c"), pred("1_1", "a", "a", "b", "b", "c"), pred("1_2", "a", "b", "c"),  # alike
+        pred("2_0", "a", "b", "c"), pred("2_1", "a", "b", "d"),  # same first move, other walk
+        pred("3_0", "a", "x"),  # one instruction: not counted
+        pred("4_9_0", "a"), pred("4_9_1", "a", "b"),  # REVERIE-style ids: one stops, one moves
+    ]
+    got = walk_agreement(episodes, preds)
+    assert got == {"paths": 3, "same_walk": pytest.approx(1 / 3), "same_first_move": pytest.approx(2 / 3)}
+
+
+def test_cli_agreement_prints_and_records_it_beside_the_official_metrics(line, capsys):
+    preds = _write(line, [{"instr_id": "0_0", "trajectory": _traj("v0", "v1", "v2", "v3")},
+                          {"instr_id": "0_1", "trajectory": _traj("v0", "v1", "v0")}])
+    out, details = line / "m.json", line / "d.json"
+    assert bsg(["eval-nav", "--dataset", "r2r", "--split", "val_seen", "--data", str(line), "--preds", str(preds),
+                "--out", str(out), "--details", str(details), "--agreement"]) == 0
+    assert "paths with 2+ instructions: 1; walked alike: 0.0 %, same first move: 100.0 %" in capsys.readouterr().out
+    assert "agreement" not in json.loads(out.read_text())
+    assert json.loads(details.read_text())["agreement"] == {"paths": 1, "same_walk": 0.0, "same_first_move": 1.0}

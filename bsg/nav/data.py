@@ -7,7 +7,7 @@ object, the default action budget); everything downstream (env, metrics, baselin
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -175,6 +175,15 @@ def _shift_derangement(groups: list, labels: list, rng: np.random.Generator) -> 
     return {order[i]: order[(i + m) % n] for i in range(n)}
 
 
+def path_groups(episodes: Sequence[Episode]) -> dict[tuple[str, str], list[int]]:
+    """The episodes of each path: (scan, instr_id without its last ``_<j>``) -> their indices, in order. One path's
+    instructions share the id prefix (``<path_id>_<j>`` R2R, ``<path_id>_<objId>_<j>`` REVERIE)."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for i, ep in enumerate(episodes):
+        groups.setdefault((ep.scan, ep.instr_id.rsplit("_", 1)[0]), []).append(i)
+    return groups
+
+
 def shuffle_instructions(episodes: list[Episode], seed: int = 0) -> list[Episode]:
     """The vision-only probe (Thomason et al., NAACL 2019, "Shifting the Baseline"): every episode keeps its id,
     start, heading and reference path but reads the instructions of another path of the same scan, one with another
@@ -183,9 +192,7 @@ def shuffle_instructions(episodes: list[Episode], seed: int = 0) -> list[Episode
     follows the language loses success on these; one that scores the same ignores it. Scans where no such
     derangement exists (one path, or one goal on most of its paths) draw from a pool of those scans' paths instead;
     InputError when even the pool has none."""
-    groups: dict[tuple, list[int]] = {}
-    for i, ep in enumerate(episodes):
-        groups.setdefault((ep.scan, ep.instr_id.rsplit("_", 1)[0]), []).append(i)
+    groups = path_groups(episodes)
 
     def goal(key):
         ep = episodes[groups[key][0]]

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 from tqdm import tqdm
 
-from bsg.nav.data import Episode, add_task_arguments, get_spec, load_references
+from bsg.nav.data import Episode, add_task_arguments, get_spec, load_references, path_groups
 from bsg.nav.metrics import MARGIN, collapse_repeats, grounding, score_path
 from bsg.nav.submission import Prediction, read_submission
 from bsg.nav.world import NavWorld
@@ -79,6 +79,23 @@ def evaluate(world: NavWorld, episodes: Sequence[Episode], predictions: Sequence
     return summary, rows
 
 
+def walk_agreement(episodes: Sequence[Episode], predictions: Sequence[Prediction]) -> dict[str, float]:
+    """How alike an agent walks the instructions of one path (a diagnostic beside the official metrics): over the
+    paths with two or more instructions (:func:`~bsg.nav.data.path_groups`), the share whose trajectories visit the
+    same viewpoints in the same order (turns in place collapsed), and the share whose first move goes to the same
+    viewpoint. An agent that ignores the words walks every instruction of a path alike from its common start."""
+    by_id = {p.instr_id: p for p in predictions}
+    same = first = n = 0
+    for members in path_groups(episodes).values():
+        if len(members) < 2:
+            continue
+        walks = [tuple(collapse_repeats(by_id[episodes[i].instr_id].viewpoints)) for i in members]
+        n += 1
+        same += len(set(walks)) == 1
+        first += len({w[1] if len(w) > 1 else None for w in walks}) == 1
+    return {"paths": n, "same_walk": same / n if n else 0.0, "same_first_move": first / n if n else 0.0}
+
+
 def format_table(rows: Sequence[tuple[str, dict[str, float]]], first: str = "agent") -> str:
     """A Markdown table of summaries: lengths in metres, rates in percent (2 decimals)."""
     keys = [k for k in PATH_KEYS + OBJECT_KEYS if all(k in s for _, s in rows)]
@@ -91,10 +108,10 @@ def format_table(rows: Sequence[tuple[str, dict[str, float]]], first: str = "age
     return "\n".join(lines)
 
 
-def evaluate_file(data: str | os.PathLike, dataset: str, split: str,
-                  preds: str | os.PathLike) -> tuple[dict[str, float], list[dict]]:
-    """Load the world, the split's reference paths (``answers/`` for a hidden split, see
-    :func:`~bsg.nav.data.load_references`) and the submission file and score it."""
+def load_submission(data: str | os.PathLike, dataset: str, split: str,
+                    preds: str | os.PathLike) -> tuple[NavWorld, list[Episode], list[Prediction]]:
+    """The world, the split's reference paths (``answers/`` for a hidden split, see
+    :func:`~bsg.nav.data.load_references`) and the submission file's predictions."""
     spec = get_spec(dataset)
     world = NavWorld(data)
     episodes = load_references(world, dataset, split)
@@ -104,9 +121,15 @@ def evaluate_file(data: str | os.PathLike, dataset: str, split: str,
             f"viewpoints only) and {world.paths.answer(spec.file_prefix, split)} does not exist: a procedural world "
             "gets it from 'm3d2 synth'; the official test split is scored by its leaderboard"
         )
-    predictions = read_submission(preds, objects=spec.object_goal)
-    return evaluate(world, episodes, predictions, objects=spec.object_goal, source=preds,
-                    split_name=world.paths.task(spec.file_prefix, split).name)
+    return world, episodes, read_submission(preds, objects=spec.object_goal)
+
+
+def evaluate_file(data: str | os.PathLike, dataset: str, split: str,
+                  preds: str | os.PathLike) -> tuple[dict[str, float], list[dict]]:
+    """Load the world, the split's reference paths and the submission file (:func:`load_submission`), score it."""
+    world, episodes, predictions = load_submission(data, dataset, split, preds)
+    return evaluate(world, episodes, predictions, objects=get_spec(dataset).object_goal, source=preds,
+                    split_name=world.paths.task(get_spec(dataset).file_prefix, split).name)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -114,17 +137,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preds", required=True, help="submission JSON (official format)")
     parser.add_argument("--out", help="write the mean metrics as JSON (rates as fractions, lengths in metres)")
     parser.add_argument("--details", help="write per-instruction metrics and the evaluation settings as JSON")
+    parser.add_argument("--agreement", action="store_true",
+                        help="also print how alike the instructions of one path are walked (bsg.nav.evaluate."
+                             "walk_agreement; not an official metric: --out stays the official metrics)")
 
 
 def run(args: argparse.Namespace) -> int:
-    summary, rows = evaluate_file(args.data, args.dataset, args.split, args.preds)
+    spec = get_spec(args.dataset)
+    world, episodes, predictions = load_submission(args.data, args.dataset, args.split, args.preds)
+    summary, rows = evaluate(world, episodes, predictions, objects=spec.object_goal, source=args.preds,
+                             split_name=world.paths.task(spec.file_prefix, args.split).name)
     print(f"{args.dataset} {args.split}: {len(rows)} instructions, {args.preds}")
     print(format_table([(args.dataset, summary)], first="dataset"))
+    agreement = walk_agreement(episodes, predictions) if args.agreement else None
+    if agreement is not None:
+        print(f"paths with 2+ instructions: {agreement['paths']}; walked alike: {100 * agreement['same_walk']:.1f} %, "
+              f"same first move: {100 * agreement['same_first_move']:.1f} %")
     if args.out:
         write_text_atomic(args.out, json.dumps(summary, indent=2) + "\n")
     if args.details:
         config = {"dataset": args.dataset, "split": args.split, "data": str(args.data), "preds": str(args.preds),
                   "margin_m": MARGIN}
-        write_text_atomic(args.details, json.dumps({"config": config, "summary": summary, "items": rows},
+        extra = {"agreement": agreement} if agreement is not None else {}
+        write_text_atomic(args.details, json.dumps({"config": config, "summary": summary, **extra, "items": rows},
                                                    indent=1) + "\n")
     return 0
