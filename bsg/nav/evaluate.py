@@ -127,9 +127,10 @@ def load_submission(data: str | os.PathLike, dataset: str, split: str,
 def evaluate_file(data: str | os.PathLike, dataset: str, split: str,
                   preds: str | os.PathLike) -> tuple[dict[str, float], list[dict]]:
     """Load the world, the split's reference paths and the submission file (:func:`load_submission`), score it."""
+    spec = get_spec(dataset)
     world, episodes, predictions = load_submission(data, dataset, split, preds)
-    return evaluate(world, episodes, predictions, objects=get_spec(dataset).object_goal, source=preds,
-                    split_name=world.paths.task(get_spec(dataset).file_prefix, split).name)
+    return evaluate(world, episodes, predictions, objects=spec.object_goal, source=preds,
+                    split_name=world.paths.task(spec.file_prefix, split).name)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
