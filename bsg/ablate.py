@@ -597,7 +597,15 @@ def complete_nav_run(
     from bsg.nav.evaluate import evaluate, load_submission, walk_agreement
 
     world, episodes, predictions = load_submission(data, dataset, split, sub)
-    summary, rows = evaluate(world, episodes, predictions, objects=get_spec(dataset).object_goal, source=sub)
+    task = get_spec(dataset)
+    summary, rows = evaluate(
+        world,
+        episodes,
+        predictions,
+        objects=task.object_goal,
+        source=sub,
+        split_name=world.paths.task(task.file_prefix, split).name,
+    )
     record = {
         "summary": summary,
         "agreement": walk_agreement(episodes, predictions),
