@@ -13,6 +13,13 @@ BENCH = preset_config(
 )
 
 
+def pytest_collection_modifyitems(items):
+    """The slow end-to-end runs have no per-test timeout (pyproject's ``timeout`` guards the default suite)."""
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(0))
+
+
 @pytest.fixture(scope="session")
 def tiny_world(tmp_path_factory):
     """Path of a 3-house world at 64x48 (train / val_unseen / test: one house each)."""

@@ -1,13 +1,11 @@
 """Training engine on the in-memory toy reader: overfitting, exact resume, DDP == one process, NaN stop."""
 
 import json
-import os
-import socket
 
+import ddp_spawn
 import numpy as np
 import pytest
 import torch
-import torch.multiprocessing as mp
 
 from bsg.cli import main as bsg_main
 from bsg.det.checkpoint import load_checkpoint, load_model
@@ -94,16 +92,8 @@ def test_resume_is_exact(tmp_path):
 DENSE = ["model.perspective_aux=true", "model.bev_aux=true", *AUGMENT]
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _ddp_worker(rank, world, port, out):
-    os.environ.update(
-        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank)
-    )
+    ddp_spawn.join_env(rank, world, port)
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
     cfg = load_config("det_tiny", ["train.max_steps=6", "train.batch_size=1", "train.device=cpu", *DENSE])
@@ -113,7 +103,7 @@ def _ddp_worker(rank, world, port, out):
 def test_ddp_two_processes_equal_one_process_with_the_global_batch(tmp_path):
     """Gloo DDP over 2 processes x batch 1 follows the loss curve of 1 process x batch 2 (same samples per step,
     gradients averaged, losses normalised by the global number of boxes)."""
-    mp.spawn(_ddp_worker, args=(2, _free_port(), str(tmp_path / "ddp")), nprocs=2, join=True)
+    ddp_spawn.spawn(_ddp_worker, (2, ddp_spawn.free_ports(1)[0], str(tmp_path / "ddp")), nprocs=2)
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
     cfg = load_config("det_tiny", ["train.max_steps=6", "train.batch_size=2", *DENSE])

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 
+import ddp_spawn
 import numpy as np
 import pytest
 import torch
-import torch.multiprocessing as mp
 from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano, cell_grid
 from nav_reference import ReferenceAgent
 
@@ -586,22 +585,9 @@ def _first_12_episodes(engine):
     return real
 
 
-def _free_ports(n):
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def _ddp_worker(rank, world, ports, root, data):
     """One torchrun-like process: 2 steps, an interruption, a resume to step 4; saves its final weights."""
-    os.environ.update(
-        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(ports[0]), RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank)
-    )
+    ddp_spawn.join_env(rank, world, ports[0])
     torch.set_num_threads(1)
     from bsg.navigator import engine
 
@@ -622,7 +608,7 @@ def test_ddp_two_processes_equal_one_process_with_the_global_batch(nav, tiny_wor
     """Gloo DDP, 2 processes x 2 episodes, interrupted and resumed: every process ends with the same weights, and
     the loss curve and weights are those of 1 process x 4 episodes (the same episodes per step, gradients averaged,
     the loss a mean over episodes)."""
-    mp.spawn(_ddp_worker, args=(2, _free_ports(2), str(tmp_path), str(tiny_world)), nprocs=2, join=True)
+    ddp_spawn.spawn(_ddp_worker, (2, ddp_spawn.free_ports(2), str(tmp_path), str(tiny_world)), nprocs=2)
     world, stores = nav
     from bsg.navigator import engine
 

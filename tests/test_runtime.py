@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 
 import pytest
 import torch
@@ -13,6 +14,7 @@ from bsg.det.engine import train
 from bsg.det.toy import ToyReader
 from bsg.runtime import precision
 from bsg.runtime.checkpoint import load_checkpoint
+from bsg.runtime.distributed import loopback_interface
 from m3d2.errors import InputError
 
 QUIET = {"progress": False, "echo": lambda s: None}
@@ -108,3 +110,13 @@ def test_table_files_of_another_split_keep_the_selection_table(tmp_path):
     assert (tmp_path / "z-test.png").read_bytes() == b"\x89PNGtest"
     assert json.loads((tmp_path / "z.json").read_text())["split"] == "val_unseen"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in val + test)  # no temporary left
+
+
+def test_a_loopback_master_puts_gloo_on_the_loopback_interface():
+    """A master on 127.0.0.1 / ::1 / localhost: every rank is on this host, so gloo is told to use the loopback
+    interface (not the one the hostname resolves to); any other master leaves gloo's own choice."""
+    lo = loopback_interface("127.0.0.1")
+    assert lo in {name for _, name in socket.if_nameindex()} and lo.startswith("lo")
+    assert loopback_interface("localhost") == loopback_interface("::1") == loopback_interface("127.0.0.2") == lo
+    assert loopback_interface("10.1.2.3") is None and loopback_interface("node7") is None
+    assert loopback_interface("") is None

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ipaddress
 import os
+import socket
 from dataclasses import dataclass
 
 import torch
@@ -27,8 +29,27 @@ def init_distributed(device: torch.device) -> DistInfo:
     if world <= 1:
         return DistInfo(0, 1, 0)
     if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
+        backend = "nccl" if device.type == "cuda" else "gloo"
+        if backend == "gloo" and "GLOO_SOCKET_IFNAME" not in os.environ:
+            loopback = loopback_interface(os.environ.get("MASTER_ADDR", ""))
+            if loopback:
+                os.environ["GLOO_SOCKET_IFNAME"] = loopback
+        dist.init_process_group(backend=backend)
     return DistInfo(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")))
+
+
+def loopback_interface(master_addr: str) -> str | None:
+    """The loopback interface's name when ``master_addr`` is a loopback address, else None. Gloo otherwise talks
+    over the interface this host's name resolves to, which in a container can be one whose connections to itself
+    never complete (the ranks then wait for each other forever); a loopback master puts every rank on this host."""
+    try:
+        is_loopback = master_addr == "localhost" or ipaddress.ip_address(master_addr).is_loopback
+    except ValueError:
+        return None
+    if not is_loopback:
+        return None
+    names = [name for _, name in socket.if_nameindex()]
+    return next((n for n in names if n in ("lo", "lo0")), None)
 
 
 def resolve_device(name: str) -> torch.device:
