@@ -501,6 +501,44 @@ def test_resume_reproduces_the_loss_curve(nav, tiny_world, tmp_path):
         navigate(str(tmp_path / "b" / "best.pt"), tiny_world, "reverie", "val_unseen", stores)
 
 
+def test_a_finished_run_given_more_steps_continues_as_one_longer_run(nav, tiny_world, tmp_path):
+    """A constant rate after warm-up (``optim.min_lr_ratio`` 1, nav_demo's): ``--resume --set train.max_steps=6`` on
+    a finished 3-step run gives the loss curve, validations and weights of one 6-step run; under a cosine schedule
+    (whose rates depend on the run's length) the same resume is refused."""
+    world, stores = nav
+    base = SMALL + ["train.batch_size=2", "train.eval_every=3", "train.ckpt_every=2", "data.val_episodes=2"]
+    six = load_config(None, base + ["train.max_steps=6"])
+    assert six.optim.min_lr_ratio == 1.0 and six.optim.warmup_steps == 0
+    train(six, tiny_world, "r2r", stores, tmp_path / "a", **QUIET)
+    train(load_config(None, base + ["train.max_steps=3"]), tiny_world, "r2r", stores, tmp_path / "b", **QUIET)
+    assert json.loads((tmp_path / "b" / "run.json").read_text())["finished"]
+    train(six, tiny_world, "r2r", stores, tmp_path / "b", resume=True, **QUIET)
+
+    def log(run):
+        return [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
+
+    def drop_time(rows):
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+    assert drop_time(log(tmp_path / "a")) == drop_time(log(tmp_path / "b"))  # losses, rates, validations
+    a, b = (load_checkpoint(tmp_path / r / "last.pt", kind="nav") for r in "ab")
+    assert a["step"] == b["step"] == 6 and all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    assert json.loads((tmp_path / "b" / "run.json").read_text())["finished"]
+
+    cosine = base + ["optim.min_lr_ratio=0.1"]
+    train(load_config(None, cosine + ["train.max_steps=3"]), tiny_world, "r2r", stores, tmp_path / "c", **QUIET)
+    with pytest.raises(InputError, match=r"\(train\.max_steps\).*too when optim\.min_lr_ratio is 1"):
+        train(
+            load_config(None, cosine + ["train.max_steps=6"]),
+            tiny_world,
+            "r2r",
+            stores,
+            tmp_path / "c",
+            resume=True,
+            **QUIET,
+        )
+
+
 def test_navigate_changes_the_decision_rule_of_trained_weights(nav, tiny_world, tmp_path, monkeypatch):
     """--set policy.bsg_weight=1 / 0 decides by the BSG / panoramic branch of the same weights; weights stay fixed."""
     world, stores = nav

@@ -11,7 +11,8 @@ the model on the validation split (main process only). The :class:`Trainer` owns
 - ``last.pt`` every ``ckpt_every`` steps and at the end, with the RNG states of every process and the log
   accumulator, so :meth:`Trainer.resume` continues the exact loss curve of an uninterrupted run;
 - the stop: ``max_steps``, or the wall-clock budget ``max_minutes`` (cumulative over resumes), whichever comes
-  first; a resume may change ``max_minutes`` (and nothing else), so a run stopped by its budget goes on; non-finite
+  first; a resume may change ``max_minutes``, so a run stopped by its budget goes on, and ``max_steps`` when the
+  rate is constant after warm-up (``optim.min_lr_ratio`` 1), so a finished run is given more steps; non-finite
   losses stop before the update (:class:`NonFiniteLoss`); ``run.json`` records how it stopped;
 - under ``torchrun``, logs averaged over the processes and every collective taken by all of them.
 """
@@ -79,13 +80,22 @@ class Schedule:
 
 
 RESUME_FREE = ("train.max_minutes",)  # fields a --resume may change: the wall-clock budget, which no step depends on
+CONSTANT_RATE_FREE = ("train.max_steps",)  # and, when the rate is constant after warm-up, the length of the run
 
 
-def _without_budget(config: dict) -> dict:
-    """``config`` less the ``RESUME_FREE`` fields: a run stopped by its time budget continues under a longer one
-    exactly as one uninterrupted run under that budget (the schedule depends on max_steps, never on the minutes)."""
+def resume_free(config: dict) -> tuple[str, ...]:
+    """The fields a ``--resume`` of a run saved with ``config`` may change: ``train.max_minutes`` always, and
+    ``train.max_steps`` when ``optim.min_lr_ratio`` is 1 (warm-up, then a constant rate: no step's rate depends on
+    the run's length, so a finished run given more steps continues exactly as one run of that length)."""
+    constant = float(config.get("optim", {}).get("min_lr_ratio", 0.0)) == 1.0
+    return RESUME_FREE + (CONSTANT_RATE_FREE if constant else ())
+
+
+def _without_budget(config: dict, free: tuple[str, ...] = RESUME_FREE) -> dict:
+    """``config`` less the ``free`` fields: a run stopped by its time budget continues under a longer one exactly as
+    one uninterrupted run under that budget (the schedule depends on max_steps, never on the minutes)."""
     out = {s: dict(sec) if isinstance(sec, dict) else sec for s, sec in config.items()}
-    for name in RESUME_FREE:
+    for name in free:
         section, key = name.split(".")
         if isinstance(out.get(section), dict):
             out[section].pop(key, None)
@@ -112,13 +122,16 @@ class Trainer:
     def resume(self, path: Path) -> None:
         """Restore model, optimiser, scheduler, step, best, log accumulator, training time and RNG streams."""
         ckpt = load_checkpoint(path, map_location=self.device, kind=self.kind)
-        saved, now = _without_budget(ckpt["config"]), _without_budget(self.config)
+        free = resume_free(ckpt["config"])
+        saved, now = _without_budget(ckpt["config"], free), _without_budget(self.config, free)
         if saved != now:
             diff = sorted(f"{s}.{k}" for s, sec in now.items() if isinstance(sec, dict)
                           for k, v in sec.items() if saved.get(s, {}).get(k) != v)
+            steps = "" if CONSTANT_RATE_FREE[0] in free else (
+                f"; {CONSTANT_RATE_FREE[0]} too when optim.min_lr_ratio is 1, a constant rate after warm-up")
             raise InputError(f"--resume {path.parent}: the config differs from the one in {path.name} "
                              f"({', '.join(diff) or 'sections'}); resume without changes (only "
-                             f"{', '.join(RESUME_FREE)} may change)")
+                             f"{', '.join(free)} may change{steps})")
         self.model.load_state_dict(ckpt["model"])
         self.optimizer.load_state_dict(ckpt["optimizer"])
         self.scheduler.load_state_dict(ckpt["scheduler"])
