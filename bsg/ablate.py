@@ -19,9 +19,14 @@ dataset, a digest of the world's task and connectivity files and a digest of eve
 
 Every step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
 ``last.pt`` when it is there and not finished), navigation when the submission exists, the evaluation when its JSON
-exists (each written atomically, in this order). The detector tables (``bev-models``, ``z``, ``targets``) run each
-detector variant of :mod:`bsg.det.table` (its content-addressed runs and resumable steps, under ``DIR/det``) and
-then the full navigator on that variant's BEV store; one row holds the detection mAP / mAR and the navigation scores.
+exists (each written atomically, in this order). A run that differs from a finished one of the same folder only by
+a larger ``train.max_steps``, under a constant rate after warm-up, grows from it (:func:`shorter_run`): a copy of
+that run resumed to the new step count, which gives exactly the log and weights of training it from the start;
+its ``ablate.json`` names the run it grew from (``grown_from``).
+
+The detector tables (``bev-models``, ``z``, ``targets``) run each detector variant of :mod:`bsg.det.table` (its
+content-addressed runs and resumable steps, under ``DIR/det``) and then the full navigator on that variant's BEV
+store; one row holds the detection mAP / mAR and the navigation scores.
 
 ``w/o detection`` (Table 4, row 3): the paper's BEV encoder trained by navigation only is not possible here, because
 the navigator reads stores and never runs (or imports) the detector. The row reads the store of an *untrained*
@@ -54,7 +59,7 @@ from bsg.navigator.navigate import navigate
 from bsg.navigator.stores import open_stores
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.run import provenance_path, write_json, write_table_files
+from bsg.runtime.run import provenance_path, update_json, write_json, write_table_files
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
@@ -439,6 +444,53 @@ def run_state(run: Path) -> str:
     return "partial" if (run / "last.pt").exists() else "missing"
 
 
+RECORD_EXTRA = ("store_paths", "store_identities", "world_identity", "grown_from")  # ablate.json beyond the inputs
+
+
+def _without_steps(inputs: dict) -> dict:
+    config = {**inputs["config"], "train": {k: v for k, v in inputs["config"]["train"].items() if k != "max_steps"}}
+    return {**inputs, "config": config}
+
+
+def shorter_run(inputs: dict, runs: Path) -> Path | None:
+    """The finished run under ``runs`` that the run of ``inputs`` continues, or None: the longest one whose inputs
+    differ only by a smaller ``train.max_steps`` (a multiple of ``eval_every`` and ``log_every``, so that its last
+    validation and log line are ones the longer run makes too), stopped by its step count, with a ``last.pt``, under a
+    constant rate after warm-up (``optim.min_lr_ratio`` 1). Its steps are then the first steps of the longer run,
+    exactly: the trainer resumes a run with a larger ``max_steps`` only under such a rate
+    (:func:`bsg.runtime.trainer.resume_free`)."""
+    config = inputs["config"]
+    if float(config.get("optim", {}).get("min_lr_ratio", 0.0)) != 1.0 or not runs.is_dir():
+        return None
+    target, same, best = config["train"]["max_steps"], _without_steps(inputs), None
+    for record in sorted(runs.glob("*/ablate.json")):
+        folder = record.parent
+        info = json.loads(record.read_text())
+        theirs = {k: v for k, v in info.items() if k not in RECORD_EXTRA}
+        steps = theirs.get("config", {}).get("train", {}).get("max_steps")
+        if not isinstance(steps, int) or steps >= target or set(theirs) != set(inputs):
+            continue
+        if steps % config["train"]["eval_every"] or steps % config["train"]["log_every"]:
+            continue  # its end validation or log line is one the longer run would not make
+        if _without_steps(theirs) != same or not (folder / "last.pt").exists():
+            continue
+        run = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
+        if run.get("finished") and run.get("stopped_by") == "max_steps" and (best is None or steps > best[0]):
+            best = (steps, folder)
+    return best[1] if best else None
+
+
+def grow_run(source: Path, run: Path) -> None:
+    """Start ``run`` as a copy of the finished shorter run ``source`` (checkpoints, log, vocabulary; not its
+    navigation or scores), marked unfinished so that it resumes from ``source``'s last step."""
+    tmp = run.with_name(run.name + ".growing")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    shutil.copytree(source, tmp, ignore=shutil.ignore_patterns("eval", "submission", "ablate.json"))
+    update_json(tmp / "run.json", finished=False)
+    tmp.rename(run)
+
+
 def checkpoint_of(run: Path) -> Path:
     """best.pt (selected on the validation split), else last.pt."""
     return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
@@ -547,10 +599,18 @@ def complete_nav_run(
     if scores.exists():
         _learning_curve(run)
         return json.loads(scores.read_text())["summary"], steps
-    state = run_state(run)
+    state, grown = run_state(run), None
+    if state == "missing":
+        source = shorter_run(spec.inputs, run.parent)
+        if source is not None:
+            grow_run(source, run)
+            state, grown = "partial", source.name
     if state != "finished":
+        if grown is None and (run / "ablate.json").exists():  # a grown run interrupted: it still grew from there
+            grown = json.loads((run / "ablate.json").read_text()).get("grown_from")
         run.mkdir(parents=True, exist_ok=True)
-        write_json(run / "ablate.json", run_record(spec.inputs, spec.stores, run, spec.world))
+        record = run_record(spec.inputs, spec.stores, run, spec.world)
+        write_json(run / "ablate.json", record | ({"grown_from": grown} if grown else {}))
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         summary = train_nav(
             spec.cfg,
@@ -909,13 +969,16 @@ def run_ablation(
         )
     states = {k: run_state(out / "runs" / k) for k in specs}
     counts = {s: sum(v == s for v in states.values()) for s in ("finished", "partial", "missing")}
+    grows = sum(shorter_run(specs[k].inputs, out / "runs") is not None for k, v in states.items() if v == "missing")
     total = sum(len(runs) for _, runs, _ in plan)
     per_row = sorted({len(runs) for _, runs, _ in plan})
     seeds_text = "/".join(map(str, per_row)) + (" seeds" if per_row != [1] else " seed")
     echo(
         f"{table}: {len(rows)} rows x {seeds_text} = {total} navigator runs, "
         f"{len(specs)} distinct: {counts['finished']} finished, {counts['partial']} to resume, "
-        f"{counts['missing']} to train; {_estimate(out, states, base, jobs)}"
+        f"{counts['missing']} to train"
+        + (f" ({grows} of them grown from a shorter finished run)" if grows else "")
+        + f"; {_estimate(out, states, base, jobs)}"
     )
     if pretrains:
         todo = [pre for pre in pretrains.values() if run_state(pre[2]) != "finished"]

@@ -287,6 +287,50 @@ def test_an_interrupted_run_resumes_and_finished_ones_are_kept(tiny_world, store
     assert {p: p.stat().st_mtime_ns for p in kept.rglob("*") if p.is_file()} == before
 
 
+def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stores, tmp_path):
+    """The same table at 4 steps after 2: the 4-step run starts as a copy of the 2-step run (constant rate after
+    warm-up, nav_demo's) and ends with the log and weights of a 4-step run trained from scratch; the 2-step run is
+    left as it was. Under a cosine schedule the longer run trains from the start."""
+    torch.set_num_threads(1)
+    out, lines = tmp_path / "ablate", []
+    run = dict(seeds=1, only=("w/ BEV updating",), **stores, echo=lines.append)
+    nav = [*NAV, "train.eval_every=2"]  # the short run's end validation is one the long run makes too
+    short, _ = run_ablation("bev-update", load_config("nav_demo", [*nav, "train.max_steps=2"]), "r2r",
+                            str(tiny_world), out, **run)  # fmt: skip
+    short_run = out / short["rows"][0]["runs"][0]
+    before = {p: p.stat().st_mtime_ns for p in short_run.rglob("*") if p.is_file()}
+    four = load_config("nav_demo", [*nav, "train.max_steps=4"])
+    assert four.optim.min_lr_ratio == 1.0
+    lines.clear()
+    grown, steps = run_ablation("bev-update", four, "r2r", str(tiny_world), out, **run)
+    assert steps.trained == 1 and "1 to train (1 of them grown from a shorter finished run)" in lines[0]
+    long_run = out / grown["rows"][0]["runs"][0]
+    assert long_run != short_run
+    assert json.loads((long_run / "ablate.json").read_text())["grown_from"] == short_run.name
+    assert {p: p.stat().st_mtime_ns for p in short_run.rglob("*") if p.is_file()} == before
+
+    scratch, _ = run_ablation("bev-update", four, "r2r", str(tiny_world), tmp_path / "scratch", **run)
+    fresh = tmp_path / "scratch" / scratch["rows"][0]["runs"][0]
+    assert fresh.name == long_run.name and "grown_from" not in json.loads((fresh / "ablate.json").read_text())
+
+    def log(folder):
+        return [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in open(folder / "log.jsonl")]
+
+    assert log(long_run) == log(fresh) and [r["step"] for r in log(fresh) if "loss" in r] == [1, 2, 3, 4]
+    a, b = (torch.load(f / "last.pt", weights_only=False)["model"] for f in (long_run, fresh))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert grown["rows"][0]["mean"] == scratch["rows"][0]["mean"]
+
+    for change in (["optim.min_lr_ratio=0.5"], ["train.eval_every=3"]):  # cosine; 2 steps end off the validations
+        run_ablation("bev-update", load_config("nav_demo", [*nav, *change, "train.max_steps=2"]), "r2r",
+                     str(tiny_world), out, **run)  # fmt: skip
+        lines.clear()
+        other, _ = run_ablation("bev-update", load_config("nav_demo", [*nav, *change, "train.max_steps=4"]), "r2r",
+                                str(tiny_world), out, **run)  # fmt: skip
+        assert "grown" not in lines[0]
+        assert "grown_from" not in json.loads((out / other["rows"][0]["runs"][0] / "ablate.json").read_text())
+
+
 def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, stores, tmp_path, monkeypatch):
     """What ``--export`` copies (the table; per run config, log, run.json, eval; no checkpoints) is, copied back into a
     new table folder, a finished run there."""
