@@ -482,10 +482,12 @@ def shorter_run(inputs: dict, runs: Path) -> Path | None:
 
 def grow_run(source: Path, run: Path) -> None:
     """Start ``run`` as a copy of the finished shorter run ``source`` (checkpoints, log, vocabulary; not its
-    navigation or scores), marked unfinished so that it resumes from ``source``'s last step."""
+    navigation or scores), marked unfinished so that it resumes from ``source``'s last step. What ``run`` held is
+    replaced: it has no checkpoint (a run stopped before its first), so nothing of it could be resumed."""
     tmp = run.with_name(run.name + ".growing")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    for folder in (tmp, run):
+        if folder.exists():
+            shutil.rmtree(folder)
     shutil.copytree(source, tmp, ignore=shutil.ignore_patterns("eval", "submission", "ablate.json"))
     update_json(tmp / "run.json", finished=False)
     tmp.rename(run)

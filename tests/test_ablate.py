@@ -301,11 +301,16 @@ def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stor
     before = {p: p.stat().st_mtime_ns for p in short_run.rglob("*") if p.is_file()}
     four = load_config("nav_demo", [*nav, "train.max_steps=4"])
     assert four.optim.min_lr_ratio == 1.0
+    (cfg,) = row_configs(four, NAV_TABLES["bev-update"]["rows"][1], 1)
+    used = needed_stores(cfg, "r2r", **stores)
+    key = nav_key(cfg, "r2r", world_digest(tiny_world, "r2r"), {k: store_digest(v) for k, v in used.items()})
+    (out / "runs" / key).mkdir()  # a 4-step run stopped before its first checkpoint: replaced by the grown one
+    (out / "runs" / key / "log.jsonl").write_text('{"step": 1, "loss": 1.0}\n')
     lines.clear()
     grown, steps = run_ablation("bev-update", four, "r2r", str(tiny_world), out, **run)
     assert steps.trained == 1 and "1 to train (1 of them grown from a shorter finished run)" in lines[0]
     long_run = out / grown["rows"][0]["runs"][0]
-    assert long_run != short_run
+    assert long_run != short_run and long_run.name == key
     assert json.loads((long_run / "ablate.json").read_text())["grown_from"] == short_run.name
     assert {p: p.stat().st_mtime_ns for p in short_run.rglob("*") if p.is_file()} == before
 
