@@ -38,7 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_store_arguments(parser)
     parser.add_argument("--config", help="YAML config, or the name of a shipped one (pretrain_demo, pretrain_paper)")
     parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt, exactly")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from last.pt, exactly; --set train.max_minutes=M gives it a longer budget, "
+        "--set train.max_steps=N more steps (when optim.min_lr_ratio is 1, a constant rate after warm-up)",
+    )
     parser.add_argument(
         "--set",
         action="append",
