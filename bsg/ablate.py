@@ -1156,8 +1156,13 @@ def markdown(result: dict) -> str:
     ]
     notes = []
     for r in result["rows"]:
-        ours = [f"{100 * r['mean'][k]:.2f} ± {100 * r['std'][k]:.2f}" for k in metrics]
-        dets = [f"{100 * r['det_mean'][k]:.2f} ± {100 * r['det_std'][k]:.2f}" for k in det] if det else []
+        one = len(r["seeds"]) == 1  # one seed has no spread: the value alone, not "± 0.00"
+
+        def cell(mean, std, one=one):
+            return f"{100 * mean:.2f}" if one else f"{100 * mean:.2f} ± {100 * std:.2f}"
+
+        ours = [cell(r["mean"][k], r["std"][k]) for k in metrics]
+        dets = [cell(r["det_mean"][k], r["det_std"][k]) for k in det] if det else []
         paper = [_pct(r["paper"].get(k)) for k in paper_keys]
         paper += [_pct(r["paper"].get("det", {}).get(k)) for k in det if k.endswith("0.50")]
         overrides = [*r["overrides"], *r.get("det_overrides", [])]
@@ -1181,7 +1186,12 @@ def markdown(result: dict) -> str:
             f"- adopted (`--adopt`): {', '.join(dict.fromkeys(adopted))}, records trained on a world and "
             "stores of the same identities with other bytes (another CPU); their ablate.json names the original key."
         )
-    lines += ["", f"Percent; mean ± sample std over seeds. Paper: {result['source']}; {result['paper_note']}.", *notes]
+    lines += [
+        "",
+        f"Percent; mean ± sample std over seeds (one seed: its value). Paper: {result['source']}; "
+        f"{result['paper_note']}.",
+        *notes,
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -578,6 +578,11 @@ def test_markdown_shows_percent_mean_std_and_the_paper():
     assert ("| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | 60.0 / 8.4, 40.0 / 30.0 | "
             "487 (400), 2151 (-) | runs/x, runs/y |") in md  # fmt: skip
     assert "- a|b: n." in md
+    single = {**row, "seeds": [0], "runs": ["runs/x"], "per_seed": row["per_seed"][:1],
+              "mean": {"sr": 0.6, "spl": 0.25}, "std": {"sr": 0.0, "spl": 0.0}}  # fmt: skip
+    md = markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "Table 4", "paper_note": "p",
+                   "metrics": ["sr", "spl"], "det_metrics": [], "rows": [single]})  # fmt: skip
+    assert "| 1 | 60.00 | 25.00 | 71.52 |" in md  # one seed: no spread to show
 
 
 def test_z_table_retrains_the_detector_per_variant(tiny_world, built, stores, tmp_path):
