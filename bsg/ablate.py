@@ -60,6 +60,7 @@ from bsg.navigator.stores import open_stores
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, update_json, write_json, write_table_files
+from bsg.runtime.trainer import resume_free
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
@@ -460,7 +461,7 @@ def shorter_run(inputs: dict, runs: Path) -> Path | None:
     exactly: the trainer resumes a run with a larger ``max_steps`` only under such a rate
     (:func:`bsg.runtime.trainer.resume_free`)."""
     config = inputs["config"]
-    if float(config.get("optim", {}).get("min_lr_ratio", 0.0)) != 1.0 or not runs.is_dir():
+    if "train.max_steps" not in resume_free(config) or not runs.is_dir():
         return None
     target, same, best = config["train"]["max_steps"], _without_steps(inputs), None
     for record in sorted(runs.glob("*/ablate.json")):
