@@ -41,6 +41,38 @@ def _guarded(rank, fn, deadline_s, args):
         faulthandler.cancel_dump_traceback_later()
 
 
+def _probe(rank, port):
+    import torch
+    import torch.distributed as dist
+
+    join_env(rank, 2, port)
+    from bsg.runtime.distributed import init_distributed, shutdown
+
+    info = init_distributed(torch.device("cpu"))
+    t = torch.ones(1)
+    dist.all_reduce(t)
+    assert t.item() == 2.0
+    shutdown(info)
+
+
+_GLOO: list[bool] = []
+
+
+def require_gloo(deadline_s: float = 90) -> None:
+    """Skip the calling test when two local processes cannot form a gloo group at all on this machine (the bare
+    rendezvous and one all-reduce, through the runtime's own set-up, within ``deadline_s``): a property of the
+    machine's network, not of the code under test. Probed once per session."""
+    if not _GLOO:
+        try:
+            spawn(_probe, (free_ports(1)[0],), nprocs=2, deadline_s=deadline_s)
+            _GLOO.append(True)
+        except BaseException as e:  # noqa: BLE001 - pytest.fail raises an OutcomeException, not an Exception
+            _GLOO.append(False)
+            print(f"gloo probe failed: {type(e).__name__}: {e}")
+    if not _GLOO[0]:
+        pytest.skip("two local processes cannot form a gloo group on this machine (probe failed, see stdout)")
+
+
 def spawn(fn, args: tuple, nprocs: int, deadline_s: float = DEADLINE_S) -> None:
     """``mp.spawn(fn, args, nprocs)`` that raises when a rank fails and fails the test when the ranks are not done
     within ``deadline_s`` (their stacks are on stderr), never leaving a process behind."""

@@ -103,6 +103,7 @@ def _ddp_worker(rank, world, port, out):
 def test_ddp_two_processes_equal_one_process_with_the_global_batch(tmp_path):
     """Gloo DDP over 2 processes x batch 1 follows the loss curve of 1 process x batch 2 (same samples per step,
     gradients averaged, losses normalised by the global number of boxes)."""
+    ddp_spawn.require_gloo()
     ddp_spawn.spawn(_ddp_worker, (2, ddp_spawn.free_ports(1)[0], str(tmp_path / "ddp")), nprocs=2)
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))

@@ -646,6 +646,7 @@ def test_ddp_two_processes_equal_one_process_with_the_global_batch(nav, tiny_wor
     """Gloo DDP, 2 processes x 2 episodes, interrupted and resumed: every process ends with the same weights, and
     the loss curve and weights are those of 1 process x 4 episodes (the same episodes per step, gradients averaged,
     the loss a mean over episodes)."""
+    ddp_spawn.require_gloo()
     ddp_spawn.spawn(_ddp_worker, (2, ddp_spawn.free_ports(2), str(tmp_path), str(tiny_world)), nprocs=2)
     world, stores = nav
     from bsg.navigator import engine
