@@ -4,12 +4,17 @@ deadline after which it prints every thread's stack and exits, and the parent ki
 from __future__ import annotations
 
 import faulthandler
+import functools
 import os
 import socket
 import time
 
 import pytest
+import torch
+import torch.distributed as dist
 import torch.multiprocessing as mp
+
+from bsg.runtime.distributed import init_distributed, shutdown
 
 DEADLINE_S = 300  # a rank's whole life; the two-process tests take under a minute on 2 cores
 
@@ -42,12 +47,7 @@ def _guarded(rank, fn, deadline_s, args):
 
 
 def _probe(rank, port):
-    import torch
-    import torch.distributed as dist
-
     join_env(rank, 2, port)
-    from bsg.runtime.distributed import init_distributed, shutdown
-
     info = init_distributed(torch.device("cpu"))
     t = torch.ones(1)
     dist.all_reduce(t)
@@ -55,21 +55,21 @@ def _probe(rank, port):
     shutdown(info)
 
 
-_GLOO: list[bool] = []
+@functools.cache
+def gloo_works(deadline_s: float = 90) -> bool:
+    """Whether two local processes form a gloo group on this machine (the bare rendezvous and one all-reduce,
+    through the runtime's own set-up, within ``deadline_s``): a property of the machine's network, probed once."""
+    try:
+        spawn(_probe, (free_ports(1)[0],), nprocs=2, deadline_s=deadline_s)
+        return True
+    except (Exception, pytest.fail.Exception) as e:  # pytest.fail's exception is not an Exception
+        print(f"gloo probe failed: {type(e).__name__}: {e}")
+        return False
 
 
-def require_gloo(deadline_s: float = 90) -> None:
-    """Skip the calling test when two local processes cannot form a gloo group at all on this machine (the bare
-    rendezvous and one all-reduce, through the runtime's own set-up, within ``deadline_s``): a property of the
-    machine's network, not of the code under test. Probed once per session."""
-    if not _GLOO:
-        try:
-            spawn(_probe, (free_ports(1)[0],), nprocs=2, deadline_s=deadline_s)
-            _GLOO.append(True)
-        except BaseException as e:  # noqa: BLE001 - pytest.fail raises an OutcomeException, not an Exception
-            _GLOO.append(False)
-            print(f"gloo probe failed: {type(e).__name__}: {e}")
-    if not _GLOO[0]:
+def require_gloo() -> None:
+    """Skip the calling test where :func:`gloo_works` is false, instead of failing on the machine's network."""
+    if not gloo_works():
         pytest.skip("two local processes cannot form a gloo group on this machine (probe failed, see stdout)")
 
 
