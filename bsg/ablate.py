@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bsg.det.config import key_dict
 from bsg.nav.data import get_spec
 from bsg.navigator.config import NavConfig, apply_overrides, to_dict, to_yaml
 from bsg.navigator.engine import train as train_nav
@@ -267,6 +268,8 @@ def store_identity(path: str | os.PathLike) -> str:
 def _description(store: Path) -> bytes:
     """A store folder's ``meta.json`` without the :data:`PROVENANCE_FIELDS`, as canonical JSON bytes."""
     meta = json.loads((store / "meta.json").read_text())
+    if isinstance(meta.get("config"), dict):  # the detector's config (bsg.det.config.KEY_NEUTRAL)
+        meta["config"] = key_dict(meta["config"])
     return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
 
 

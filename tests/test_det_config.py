@@ -1,8 +1,13 @@
 """Detector config: paper defaults, shipped YAML files, unknown keys and wrong types are errors."""
 
+import json
+
+import numpy as np
 import pytest
 
-from bsg.det.config import DetConfig, apply_overrides, from_dict, load_config, to_dict
+from bsg.ablate import store_digest
+from bsg.det.config import DetConfig, apply_overrides, from_dict, key_dict, load_config, to_dict
+from bsg.det.table import run_key
 from m3d2.errors import FormatError, InputError
 
 
@@ -74,3 +79,26 @@ def test_validation_of_values():
         apply_overrides(DetConfig(), ["model.embed_dim=100", "model.num_heads=8"])
     with pytest.raises(InputError, match="z_range"):
         apply_overrides(DetConfig(), ["model.z_range=[2, -1]"])
+
+
+def test_a_field_added_later_leaves_the_run_and_store_keys_as_they_were(tmp_path):
+    """Detector runs (``bsg det-table``) and the stores extracted from them (``bsg.ablate.store_digest``) are found
+    by keys over the config: a field added later (bsg.det.config.KEY_NEUTRAL) is left out while it holds the value
+    every earlier run had, so the recorded runs keep their keys (pinned: the keys before the field existed)."""
+    assert run_key(load_config("det_demo"), "x") == "2bcd9f7cc9e26783"
+    assert run_key(load_config("det_paper"), "x") == "c63340b3943aa633"
+    deformable = load_config("det_demo", ["model.decoder_attention=deformable"])
+    assert run_key(deformable, "x") != "2bcd9f7cc9e26783"
+    assert key_dict(to_dict(deformable))["model"]["decoder_attention"] == "deformable"
+    assert "decoder_points" not in key_dict(to_dict(deformable))["model"]  # 4 is its neutral value
+    full = to_dict(load_config("det_demo"))
+    assert "decoder_attention" in full["model"] and "decoder_attention" not in key_dict(full)["model"]
+    assert "decoder_attention" in full["model"]  # key_dict copies, it does not change its input
+    digests = []
+    for config in (full, key_dict(full)):  # a store's meta.json written after the field, and before it
+        store = tmp_path / f"s{len(digests)}"
+        store.mkdir()
+        (store / "meta.json").write_text(json.dumps({"config": config, "git": f"rev{len(digests)}"}))
+        np.save(store / "features.npy", np.zeros((2, 3), np.float16))
+        digests.append(store_digest(store))
+    assert digests[0] == digests[1]

@@ -7,6 +7,7 @@ import torch
 
 from bsg.det.backbone import build_backbone
 from bsg.det.config import load_config
+from bsg.det.head import BEVDeformableAttention
 from bsg.det.model import build_model
 from bsg.det.toy import horizontal_rig
 
@@ -101,3 +102,43 @@ def test_grid_queries_start_at_the_cell_centres_and_heights():
     torch.testing.assert_close(
         codes[0, :, :, :3], ref[None].expand(2, -1, -1), atol=1e-4, rtol=0
     )  # untrained: at the anchors
+
+
+def test_deformable_decoder_attention_reads_the_bev_bilinearly_at_the_reference_point():
+    """With its projections the identity and no offsets, BEVFormer's decoder attention returns the BEV feature at
+    the query's reference point: a cell's own feature at its centre (x along the columns, y along the rows), the
+    mean of two neighbours half-way between them."""
+    attn = BEVDeformableAttention(dim=8, num_heads=2, num_points=1, bev_h=3, bev_w=4)
+    with torch.no_grad():
+        for proj in (attn.value_proj, attn.output_proj):
+            proj.weight.copy_(torch.eye(8))
+            proj.bias.zero_()
+        attn.sampling_offsets.weight.zero_()
+        attn.sampling_offsets.bias.zero_()
+    bev = torch.randn(1, 12, 8, generator=torch.Generator().manual_seed(0))
+    cell = lambda h, w: bev[0, h * 4 + w]  # noqa: E731 (row-major, bsg.det.projection.bev_cell_centres)
+    ref = torch.tensor([[[2.5 / 4, 1.5 / 3], [1.0 / 4, 2.5 / 3], [0.5 / 4, 1.0 / 3]]])  # (1, 3, 2)
+    with torch.no_grad():
+        out = attn(torch.randn(1, 3, 8), ref, bev)[0]
+    torch.testing.assert_close(out[0], cell(1, 2))
+    torch.testing.assert_close(out[1], (cell(2, 0) + cell(2, 1)) / 2)
+    torch.testing.assert_close(out[2], (cell(0, 0) + cell(1, 0)) / 2)
+
+
+def test_deformable_decoder_trains_its_offsets_and_leaves_the_global_default_as_it_was():
+    torch.manual_seed(0)
+    cfg = load_config("det_tiny", ["model.decoder_attention=deformable", "model.decoder_points=3"])
+    model = build_model(cfg)
+    K, cam2ego, images = rig()
+    out = model(K, cam2ego, images=images)
+    assert out["codes"].shape == (cfg.model.decoder_layers, 2, cfg.model.num_queries, 8)
+    out["logits"][-1].sum().backward()  # (the box branches start at zero weight: no gradient through the codes yet)
+    layer = model.head.layers[0].cross_attn
+    assert isinstance(layer, BEVDeformableAttention) and layer.sampling_offsets.weight.grad.abs().sum() > 0
+    # the default (global attention) is built exactly as before the switch existed: same parameters, same values
+    torch.manual_seed(0)
+    a = build_model(load_config("det_tiny"))
+    torch.manual_seed(0)
+    b = build_model(load_config("det_tiny", ["model.decoder_attention=global", "model.decoder_points=7"]))
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    assert isinstance(a.head.layers[0].cross_attn, torch.nn.MultiheadAttention)

@@ -25,8 +25,10 @@ def losses(run):
 
 # sincos4 (the quarter-turn form) converges more slowly on the toy's randomly turned boxes: loss 0.077x at 160 steps,
 # 0.001x at 240 (sincos and sincos2: 0.003x at 160)
-@pytest.mark.parametrize("yaw_code, steps", [("sincos", 160), ("sincos4", 240)])
-def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps):
+@pytest.mark.parametrize(
+    "yaw_code, steps, decoder", [("sincos", 160, "global"), ("sincos4", 240, "global"), ("sincos", 160, "deformable")]
+)
+def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps, decoder):
     torch.set_num_threads(1)
     reader = ToyReader({"train": 2}, image_size=(48, 64), max_boxes=3, classes=(0, 6, 9), seed=1)
     cfg = load_config(
@@ -39,6 +41,7 @@ def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps):
             "optim.lr=5e-3",
             "optim.warmup_steps=10",
             f"model.yaw_code={yaw_code}",
+            f"model.decoder_attention={decoder}",
         ],
     )
     train(cfg, reader, tmp_path, **QUIET)

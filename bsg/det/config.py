@@ -51,6 +51,9 @@ class ModelConfig:
     query_init: str = "random"  # random (DETR3D: learned, uniform at start) | grid (one query per cell and height)
     grid_query_z: tuple[float, ...] = (-1.0, 0.0)  # heights (ego z, metres) of the grid queries of a cell
     query_content: str = "embed"  # embed (learned per query) | bev (grid only: the cell's BEV feature + embed)
+    decoder_attention: str = "global"  # global (multi-head attention over every BEV cell) | deformable (BEVFormer's
+    #   decoder: decoder_points bilinear samples of the BEV around each query's reference point, bsg.det.head)
+    decoder_points: int = 4  # deformable: samples per head (BEVFormer's 4)
     num_classes: int = 17
     box_z_range: tuple[float, float] = (-2.0, 2.5)  # range of predicted box centre heights
     box_mode: str = "obb"  # obb (oriented targets) | aabb (axis-aligned targets, yaw 0: the official release)
@@ -85,6 +88,8 @@ class ModelConfig:
         )
         _check(self.box_mode in ("obb", "aabb"), "model.box_mode", "obb or aabb")
         _check(self.yaw_code in ("sincos", "sincos2", "sincos4"), "model.yaw_code", "sincos, sincos2 or sincos4")
+        _check(self.decoder_attention in ("global", "deformable"), "model.decoder_attention", "global or deformable")
+        _check(self.decoder_points >= 1, "model.decoder_points", ">= 1")
         _check(self.query_init in ("random", "grid"), "model.query_init", "random or grid")
         _check(self.query_content in ("embed", "bev"), "model.query_content", "embed or bev")
         _check(self.query_content == "embed" or self.query_init == "grid", "model.query_content", "embed unless grid")
@@ -197,6 +202,22 @@ class DetConfig:
             "loss.depth_weight",
             "> 0 with model.dense_depth_aux (its depth head learns from nothing else)",
         )
+
+
+# Fields added after runs were recorded, at the value every earlier run had: left out of what names a run
+# (bsg.det.table.run_key) and a store (bsg.ablate.store_digest) while they hold it, so those keep their keys.
+KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4}}
+
+
+def key_dict(data: dict) -> dict:
+    """A detector config as a plain dict (:func:`to_dict`'s) without the :data:`KEY_NEUTRAL` fields that hold
+    their neutral value (a copy; the input is not changed)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for section, fields in KEY_NEUTRAL.items():
+        for name, value in fields.items():
+            if isinstance(out.get(section), dict) and out[section].get(name, value) == value:
+                out[section].pop(name, None)
+    return out
 
 
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:

@@ -19,6 +19,26 @@ from torch import nn
 from bsg.det.projection import bev_cell_centres, height_anchors, project_to_cameras, reference_points
 
 
+def deformable_init(attn: nn.Module, num_heads: int, groups: int, num_points: int) -> None:
+    """Deformable-DETR initialisation of ``attn.sampling_offsets`` (output ``(heads, groups, points, 2)``),
+    ``attention_weights``, ``value_proj`` and ``output_proj``: the offsets start on a ring (one direction per head,
+    radius k + 1 cells for the k-th point, the same in every group), the attention starts uniform."""
+    nh, G, K = num_heads, groups, num_points
+    nn.init.zeros_(attn.sampling_offsets.weight)
+    theta = torch.arange(nh, dtype=torch.float32) * (2 * math.pi / nh)
+    ring = torch.stack([theta.cos(), theta.sin()], -1)  # (nh, 2)
+    ring = ring / ring.abs().max(-1, keepdim=True).values
+    bias = ring[:, None, None, :] * torch.arange(1, K + 1, dtype=torch.float32)[None, None, :, None]
+    with torch.no_grad():
+        attn.sampling_offsets.bias.copy_(bias.expand(nh, G, K, 2).reshape(-1))
+    nn.init.zeros_(attn.attention_weights.weight)
+    nn.init.zeros_(attn.attention_weights.bias)
+    nn.init.xavier_uniform_(attn.value_proj.weight)
+    nn.init.zeros_(attn.value_proj.bias)
+    nn.init.xavier_uniform_(attn.output_proj.weight)
+    nn.init.zeros_(attn.output_proj.bias)
+
+
 class SpatialCrossAttention(nn.Module):
     """Deformable cross-attention from BEV queries to multi-camera features through projected pillars."""
 
@@ -32,22 +52,7 @@ class SpatialCrossAttention(nn.Module):
         self._reset_parameters()
 
     def _reset_parameters(self):
-        # Deformable-DETR initialisation: offsets start on a ring (one direction per head, radius k + 1
-        # feature cells for the k-th offset), attention starts uniform.
-        nh, Z, K = self.num_heads, self.num_z, self.num_offsets
-        nn.init.zeros_(self.sampling_offsets.weight)
-        theta = torch.arange(nh, dtype=torch.float32) * (2 * math.pi / nh)
-        ring = torch.stack([theta.cos(), theta.sin()], -1)  # (nh, 2)
-        ring = ring / ring.abs().max(-1, keepdim=True).values
-        bias = ring[:, None, None, :] * torch.arange(1, K + 1, dtype=torch.float32)[None, None, :, None]
-        with torch.no_grad():
-            self.sampling_offsets.bias.copy_(bias.expand(nh, Z, K, 2).reshape(-1))
-        nn.init.zeros_(self.attention_weights.weight)
-        nn.init.zeros_(self.attention_weights.bias)
-        nn.init.xavier_uniform_(self.value_proj.weight)
-        nn.init.zeros_(self.value_proj.bias)
-        nn.init.xavier_uniform_(self.output_proj.weight)
-        nn.init.zeros_(self.output_proj.bias)
+        deformable_init(self, self.num_heads, self.num_z, self.num_offsets)
 
     def forward(self, query: torch.Tensor, feats: torch.Tensor, ref_uv: torch.Tensor, ref_valid: torch.Tensor):
         """query (B, Q, D) with positional encoding added; feats (B, N, D, Hf, Wf); ref_uv (B, N, Q, Z, 2)

@@ -3,7 +3,9 @@
 Object queries carry a reference point in the normalised box range; each decoder layer (self-attention,
 cross-attention to the BEV cells, FFN) predicts 17 class logits and a box encoding
 ``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` whose centre refines the reference point
-(DETR3D's iterative refinement). Outputs of every layer are returned for the auxiliary losses.
+(DETR3D's iterative refinement). Outputs of every layer are returned for the auxiliary losses. The
+cross-attention is global over the BEV cells, or (``attention="deformable"``) BEVFormer's: bilinear samples of
+the BEV around the reference point (:class:`BEVDeformableAttention`).
 
 Queries start either as DETR3D's (learned embeddings, reference points uniform at random) or on the BEV grid
 (``grid_z``): one query per cell and height, its reference point at the cell centre and that height, and
@@ -16,9 +18,10 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from bsg.det.encoder import FFN
+from bsg.det.encoder import FFN, deformable_init
 
 
 def inverse_sigmoid(x: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
@@ -38,21 +41,65 @@ class MLP(nn.Module):
         return x
 
 
-class DecoderLayer(nn.Module):
-    """Self-attention over object queries -> cross-attention to the BEV cells -> FFN (post-norm)."""
+class BEVDeformableAttention(nn.Module):
+    """Deformable attention from object queries to the BEV map around their reference points (BEVFormer's
+    decoder: Deformable DETR with one feature level). Each head takes ``num_points`` bilinear samples of the
+    projected BEV values at ``ref + offset`` (offsets in cells, predicted from the query) and sums them with softmax
+    weights, so what a query reads moves continuously with its reference point."""
 
-    def __init__(self, dim: int, num_heads: int, ffn_dim: int, dropout: float):
+    def __init__(self, dim: int, num_heads: int, num_points: int, bev_h: int, bev_w: int):
         super().__init__()
+        self.num_heads, self.num_points, self.bev_h, self.bev_w = num_heads, num_points, bev_h, bev_w
+        self.sampling_offsets = nn.Linear(dim, num_heads * num_points * 2)
+        self.attention_weights = nn.Linear(dim, num_heads * num_points)
+        self.value_proj = nn.Linear(dim, dim)
+        self.output_proj = nn.Linear(dim, dim)
+        deformable_init(self, num_heads, 1, num_points)
+
+    def forward(self, query: torch.Tensor, ref_xy: torch.Tensor, bev: torch.Tensor) -> torch.Tensor:
+        """query (B, Q, D) with positional encoding added; ref_xy (B, Q, 2) in ``[0, 1]`` (x along the grid's
+        columns, y along its rows, as :func:`bsg.det.projection.bev_cell_centres`); bev (B, bev_h * bev_w, D)
+        row-major. Returns (B, Q, D)."""
+        B, Q, D = query.shape
+        nh, K, H, W = self.num_heads, self.num_points, self.bev_h, self.bev_w
+        scale = torch.tensor([W, H], dtype=query.dtype, device=query.device)
+        loc = ref_xy[:, :, None, None, :] + self.sampling_offsets(query).view(B, Q, nh, K, 2) / scale
+        weights = torch.softmax(self.attention_weights(query).view(B, Q, nh, K), dim=-1)
+        value = self.value_proj(bev).view(B, H, W, nh, D // nh).permute(0, 3, 4, 1, 2).reshape(B * nh, D // nh, H, W)
+        grid = (2 * loc - 1).permute(0, 2, 1, 3, 4).reshape(B * nh, Q, K, 2)
+        sampled = F.grid_sample(value, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+        sampled = sampled.view(B, nh, D // nh, Q, K)
+        out = (sampled * weights.permute(0, 2, 1, 3)[:, :, None]).sum(-1)  # (B, nh, dh, Q)
+        return self.output_proj(out.permute(0, 3, 1, 2).reshape(B, Q, D))
+
+
+class DecoderLayer(nn.Module):
+    """Self-attention over object queries -> cross-attention to the BEV -> FFN (post-norm). The cross-attention is
+    global over the BEV cells (``attention`` ``global``) or deformable around the query's reference point
+    (``deformable``: :class:`BEVDeformableAttention`)."""
+
+    def __init__(
+        self, dim: int, num_heads: int, ffn_dim: int, dropout: float, attention: str = "global",
+        num_points: int = 4, bev_hw: tuple[int, int] = (11, 11),
+    ):  # fmt: skip
+        super().__init__()
+        self.deformable = attention == "deformable"
         self.self_attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
-        self.cross_attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
+        if self.deformable:
+            self.cross_attn = BEVDeformableAttention(dim, num_heads, num_points, *bev_hw)
+        else:
+            self.cross_attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
         self.ffn = FFN(dim, ffn_dim, dropout)
         self.norms = nn.ModuleList([nn.LayerNorm(dim) for _ in range(3)])
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x, query_pos, bev, bev_pos):
+    def forward(self, x, query_pos, bev, bev_pos, ref):
         q = x + query_pos
         x = self.norms[0](x + self.dropout(self.self_attn(q, q, x, need_weights=False)[0]))
-        attn = self.cross_attn(x + query_pos, bev + bev_pos, bev, need_weights=False)[0]
+        if self.deformable:
+            attn = self.cross_attn(x + query_pos, ref[..., :2], bev)
+        else:
+            attn = self.cross_attn(x + query_pos, bev + bev_pos, bev, need_weights=False)[0]
         x = self.norms[1](x + self.dropout(attn))
         return self.norms[2](x + self.dropout(self.ffn(x)))
 
@@ -81,6 +128,9 @@ class DetectionHead(nn.Module):
         axis_aligned: bool = False,
         grid_z: tuple[float, ...] | None = None,
         bev_content: bool = False,
+        attention: str = "global",
+        num_points: int = 4,
+        bev_hw: tuple[int, int] = (11, 11),
     ):
         super().__init__()
         self.axis_aligned, self.bev_content = axis_aligned, bev_content
@@ -104,7 +154,9 @@ class DetectionHead(nn.Module):
                 self.query_ref.weight.copy_(inverse_sigmoid((torch.cat([xy, z], dim=1) - lo) / span))
         self.ref_pos = MLP(3, dim, dim)  # reference point -> query positional encoding
         self.bev_pos = MLP(2, dim, dim)  # BEV cell centre -> key positional encoding
-        self.layers = nn.ModuleList([DecoderLayer(dim, num_heads, ffn_dim, dropout) for _ in range(num_layers)])
+        self.layers = nn.ModuleList(
+            [DecoderLayer(dim, num_heads, ffn_dim, dropout, attention, num_points, bev_hw) for _ in range(num_layers)]
+        )
         self.cls_branches = nn.ModuleList([nn.Linear(dim, num_classes) for _ in range(num_layers)])
         self.reg_branches = nn.ModuleList([MLP(dim, dim, 8) for _ in range(num_layers)])
         self.register_buffer("box_lo", lo, persistent=False)
@@ -130,7 +182,7 @@ class DetectionHead(nn.Module):
         bev_pos = self.bev_pos(self.bev_xy)[None]  # (1, Q_bev, D)
         all_logits, all_codes = [], []
         for layer, cls, reg in zip(self.layers, self.cls_branches, self.reg_branches):
-            x = layer(x, self.ref_pos(ref), bev, bev_pos)
+            x = layer(x, self.ref_pos(ref), bev, bev_pos, ref)
             delta = reg(x)  # (B, Q, 8)
             centre01 = (inverse_sigmoid(ref) + delta[..., :3]).sigmoid()
             rest = delta[..., 3:]

@@ -141,6 +141,9 @@ def build_model(cfg) -> BEVDetector:
         axis_aligned=m.box_mode == "aabb",
         grid_z=m.grid_query_z if m.query_init == "grid" else None,
         bev_content=m.query_content == "bev",
+        attention=m.decoder_attention,
+        num_points=m.decoder_points,
+        bev_hw=(m.bev_h, m.bev_w),
     )
     perspective = PerspectiveHead(m.embed_dim, m.num_classes) if m.perspective_aux else None
     bev_aux = BevAuxHead(m.embed_dim, m.num_classes) if m.bev_aux else None

@@ -31,7 +31,7 @@ from torch.utils.data import DataLoader
 
 from bsg.det.boxes import axis_aligned
 from bsg.det.checkpoint import load_model
-from bsg.det.config import DetConfig, to_dict
+from bsg.det.config import DetConfig, key_dict, to_dict
 from bsg.det.data import build_dataset, collate, open_reader
 from bsg.det.engine import train
 from bsg.det.extract import extract
@@ -105,7 +105,7 @@ def shards_digest(root: str | os.PathLike) -> str:
 
 def run_key(cfg: DetConfig, digest: str) -> str:
     """16 hex digits naming the run of ``cfg`` on the build with manifest ``digest``."""
-    blob = json.dumps({"config": to_dict(cfg), "shards": digest}, sort_keys=True)
+    blob = json.dumps({"config": key_dict(to_dict(cfg)), "shards": digest}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
