@@ -91,6 +91,8 @@ def test_a_field_added_later_leaves_the_run_and_store_keys_as_they_were(tmp_path
     assert run_key(deformable, "x") != "2bcd9f7cc9e26783"
     assert key_dict(to_dict(deformable))["model"]["decoder_attention"] == "deformable"
     assert "decoder_points" not in key_dict(to_dict(deformable))["model"]  # 4 is its neutral value
+    image = load_config("det_demo", ["model.decoder_image_attention=true"])
+    assert run_key(image, "x") not in ("2bcd9f7cc9e26783", run_key(deformable, "x"))
     full = to_dict(load_config("det_demo"))
     assert "decoder_attention" in full["model"] and "decoder_attention" not in key_dict(full)["model"]
     assert "decoder_attention" in full["model"]  # key_dict copies, it does not change its input

@@ -103,3 +103,19 @@ def test_masks_behind_camera_and_outside_image():
     assert valid[0, 0].tolist() == [False, True, False, False]
     assert not valid[0, :, 3].any()
     assert valid[0, 3, 0]  # camera 3 looks along -x and sees the first point
+
+
+def test_points_per_viewpoint_project_as_each_viewpoint_alone():
+    """(B, P, 3) points (the decoder's reference points, one set per viewpoint) give what projecting each
+    viewpoint's own points with its own cameras gives."""
+    K, cam2ego = horizontal_rig(80, 64)
+    K = torch.from_numpy(K)[None].repeat(2, 1, 1, 1)
+    cam2ego = torch.from_numpy(cam2ego)[None].repeat(2, 1, 1, 1)
+    cam2ego[1, :, :3, 3] += torch.tensor([0.4, -0.2, 0.1], dtype=cam2ego.dtype)  # another viewpoint's rig
+    pts = torch.randn(2, 7, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64) * 3
+    uv, valid = project_to_cameras(pts, K, cam2ego, (64, 80))
+    for b in range(2):
+        uv_b, valid_b = project_to_cameras(pts[b], K[b : b + 1], cam2ego[b : b + 1], (64, 80))
+        torch.testing.assert_close(uv[b], uv_b[0])
+        assert torch.equal(valid[b], valid_b[0])
+    assert valid.any() and not valid.all()

@@ -9,6 +9,7 @@ from bsg.det.backbone import build_backbone
 from bsg.det.config import load_config
 from bsg.det.head import BEVDeformableAttention
 from bsg.det.model import build_model
+from bsg.det.projection import project_to_cameras
 from bsg.det.toy import horizontal_rig
 
 
@@ -142,3 +143,29 @@ def test_deformable_decoder_trains_its_offsets_and_leaves_the_global_default_as_
     b = build_model(load_config("det_tiny", ["model.decoder_attention=global", "model.decoder_points=7"]))
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
     assert isinstance(a.head.layers[0].cross_attn, torch.nn.MultiheadAttention)
+
+
+def test_decoder_image_attention_reads_the_cameras_that_see_the_reference_points():
+    """With ``model.decoder_image_attention`` every decoder layer samples the camera features at the projections
+    of its queries' reference points: the detections change with the image features, and a query whose
+    reference point no camera sees reads nothing from them."""
+    torch.manual_seed(0)
+    cfg = load_config("det_tiny", ["model.decoder_image_attention=true", "model.decoder_layers=1"])
+    model = build_model(cfg).eval()
+    K, cam2ego, images = rig()
+    with torch.no_grad():
+        feats, hw = model.camera_features(images, None, None)
+        bev = model.encode_bev(K, cam2ego, images=images)
+        other = feats + torch.randn_like(feats)
+        a = model.head(bev, (feats, K, cam2ego, hw))
+        b = model.head(bev, (other, K, cam2ego, hw))
+        uv, valid = project_to_cameras(model.head.query_ref.weight.sigmoid() * model.head.box_span
+                                       + model.head.box_lo, K, cam2ego, hw)  # fmt: skip
+    seen = valid.any(1)  # (B, Q): some camera sees the query's reference point
+    assert seen.any() and (~seen).any()
+    changed = (a["logits"][-1] - b["logits"][-1]).abs().amax(-1) > 1e-6  # (B, Q)
+    assert torch.equal(changed, seen)
+    with pytest.raises(ValueError, match="image_attention needs the cameras"):
+        model.head(bev)
+    plain = build_model(load_config("det_tiny", ["model.decoder_layers=1"]))
+    assert any("image_attn" in k for k in model.state_dict()) and not any("image_attn" in k for k in plain.state_dict())

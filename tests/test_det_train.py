@@ -26,8 +26,10 @@ def losses(run):
 # sincos4 (the quarter-turn form) converges more slowly on the toy's randomly turned boxes: loss 0.077x at 160 steps,
 # 0.001x at 240 (sincos and sincos2: 0.003x at 160)
 @pytest.mark.parametrize(
-    "yaw_code, steps, decoder", [("sincos", 160, "global"), ("sincos4", 240, "global"), ("sincos", 160, "deformable")]
-)
+    "yaw_code, steps, decoder",
+    [("sincos", 160, []), ("sincos4", 240, []), ("sincos", 160, ["model.decoder_attention=deformable"]),
+     ("sincos", 160, ["model.decoder_image_attention=true"])],
+)  # fmt: skip
 def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps, decoder):
     torch.set_num_threads(1)
     reader = ToyReader({"train": 2}, image_size=(48, 64), max_boxes=3, classes=(0, 6, 9), seed=1)
@@ -41,7 +43,7 @@ def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps, decoder):
             "optim.lr=5e-3",
             "optim.warmup_steps=10",
             f"model.yaw_code={yaw_code}",
-            f"model.decoder_attention={decoder}",
+            *decoder,
         ],
     )
     train(cfg, reader, tmp_path, **QUIET)

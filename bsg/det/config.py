@@ -53,7 +53,9 @@ class ModelConfig:
     query_content: str = "embed"  # embed (learned per query) | bev (grid only: the cell's BEV feature + embed)
     decoder_attention: str = "global"  # global (multi-head attention over every BEV cell) | deformable (BEVFormer's
     #   decoder: decoder_points bilinear samples of the BEV around each query's reference point, bsg.det.head)
-    decoder_points: int = 4  # deformable: samples per head (BEVFormer's 4)
+    decoder_points: int = 4  # deformable and decoder_image_attention: samples per head (BEVFormer's 4)
+    decoder_image_attention: bool = False  # each decoder layer also samples the camera features around the
+    #   projections of its reference point (DETR3D's decoder; not in the paper; bsg.det.head)
     num_classes: int = 17
     box_z_range: tuple[float, float] = (-2.0, 2.5)  # range of predicted box centre heights
     box_mode: str = "obb"  # obb (oriented targets) | aabb (axis-aligned targets, yaw 0: the official release)
@@ -206,7 +208,7 @@ class DetConfig:
 
 # Fields added after runs were recorded, at the value every earlier run had: left out of what names a run
 # (bsg.det.table.run_key) and a store (bsg.ablate.store_digest) while they hold it, so those keep their keys.
-KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4}}
+KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4, "decoder_image_attention": False}}
 
 
 def key_dict(data: dict) -> dict:

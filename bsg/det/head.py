@@ -5,7 +5,9 @@ cross-attention to the BEV cells, FFN) predicts 17 class logits and a box encodi
 ``(cx, cy, cz, log dx, log dy, log dz, sin yaw, cos yaw)`` whose centre refines the reference point
 (DETR3D's iterative refinement). Outputs of every layer are returned for the auxiliary losses. The
 cross-attention is global over the BEV cells, or (``attention="deformable"``) BEVFormer's: bilinear samples of
-the BEV around the reference point (:class:`BEVDeformableAttention`).
+the BEV around the reference point (:class:`BEVDeformableAttention`). With ``image_attention`` each layer
+also samples the camera features around the projections of its reference point (DETR3D's decoder, not in the
+paper: the BEV cells are 0.91 m wide, the camera features are finer).
 
 Queries start either as DETR3D's (learned embeddings, reference points uniform at random) or on the BEV grid
 (``grid_z``): one query per cell and height, its reference point at the cell centre and that height, and
@@ -21,7 +23,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from bsg.det.encoder import FFN, deformable_init
+from bsg.det.encoder import FFN, SpatialCrossAttention, deformable_init
+from bsg.det.projection import project_to_cameras
 
 
 def inverse_sigmoid(x: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
@@ -80,7 +83,7 @@ class DecoderLayer(nn.Module):
 
     def __init__(
         self, dim: int, num_heads: int, ffn_dim: int, dropout: float, attention: str = "global",
-        num_points: int = 4, bev_hw: tuple[int, int] = (11, 11),
+        num_points: int = 4, bev_hw: tuple[int, int] = (11, 11), image_attention: bool = False,
     ):  # fmt: skip
         super().__init__()
         self.deformable = attention == "deformable"
@@ -92,8 +95,12 @@ class DecoderLayer(nn.Module):
         self.ffn = FFN(dim, ffn_dim, dropout)
         self.norms = nn.ModuleList([nn.LayerNorm(dim) for _ in range(3)])
         self.dropout = nn.Dropout(dropout)
+        self.image_attn = SpatialCrossAttention(dim, num_heads, 1, num_points) if image_attention else None
+        self.image_norm = nn.LayerNorm(dim) if image_attention else None
 
-    def forward(self, x, query_pos, bev, bev_pos, ref):
+    def forward(self, x, query_pos, bev, bev_pos, ref, image=None):
+        """``image``: (feats (B, N, D, Hf, Wf), uv (B, N, Q, 1, 2), valid (B, N, Q, 1)), the camera features and the
+        projections of the reference points, for the image attention."""
         q = x + query_pos
         x = self.norms[0](x + self.dropout(self.self_attn(q, q, x, need_weights=False)[0]))
         if self.deformable:
@@ -101,6 +108,8 @@ class DecoderLayer(nn.Module):
         else:
             attn = self.cross_attn(x + query_pos, bev + bev_pos, bev, need_weights=False)[0]
         x = self.norms[1](x + self.dropout(attn))
+        if self.image_attn is not None:
+            x = self.image_norm(x + self.dropout(self.image_attn(x + query_pos, *image)))
         return self.norms[2](x + self.dropout(self.ffn(x)))
 
 
@@ -131,9 +140,12 @@ class DetectionHead(nn.Module):
         attention: str = "global",
         num_points: int = 4,
         bev_hw: tuple[int, int] = (11, 11),
+        image_attention: bool = False,
+        depth_eps: float = 1e-5,
     ):
         super().__init__()
         self.axis_aligned, self.bev_content = axis_aligned, bev_content
+        self.image_attention, self.depth_eps = image_attention, depth_eps
         lo = torch.tensor([x_range[0], y_range[0], box_z_range[0]])
         span = torch.tensor([x_range[1], y_range[1], box_z_range[1]]) - lo
         if grid_z is not None:  # cell-major: query q sits in cell q // len(grid_z) at height grid_z[q % len(grid_z)]
@@ -155,7 +167,10 @@ class DetectionHead(nn.Module):
         self.ref_pos = MLP(3, dim, dim)  # reference point -> query positional encoding
         self.bev_pos = MLP(2, dim, dim)  # BEV cell centre -> key positional encoding
         self.layers = nn.ModuleList(
-            [DecoderLayer(dim, num_heads, ffn_dim, dropout, attention, num_points, bev_hw) for _ in range(num_layers)]
+            [
+                DecoderLayer(dim, num_heads, ffn_dim, dropout, attention, num_points, bev_hw, image_attention)
+                for _ in range(num_layers)
+            ]
         )
         self.cls_branches = nn.ModuleList([nn.Linear(dim, num_classes) for _ in range(num_layers)])
         self.reg_branches = nn.ModuleList([MLP(dim, dim, 8) for _ in range(num_layers)])
@@ -173,7 +188,11 @@ class DetectionHead(nn.Module):
             with torch.no_grad():
                 last.bias.copy_(torch.tensor([0.0, 0.0, 0.0, math.log(0.5), math.log(0.5), math.log(0.5), 0.0, 1.0]))
 
-    def forward(self, bev: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, bev: torch.Tensor, cameras=None) -> dict[str, torch.Tensor]:
+        """bev (B, Q_bev, D); ``cameras`` (feats (B, N, D, Hf, Wf), K (B, N, 3, 3), cam2ego (B, N, 4, 4), image_hw):
+        what the image attention (``image_attention``) samples at the projections of the reference points."""
+        if self.image_attention and cameras is None:
+            raise ValueError("DetectionHead: image_attention needs the cameras (features, K, cam2ego, image size)")
         B = bev.shape[0]
         x = self.query_embed.weight[None].expand(B, -1, -1)  # (B, Q, D)
         if self.bev_content:
@@ -182,7 +201,8 @@ class DetectionHead(nn.Module):
         bev_pos = self.bev_pos(self.bev_xy)[None]  # (1, Q_bev, D)
         all_logits, all_codes = [], []
         for layer, cls, reg in zip(self.layers, self.cls_branches, self.reg_branches):
-            x = layer(x, self.ref_pos(ref), bev, bev_pos, ref)
+            image = self._project(ref, *cameras) if self.image_attention else None
+            x = layer(x, self.ref_pos(ref), bev, bev_pos, ref, image)
             delta = reg(x)  # (B, Q, 8)
             centre01 = (inverse_sigmoid(ref) + delta[..., :3]).sigmoid()
             rest = delta[..., 3:]
@@ -192,3 +212,10 @@ class DetectionHead(nn.Module):
             all_logits.append(cls(x))
             ref = centre01.detach()
         return {"logits": torch.stack(all_logits), "codes": torch.stack(all_codes)}
+
+    def _project(self, ref, feats, K, cam2ego, image_hw):
+        """The image attention's inputs: the reference points (B, Q, 3) in [0, 1] projected into every camera."""
+        B, Q = ref.shape[:2]
+        uv, valid = project_to_cameras(ref * self.box_span + self.box_lo, K.float(), cam2ego.float(), image_hw,
+                                       self.depth_eps)  # fmt: skip
+        return feats, uv.view(B, -1, Q, 1, 2), valid.view(B, -1, Q, 1)

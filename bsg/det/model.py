@@ -52,7 +52,8 @@ class BEVDetector(nn.Module):
         """
         feats, image_hw = self.camera_features(images, features, image_hw)
         bev, view_out = self.view_transform(feats, K, cam2ego, image_hw)
-        out = {**self.head(bev), "bev": bev, **view_out}
+        cameras = (feats, K, cam2ego, image_hw) if self.head.image_attention else None
+        out = {**self.head(bev, cameras), "bev": bev, **view_out}
         if self.perspective is not None and self.training:
             out["persp_logits"], out["persp_depth"] = self.perspective(feats)
         if self.bev_aux is not None and self.training:
@@ -144,6 +145,8 @@ def build_model(cfg) -> BEVDetector:
         attention=m.decoder_attention,
         num_points=m.decoder_points,
         bev_hw=(m.bev_h, m.bev_w),
+        image_attention=m.decoder_image_attention,
+        depth_eps=m.depth_eps,
     )
     perspective = PerspectiveHead(m.embed_dim, m.num_classes) if m.perspective_aux else None
     bev_aux = BevAuxHead(m.embed_dim, m.num_classes) if m.bev_aux else None

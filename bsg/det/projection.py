@@ -41,14 +41,16 @@ def project_to_cameras(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Project ego points into every camera of every viewpoint.
 
-    points: (P, 3) ego frame; K: (B, N, 3, 3) for the network's image size; cam2ego: (B, N, 4, 4) OpenCV
-    camera -> ego. Returns ``uv`` (B, N, P, 2) pixel coordinates divided by (W, H), so the image is
-    ``[0, 1)^2``, and ``valid`` (B, N, P): depth > eps and inside the image.
+    points: (P, 3) ego frame, the same for every viewpoint, or (B, P, 3) per viewpoint; K: (B, N, 3, 3) for the
+    network's image size; cam2ego: (B, N, 4, 4) OpenCV camera -> ego. Returns ``uv`` (B, N, P, 2) pixel
+    coordinates divided by (W, H), so the image is ``[0, 1)^2``, and ``valid`` (B, N, P): depth > eps and inside
+    the image.
     """
     H, W = image_hw
     R, t = cam2ego[..., :3, :3], cam2ego[..., :3, 3]  # (B, N, 3, 3), (B, N, 3)
+    points = points[None, None] if points.dim() == 2 else points[:, None]  # (1 or B, 1, P, 3)
     # ego -> camera is R^T (x - t); with row vectors that is (x - t) @ R.
-    cam = torch.einsum("bnpj,bnjk->bnpk", points[None, None] - t[:, :, None, :], R)  # (B, N, P, 3)
+    cam = torch.einsum("bnpj,bnjk->bnpk", points - t[:, :, None, :], R)  # (B, N, P, 3)
     depth = cam[..., 2]
     pix = torch.einsum("bnpj,bnkj->bnpk", cam, K)  # (B, N, P, 3) = K @ X_cam
     uv = pix[..., :2] / depth.clamp_min(eps)[..., None]
