@@ -166,6 +166,9 @@ def test_markdown_has_mean_std_and_the_paper_rows():
     rows[1]["tp_errors"] = {"mATE": None, "mASE": None, "mAOE": None}  # no true positive
     md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
     assert "| Z=2 | 0.250 | 0.500 | 45.000 |" in md and "| Z=3 | — | — | — |" in md
+    rows[1].update(seeds=[0], runs=["runs/c"], std=dict.fromkeys(METRICS, 0.0))  # one seed: its value, no "± 0.00"
+    md = markdown({"table": "z", "split": "val_unseen", "paper_note": "n", "variants": rows})
+    assert "| Z=3 | `model.num_z=3` | 1 | 30.00 | 30.00 |" in md and "± 0.00" not in md
 
 
 def test_aabb_ground_truth_encloses_the_oriented_boxes():

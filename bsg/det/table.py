@@ -328,7 +328,8 @@ def markdown(result: dict) -> str:
              "|" + "---|" * len(head)]  # fmt: skip
     notes = []
     for r in result["variants"]:
-        ours = [f"{100 * r['mean'][k]:.2f} ± {100 * r['std'][k]:.2f}" for k in METRICS]
+        one = len(r["runs"]) == 1  # one seed has no spread: the value alone, not "± 0.00"
+        ours = [f"{100 * r['mean'][k]:.2f}" + ("" if one else f" ± {100 * r['std'][k]:.2f}") for k in METRICS]
         p = r["paper"]
         paper = [f"{100 * p[k]:.1f}" if k in p else "—" for k in ("mAP@0.50", "mAR@0.50")]
         if p.get("note"):
