@@ -30,8 +30,8 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from m3d2.errors import InputError
-from m3d2.eval.config import EvalConfig, threshold_key
-from m3d2.eval.evaluate import TP_DISTANCE, evaluate_loaded
+from m3d2.eval.config import EvalConfig
+from m3d2.eval.evaluate import TP_DISTANCE, evaluate_loaded, prediction_viewpoints
 from m3d2.eval.ground_truth import GroundTruth
 from m3d2.eval.predictions import Predictions
 from m3d2.geometry import canonical_boxes
@@ -45,11 +45,7 @@ def pair_nearest(gt: GroundTruth, predictions: Predictions, radius: float = TP_D
     ``radius`` metres (ground-plane centre distance; the first of equals), or -1."""
     if not radius > 0:
         raise InputError(f"oracle radius: expected a number > 0 (metres), got {radius}")
-    index = gt.viewpoint_index
-    keys = zip(predictions.scan.tolist(), predictions.viewpoint.tolist())
-    groups = np.fromiter((index.get(k, -1) for k in keys), np.int64, len(predictions))
-    if (groups < 0).any():
-        raise InputError(f"predictions name viewpoints outside split '{gt.split}' (validate them against this split)")
+    groups = prediction_viewpoints(gt, predictions)
     members: dict[tuple[int, str], list[int]] = defaultdict(list)
     for i, key in enumerate(zip(gt.box_viewpoint.tolist(), gt.class_name.tolist())):
         members[key].append(i)
@@ -92,11 +88,8 @@ def diagnose(
     rows = []
     for parts in [(), *combos]:
         fixed = fix_parts(predictions, gt, pairs, parts) if parts else predictions
-        result = evaluate_loaded(gt, fixed, config, tp_distance=None)
-        summary = {}
-        for t in config.iou_thresholds:
-            k = threshold_key(t)
-            summary[f"mAP@{k}"], summary[f"mAR@{k}"] = result.mean_ap(t), result.mean_ar(t)
+        result = evaluate_loaded(gt, fixed, config, tp_distance=None).summary()
+        summary = {k: v for k, v in result.items() if k.startswith(("mAP@", "mAR@"))}
         rows.append({
             "fixed": list(parts), "summary": summary, "paired": int((pairs >= 0).sum()),
             "paired_gt": int(len(np.unique(pairs[pairs >= 0]))), "radius": float(radius),

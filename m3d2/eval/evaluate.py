@@ -41,6 +41,17 @@ def _ignored(names: np.ndarray, labels: np.ndarray) -> dict[str, int]:
     return {str(k): int(c) for k, c in zip(skipped, counts)}
 
 
+def prediction_viewpoints(gt: GroundTruth, predictions: Predictions) -> np.ndarray:
+    """(N,) index of each prediction's viewpoint in ``gt.scans`` / ``gt.viewpoints``; InputError for one outside
+    the split."""
+    index = gt.viewpoint_index
+    keys = zip(predictions.scan.tolist(), predictions.viewpoint.tolist())
+    groups = np.fromiter((index.get(k, -1) for k in keys), np.int64, len(predictions))
+    if (groups < 0).any():
+        raise InputError(f"predictions name viewpoints outside split '{gt.split}' (validate them against this split)")
+    return groups
+
+
 def evaluate_loaded(
     gt: GroundTruth, predictions: Predictions, config: EvalConfig, tp_distance: float | None = TP_DISTANCE
 ) -> EvalResult:
@@ -49,11 +60,7 @@ def evaluate_loaded(
     Raises InputError when no evaluated class has ground truth."""
     gt_labels = _labels(gt.class_name, config.classes)
     pred_labels = _labels(predictions.class_name, config.classes)
-    index = gt.viewpoint_index
-    keys = zip(predictions.scan.tolist(), predictions.viewpoint.tolist())
-    pred_groups = np.fromiter((index.get(k, -1) for k in keys), np.int64, len(predictions))
-    if (pred_groups < 0).any():
-        raise InputError(f"predictions name viewpoints outside split '{gt.split}' (validate them against this split)")
+    pred_groups = prediction_viewpoints(gt, predictions)
     g, p = gt_labels >= 0, pred_labels >= 0
     classes = evaluate_detections(
         predictions.boxes[p], predictions.score[p], pred_labels[p], pred_groups[p],
