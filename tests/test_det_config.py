@@ -19,6 +19,7 @@ def test_paper_defaults():
     assert not c.train.amp
     assert (c.model.bev_h, c.model.bev_w, c.model.x_range, c.model.y_range) == (11, 11, (-5.0, 5.0), (-5.0, 5.0))
     assert (c.model.num_z, c.model.z_range) == (4, (-1.0, 2.0))
+    assert (c.model.decoder_attention, c.model.decoder_points) == ("deformable", 4)  # BEVFormer's decoder
     assert (c.loss.focal_alpha, c.loss.focal_gamma, c.loss.cls_weight, c.loss.bbox_weight) == (0.25, 2.0, 2.0, 0.25)
     assert (c.loss.match_cls_cost, c.loss.match_bbox_cost, c.loss.aux_loss) == (2.0, 0.25, True)
     assert (c.optim.lr, c.optim.weight_decay) == (1e-4, 0.01)
@@ -84,16 +85,19 @@ def test_validation_of_values():
 def test_a_field_added_later_leaves_the_run_and_store_keys_as_they_were(tmp_path):
     """Detector runs (``bsg det-table``) and the stores extracted from them (``bsg.ablate.store_digest``) are found
     by keys over the config: a field added later (bsg.det.config.KEY_NEUTRAL) is left out while it holds the value
-    every earlier run had, so the recorded runs keep their keys (pinned: the keys before the field existed)."""
-    assert run_key(load_config("det_demo"), "x") == "2bcd9f7cc9e26783"
-    assert run_key(load_config("det_paper"), "x") == "c63340b3943aa633"
-    deformable = load_config("det_demo", ["model.decoder_attention=deformable"])
+    every earlier run had, so the recorded runs keep their keys (pinned: the keys before the field existed, when
+    every run had the global decoder; the default is now BEVFormer's deformable one)."""
+    former = ["model.decoder_attention=global"]
+    assert run_key(load_config("det_demo", former), "x") == "2bcd9f7cc9e26783"
+    assert run_key(load_config("det_paper", former), "x") == "c63340b3943aa633"
+    deformable = load_config("det_demo")
+    assert deformable.model.decoder_attention == "deformable"
     assert run_key(deformable, "x") != "2bcd9f7cc9e26783"
     assert key_dict(to_dict(deformable))["model"]["decoder_attention"] == "deformable"
     assert "decoder_points" not in key_dict(to_dict(deformable))["model"]  # 4 is its neutral value
     image = load_config("det_demo", ["model.decoder_image_attention=true"])
     assert run_key(image, "x") not in ("2bcd9f7cc9e26783", run_key(deformable, "x"))
-    full = to_dict(load_config("det_demo"))
+    full = to_dict(load_config("det_demo", former))
     assert "decoder_attention" in full["model"] and "decoder_attention" not in key_dict(full)["model"]
     assert "decoder_attention" in full["model"]  # key_dict copies, it does not change its input
     digests = []

@@ -40,8 +40,8 @@ def rig(B=2, hw=(48, 64)):
 
 
 def seeded(overrides=(), train_mode=False):
-    torch.manual_seed(0)
-    model = build_model(load_config("det_tiny", list(overrides))).train(train_mode)
+    torch.manual_seed(0)  # the decoder the pins below were taken with (the default since is the deformable one)
+    model = build_model(load_config("det_tiny", ["model.decoder_attention=global", *overrides])).train(train_mode)
     with torch.no_grad():
         return model, model(*rig()[:2], images=rig()[2])
 

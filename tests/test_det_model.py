@@ -126,7 +126,7 @@ def test_deformable_decoder_attention_reads_the_bev_bilinearly_at_the_reference_
     torch.testing.assert_close(out[2], (cell(0, 0) + cell(1, 0)) / 2)
 
 
-def test_deformable_decoder_trains_its_offsets_and_leaves_the_global_default_as_it_was():
+def test_deformable_decoder_trains_its_offsets_and_leaves_the_global_one_as_it_was():
     torch.manual_seed(0)
     cfg = load_config("det_tiny", ["model.decoder_attention=deformable", "model.decoder_points=3"])
     model = build_model(cfg)
@@ -136,13 +136,18 @@ def test_deformable_decoder_trains_its_offsets_and_leaves_the_global_default_as_
     out["logits"][-1].sum().backward()  # (the box branches start at zero weight: no gradient through the codes yet)
     layer = model.head.layers[0].cross_attn
     assert isinstance(layer, BEVDeformableAttention) and layer.sampling_offsets.weight.grad.abs().sum() > 0
-    # the default (global attention) is built exactly as before the switch existed: same parameters, same values
+    # the key positional encoding of the global attention is kept (checkpoint keys, initial weights) but frozen:
+    # nothing reads it, and DDP would wait for its gradients
+    assert model.head.bev_pos.layers[0].weight.grad is None
+    assert not any(p.requires_grad for p in model.head.bev_pos.parameters())
+    # the global attention ignores decoder_points (its pinned state dict: tests/test_det_depth_aux.py)
     torch.manual_seed(0)
-    a = build_model(load_config("det_tiny"))
+    a = build_model(load_config("det_tiny", ["model.decoder_attention=global"]))
     torch.manual_seed(0)
     b = build_model(load_config("det_tiny", ["model.decoder_attention=global", "model.decoder_points=7"]))
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
     assert isinstance(a.head.layers[0].cross_attn, torch.nn.MultiheadAttention)
+    assert all(p.requires_grad for p in a.head.bev_pos.parameters())
 
 
 def test_decoder_image_attention_reads_the_cameras_that_see_the_reference_points():

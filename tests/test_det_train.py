@@ -1,5 +1,6 @@
 """Training engine on the in-memory toy reader: overfitting, exact resume, DDP == one process, NaN stop."""
 
+import argparse
 import json
 
 import ddp_spawn
@@ -27,7 +28,7 @@ def losses(run):
 # 0.001x at 240 (sincos and sincos2: 0.003x at 160)
 @pytest.mark.parametrize(
     "yaw_code, steps, decoder",
-    [("sincos", 160, []), ("sincos4", 240, []), ("sincos", 160, ["model.decoder_attention=deformable"]),
+    [("sincos", 160, []), ("sincos4", 240, []), ("sincos", 160, ["model.decoder_attention=global"]),
      ("sincos", 160, ["model.decoder_image_attention=true"])],
 )  # fmt: skip
 def test_overfit_recovers_the_boxes(tmp_path, yaw_code, steps, decoder):
@@ -91,6 +92,35 @@ def test_resume_is_exact(tmp_path):
     sa, sb = (load_checkpoint(tmp_path / x / "last.pt")["model"] for x in ("a", "b"))
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert load_checkpoint(tmp_path / "a" / "best.pt")["best"]["metric"] == "val/loss"
+
+
+def test_a_run_saved_before_a_field_existed_rebuilds_and_resumes_as_trained(tmp_path):
+    """A checkpoint written before model.decoder_attention existed (every such run had the global decoder, today's
+    default is deformable) loads with the global decoder and resumes under it; resuming it as deformable is an
+    error naming the field."""
+    from bsg.det.config import KEY_NEUTRAL
+    from bsg.det.train import add_arguments, resolve
+
+    torch.set_num_threads(1)
+    reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
+    old = load_config("det_tiny", [*TINY_RUN, "model.decoder_attention=global"])
+    train(old, reader, tmp_path / "a", **QUIET)
+    train(old, reader, tmp_path / "b", stop_after=6, **QUIET)
+    ckpt = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
+    for name in KEY_NEUTRAL["model"]:
+        del ckpt["config"]["model"][name]  # as written before the fields existed
+    torch.save(ckpt, tmp_path / "b" / "last.pt")
+
+    model, cfg = load_model(tmp_path / "b" / "last.pt")
+    assert cfg == old and load_config("det_tiny").model.decoder_attention == "deformable"
+    model.load_state_dict(load_checkpoint(tmp_path / "a" / "last.pt")["model"])  # the global decoder's weights
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert resolve(parser.parse_args(["--shards", "x", "--out", str(tmp_path / "b"), "--resume"])) == old
+    with pytest.raises(Exception, match="model.decoder_attention"):
+        train(load_config("det_tiny", TINY_RUN), reader, tmp_path / "b", resume=True, **QUIET)
+    train(old, reader, tmp_path / "b", resume=True, **QUIET)
+    assert losses(tmp_path / "a") == losses(tmp_path / "b")
 
 
 # the dense auxiliary losses normalise by counts over the global batch too

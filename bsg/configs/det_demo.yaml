@@ -3,7 +3,9 @@
 # 20-25 minutes; the README's longer runs set train.max_steps / max_minutes.
 # Every deviation from the paper's values (bsg/det/config.py, det_paper.yaml) is listed with its reason; the
 # measured effect of each is in the README (detector section, switches table). Everything not listed keeps the
-# paper's value: 11x11 BEV over [-5, 5] m, Z = 4 anchors, focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
+# paper's value: 11x11 BEV over [-5, 5] m, Z = 4 anchors, BEVFormer's deformable decoder (model.decoder_attention;
+# every run recorded before 2026-12-24 had the global one: add --set model.decoder_attention=global to repeat one),
+# focal 0.25 / 2 weight 2.0, L1 weight 0.25, AdamW weight decay 0.01.
 model:
   cnn_channels: [32, 64, 128]  # 3 stages, stride 8: 20x16 features per camera (stride 16 gives 10x8)
   embed_dim: 128

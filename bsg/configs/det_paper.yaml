@@ -16,6 +16,8 @@ model:
   y_range: [-5.0, 5.0]
   num_z: 4
   z_range: [-1.0, 2.0]
+  decoder_attention: deformable  # BEVFormer's decoder: 4 bilinear samples per head around each reference point
+  decoder_points: 4
 loss:
   focal_alpha: 0.25
   focal_gamma: 2.0

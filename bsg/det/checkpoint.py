@@ -6,7 +6,7 @@ import os
 
 import torch
 
-from bsg.det.config import DetConfig, from_dict
+from bsg.det.config import DetConfig, from_saved
 from bsg.runtime.checkpoint import load_checkpoint as _load_checkpoint
 
 
@@ -16,11 +16,12 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
 
 
 def load_model(path: str | os.PathLike, device: torch.device | str = "cpu") -> tuple[torch.nn.Module, DetConfig]:
-    """Rebuild the model from the config stored in a checkpoint and load its weights (eval mode)."""
+    """Rebuild the model from the config stored in a checkpoint (fields added since take the value the model was
+    trained with, :func:`bsg.det.config.from_saved`) and load its weights (eval mode)."""
     from bsg.det.model import build_model
 
     ckpt = load_checkpoint(path)
-    cfg = from_dict(ckpt["config"], f"{path}:config")
+    cfg = from_saved(ckpt["config"], f"{path}:config")
     model = build_model(cfg)
     model.load_state_dict(ckpt["model"])
     return model.to(device).eval(), cfg

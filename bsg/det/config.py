@@ -14,7 +14,7 @@ import typing
 from dataclasses import dataclass, field
 
 from bsg.runtime import config as runtime_config
-from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml  # noqa: F401
+from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml, with_former  # noqa: F401
 from bsg.runtime.config import check as _check
 
 
@@ -51,8 +51,9 @@ class ModelConfig:
     query_init: str = "random"  # random (DETR3D: learned, uniform at start) | grid (one query per cell and height)
     grid_query_z: tuple[float, ...] = (-1.0, 0.0)  # heights (ego z, metres) of the grid queries of a cell
     query_content: str = "embed"  # embed (learned per query) | bev (grid only: the cell's BEV feature + embed)
-    decoder_attention: str = "global"  # global (multi-head attention over every BEV cell) | deformable (BEVFormer's
-    #   decoder: decoder_points bilinear samples of the BEV around each query's reference point, bsg.det.head)
+    decoder_attention: str = "deformable"  # deformable (BEVFormer's decoder, the paper's: decoder_points bilinear
+    #   samples of the BEV around each query's reference point, bsg.det.head) | global (multi-head attention over
+    #   every BEV cell: every detector recorded before 2026-12-24, and what a checkpoint without the field holds)
     decoder_points: int = 4  # deformable and decoder_image_attention: samples per head (BEVFormer's 4)
     decoder_image_attention: bool = False  # each decoder layer also samples the camera features around the
     #   projections of its reference point (DETR3D's decoder; not in the paper; bsg.det.head)
@@ -207,7 +208,8 @@ class DetConfig:
 
 
 # Fields added after runs were recorded, at the value every earlier run had: left out of what names a run
-# (bsg.det.table.run_key) and a store (bsg.ablate.store_digest) while they hold it, so those keep their keys.
+# (bsg.det.table.run_key) and a store (bsg.ablate.store_digest) while they hold it, so those keep their keys, and
+# filled in where a saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
 KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4, "decoder_image_attention": False}}
 
 
@@ -225,6 +227,12 @@ def key_dict(data: dict) -> dict:
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:
     """Build a :class:`DetConfig` from a nested dict; unknown sections/keys and wrong types are errors."""
     return runtime_config.from_dict(DetConfig, data, source)
+
+
+def from_saved(data: dict, source: str = "<dict>") -> DetConfig:
+    """The config of a saved run (a checkpoint's, a run's ``config.yaml``): :func:`from_dict` with every
+    :data:`KEY_NEUTRAL` field it lacks at that value (it was saved before the field existed)."""
+    return from_dict(with_former(data, KEY_NEUTRAL), source)
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: typing.Sequence[str] = ()) -> DetConfig:

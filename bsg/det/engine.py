@@ -17,7 +17,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from bsg.det.config import DetConfig, to_dict, to_yaml
+from bsg.det.config import KEY_NEUTRAL, DetConfig, to_dict, to_yaml
 from bsg.det.data import build_dataset, collate
 from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
@@ -162,7 +162,7 @@ def train(
     trainer = Trainer(kind="det", model=model, net=model, optimizer=optimizer, scheduler=scheduler, task=None,
                       schedule=schedule, out=out, info=info, config=to_dict(cfg), revision=revision,
                       grad_clip=cfg.optim.grad_clip, amp=t.amp, device=device, desc="train-det", progress=progress,
-                      echo=echo)
+                      echo=echo, former=KEY_NEUTRAL)
     if resume:
         trainer.resume(out / "last.pt")
     net = model

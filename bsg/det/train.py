@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bsg.det.config import DetConfig
+from bsg.det.config import KEY_NEUTRAL, DetConfig
 from bsg.det.data import SCANS_HELP, open_reader
 from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.validation import m3d2_evaluator
@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def resolve(args: argparse.Namespace):
     """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
-    return run_config(DetConfig, args.config, args.set, args.out, args.resume, "det", "det_demo / det_paper")
+    return run_config(DetConfig, args.config, args.set, args.out, args.resume, "det", "det_demo / det_paper",
+                      former=KEY_NEUTRAL)
 
 
 def run(args: argparse.Namespace) -> int:
