@@ -13,8 +13,12 @@ allocated.
 Depth supervision (BEVDepth's, and the BEVFormer-style model's ``model.dense_depth_aux`` head) is training-only:
 the forward rows are inference; the train-step rows include its loss, on toy depth images (:class:`ToyDepthReader`).
 
+With ``--decoders global deformable deformable+image`` every forward row is repeated per decoder (the head's
+cross-attention to the BEV: ``model.decoder_attention``, and ``model.decoder_image_attention``), with its ratios
+to the global one; the default is today's, the deformable decoder alone.
+
     .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--views bevformer lss bevdepth]
-        [--skip-paper] [--skip-train]
+        [--decoders global deformable deformable+image] [--skip-paper] [--skip-train]
 """
 
 from __future__ import annotations
@@ -204,6 +208,11 @@ def bench_train_step(cfg, device, reps, batch):
 
 
 VIEWS = ("bevformer", "lss", "bevdepth")
+DECODERS = {
+    "global": ["model.decoder_attention=global"],
+    "deformable": ["model.decoder_attention=deformable"],
+    "deformable+image": ["model.decoder_attention=deformable", "model.decoder_image_attention=true"],
+}
 
 
 def main() -> None:
@@ -211,6 +220,8 @@ def main() -> None:
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--views", nargs="+", choices=VIEWS, default=list(VIEWS), help="view transformers to run")
+    parser.add_argument("--decoders", nargs="+", choices=list(DECODERS), default=["deformable"],
+                        help="decoders to run each forward with (default: deformable, today's)")  # fmt: skip
     parser.add_argument("--skip-paper", action="store_true", help="skip the paper-sized model at 1280x1024")
     parser.add_argument("--skip-train", action="store_true", help="skip the train-step timings")
     args = parser.parse_args()
@@ -230,12 +241,24 @@ def main() -> None:
     results = {}
     for name, config, over in runs:
         for view in args.views:
-            cfg = load_config(config, [*over, f"model.view_transformer={view}"])
-            results[name, view] = bench_forward(name, cfg, device, args.reps, gemm)
+            for decoder in args.decoders:
+                cfg = load_config(config, [*over, f"model.view_transformer={view}", *DECODERS[decoder]])
+                label = name if args.decoders == ["deformable"] else f"{name}, {decoder}"
+                results[name, view, decoder] = bench_forward(label, cfg, device, args.reps, gemm)
+    if "global" in args.decoders:
+        for (name, view, decoder), b in results.items():
+            if decoder != "global":
+                a = results[name, view, "global"]
+                print(
+                    f"{decoder} / global decoder, {name}, {view}: latency {b['latency'] / a['latency']:.2f}, total "
+                    f"FLOPs {b['flops'] / a['flops']:.3f}, params {b['params'] / a['params']:.3f}, "
+                    f"peak memory {b['peak_mib'] / max(a['peak_mib'], 1e-9):.2f}"
+                )
     others = [v for v in args.views if v != "bevformer"] if "bevformer" in args.views else []
+    decoder = args.decoders[0]
     for view in others:
         for name, _, _ in runs:
-            a, b = results[name, "bevformer"], results[name, view]
+            a, b = results[name, "bevformer", decoder], results[name, view, decoder]
             enc = (b["encoder_flops"] + b["uncounted"]) / (a["encoder_flops"] + a["uncounted"])
             print(
                 f"{view} / bevformer, {name}: latency {b['latency'] / a['latency']:.2f}, total FLOPs "
