@@ -9,7 +9,7 @@ import torch
 from build_fixtures import build
 
 from bsg.cli import main as bsg_main
-from bsg.det.config import load_config
+from bsg.det.config import apply_overrides, load_config
 from bsg.det.data import open_reader
 from bsg.det.engine import train
 from bsg.det.table import (
@@ -39,6 +39,17 @@ def test_run_key_is_stable_and_differs_between_variants_seeds_and_builds():
     assert [c.train.seed for c in z2] == [0, 1] and z2[0].model.num_z == 2 and z4[0].model.num_z == 4
     # Z=4 is det_tiny's default: the same run as the base config, so every table shares it
     assert run_key(z4[0], "d") == run_key(variant_configs(base, TABLES["targets"][0], 1)[0], "d")
+
+
+def test_the_decoder_table_finds_the_runs_recorded_before_its_field_existed():
+    """Its global row is the run the other tables recorded with the global decoder (same key), its deformable row
+    is today's default (det_tiny's base), and the three rows are three runs."""
+    base = load_config("det_tiny", TINY)
+    former = apply_overrides(base, ["model.decoder_attention=global"])
+    rows = [variant_configs(base, v, 1)[0] for v in TABLES["decoder"]]
+    assert run_key(rows[0], "d") == run_key(former, "d")
+    assert run_key(rows[1], "d") == run_key(base, "d")
+    assert len({run_key(c, "d") for c in rows}) == 3 and rows[2].model.decoder_image_attention
 
 
 def test_unknown_table_or_variant_is_an_input_error(tmp_path):

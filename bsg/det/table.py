@@ -1,4 +1,4 @@
-"""Detector ablation tables (view transformers, Z anchors, box targets) beside the paper's rows.
+"""Detector ablation tables (view transformers, Z anchors, box targets, decoders) beside the paper's rows.
 
 A table is a list of :class:`Variant` (a name, ``--set`` overrides, the paper's row). Every (variant, seed) is
 one content-addressed run folder ``DIR/runs/<key>``, ``key`` the hash of the resolved detector config and the
@@ -94,6 +94,15 @@ TABLES: dict[str, tuple[Variant, ...]] = {
         Variant("AABB", ("model.box_mode=aabb",), _paper(0.266, 0.491, _TO, _STAR)),
         # not in the paper: oriented boxes with the yaw written modulo a quarter turn (bsg.det.boxes.quarter_turn_form)
         Variant("OBB, sincos4", ("model.box_mode=obb", "model.yaw_code=sincos4")),
+    ),
+    # not a table of the paper: its BEVFormer has the deformable decoder; the global one is what every detector
+    # recorded before 2026-12-24 had, the image attention is DETR3D's decoder on top (bsg.det.head)
+    "decoder": (
+        Variant("global attention", ("model.decoder_attention=global", "model.decoder_image_attention=false")),
+        Variant("deformable", ("model.decoder_attention=deformable", "model.decoder_image_attention=false"),
+                _paper(0.299, 0.488, _T9, "the paper's BEVFormer row")),
+        Variant("deformable + image attention",
+                ("model.decoder_attention=deformable", "model.decoder_image_attention=true")),
     ),
 }
 
