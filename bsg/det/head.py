@@ -166,8 +166,9 @@ class DetectionHead(nn.Module):
                 self.query_ref.weight.copy_(inverse_sigmoid((torch.cat([xy, z], dim=1) - lo) / span))
         self.ref_pos = MLP(3, dim, dim)  # reference point -> query positional encoding
         self.bev_pos = MLP(2, dim, dim)  # BEV cell centre -> key positional encoding (global attention)
-        if attention != "global":  # built all the same (the same initial weights and checkpoint keys as before the
-            self.bev_pos.requires_grad_(False)  # deformable decoder existed) but frozen: DDP waits for every gradient
+        self.global_attention = attention == "global"
+        if not self.global_attention:  # built all the same (the same initial weights and checkpoint keys as before
+            self.bev_pos.requires_grad_(False)  # the deformable decoder existed) but frozen: DDP waits for gradients
         self.layers = nn.ModuleList(
             [
                 DecoderLayer(dim, num_heads, ffn_dim, dropout, attention, num_points, bev_hw, image_attention)
@@ -200,7 +201,7 @@ class DetectionHead(nn.Module):
         if self.bev_content:
             x = x + bev[:, self.query_cell]  # (B, Q, D): the BEV feature of each query's cell
         ref = self.query_ref.weight.sigmoid()[None].expand(B, -1, -1)  # (B, Q, 3) in [0, 1]
-        bev_pos = self.bev_pos(self.bev_xy)[None] if self.bev_pos.layers[0].weight.requires_grad else None
+        bev_pos = self.bev_pos(self.bev_xy)[None] if self.global_attention else None  # (1, Q_bev, D)
         all_logits, all_codes = [], []
         for layer, cls, reg in zip(self.layers, self.cls_branches, self.reg_branches):
             image = self._project(ref, *cameras) if self.image_attention else None
