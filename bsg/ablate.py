@@ -14,6 +14,7 @@ dataset, a digest of the world's task and connectivity files and a digest of eve
     (``<split>-shuffled.json`` for both when the instructions are shuffled, the vision-only probe)
     DIR/det/runs/<key>/               detector tables: a ``bsg det-table`` run (train, m3d2 eval, BEV store)
     DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
+    DIR/det/stores/<digest>/          ``bev-stores``: a given store's detector scored (predictions/, eval/)
     DIR/pretrain/<key>/               the pretraining table: a ``bsg pretrain`` run its pretrained row starts from
     DIR/<table>.md, DIR/<table>.json, DIR/<table>.png
 
@@ -26,7 +27,11 @@ its ``ablate.json`` names the run it grew from (``grown_from``).
 
 The detector tables (``bev-models``, ``z``, ``targets``) run each detector variant of :mod:`bsg.det.table` (its
 content-addressed runs and resumable steps, under ``DIR/det``) and then the full navigator on that variant's BEV
-store; one row holds the detection mAP / mAR and the navigation scores.
+store; one row holds the detection mAP / mAR and the navigation scores. ``bev-stores`` takes the stores instead
+(``--bev-store NAME=PATH``, detectors trained elsewhere, at any budget): one full-model row per store, and with
+``--shards`` the detector named in each store's ``meta.json`` scored on the same split of that build, under
+``DIR/det/stores/<store digest>/`` (``predictions/``, ``eval/``). Its runs are the runs of the other tables on the
+same store (same keys), so finished ones are reused.
 
 ``w/o detection`` (Table 4, row 3): the paper's BEV encoder trained by navigation only is not possible here, because
 the navigator reads stores and never runs (or imports) the detector. The row reads the store of an *untrained*
@@ -192,11 +197,25 @@ _DET_SOURCE = {
     "z": "Table 9 (table:bevpoint), val unseen",
     "targets": "Table 10 (table:OBB), val unseen",
 }
-TABLES = (*NAV_TABLES, *DET_TABLES)
+# The full model on BEV stores the user gives (``--bev-store NAME=PATH``): detectors trained elsewhere, compared by
+# what they give the navigator; the paper's Table 8 asks the same with its three view transformers.
+BEV_STORES = "bev-stores"
+_STORES_SOURCE = (
+    "not a table of the paper: the full model on each given BEV store; the paper's Table 8 asks the same question "
+    "(does a better BEV detector make a better navigator?) with its view transformers"
+)
+TABLES = (*NAV_TABLES, *DET_TABLES, BEV_STORES)
 
 
-def table_rows(table: str) -> tuple[tuple[Row, ...], str]:
-    """The rows of ``table`` and the paper table they come from."""
+def table_rows(table: str, bev_stores: dict[str, str] | None = None) -> tuple[tuple[Row, ...], str]:
+    """The rows of ``table`` and the paper table they come from; ``bev-stores`` has one full-model row per entry
+    of ``bev_stores`` (name -> BEV store), in their order."""
+    if table == BEV_STORES:
+        if not bev_stores:
+            raise InputError(f"--table {BEV_STORES}: needs --bev-store NAME=PATH, one per row")
+        return tuple(Row(name, (), {}, bev="store") for name in bev_stores), _STORES_SOURCE
+    if bev_stores:
+        raise InputError(f"--bev-store: only for --table {BEV_STORES} (the rows of {table} are fixed)")
     if table in NAV_TABLES:
         return NAV_TABLES[table]["rows"], NAV_TABLES[table]["source"]
     if table not in DET_TABLES:
@@ -775,6 +794,31 @@ def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False)
     return store, True
 
 
+def store_checkpoint(store: Path) -> Path:
+    """The detector checkpoint that extracted the BEV store ``store``: ``meta.json``'s ``checkpoint``, relative to
+    the store folder (as ``bsg extract-bev`` and ``bsg det-table`` write it)."""
+    meta = json.loads((store / "meta.json").read_text())
+    ckpt = meta.get("checkpoint")
+    path = store / ckpt if ckpt else None
+    if path is None or not path.is_file():
+        raise InputError(
+            f"{store / 'meta.json'}: checkpoint {ckpt!r} -> {path}: no such file (expected the detector checkpoint "
+            "that extracted this store, to score it on --shards; leave --shards out to skip detection scores)"
+        )
+    return path
+
+
+def score_store_detector(store: Path, digest: str, shards: str, split: str, out: Path, steps, progress: bool) -> dict:
+    """The detection scores of the detector behind ``store`` on ``split`` of ``shards`` (``m3d2 eval``), in
+    ``out/det/stores/<digest[:16]>/`` (predictions, eval); once evaluated, the checkpoint is not needed again."""
+    from bsg.det.table import score_checkpoint
+
+    folder = out / "det" / "stores" / digest[:16]
+    done = (folder / "eval" / split / "metrics_details.json").exists()
+    summary = score_checkpoint(None if done else store_checkpoint(store), shards, split, folder, steps, progress)
+    return {"det_run": _rel(folder, out), "det": {k: float(summary[k]) for k in DET_METRICS}}
+
+
 def _mean_std(values: list[float]) -> tuple[float, float]:
     """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
     a = np.asarray(values, dtype=np.float64)
@@ -831,6 +875,7 @@ def run_ablation(
     seeds_for: dict[str, int] | None = None,
     pre_base=None,
     pre_seeds: int = 1,
+    bev_stores: dict[str, str] | None = None,
     split: str = "val_unseen",
     instructions: str = "given",
     budget: str = "",
@@ -843,9 +888,11 @@ def run_ablation(
     content of ``<table>.json``) with the step counts. ``det_base`` is the detector config of the untrained store
     (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
     detector seed ``i mod det_seeds``; ``seeds_for[name]`` replaces ``seeds`` for that row (e.g. three seeds for the
-    comparison the table is about, one for the others). ``dry_run``: print the plan, write ``out/configs/<key>.yaml``,
-    run nothing. ``adopt``: :func:`adopt_records` before anything runs."""
-    rows, source = table_rows(table)
+    comparison the table is about, one for the others). ``bev_stores`` (name -> BEV store): the rows of
+    ``bev-stores``, each store's detector scored on ``split`` of ``shards`` when ``shards`` is given. ``dry_run``:
+    print the plan, write ``out/configs/<key>.yaml``, run nothing. ``adopt``: :func:`adopt_records` before anything
+    runs."""
+    rows, source = table_rows(table, bev_stores)
     seeds_for = dict(seeds_for or {})
     if dataset not in DATASETS:
         raise InputError(f"--dataset {dataset}: expected one of {', '.join(DATASETS)}")
@@ -869,13 +916,19 @@ def run_ablation(
         _check_path("--bev", bev, "a BEV store written by 'bsg extract-bev'")
     if get_spec(dataset).object_goal:
         _check_path("--objects", objects, "an object store written by 'bsg extract-objects', for RGS on REVERIE")
+    for r in rows:
+        if r.bev == "store" and not Path(bev_stores[r.name], "meta.json").is_file():
+            raise InputError(
+                f"--bev-store {r.name}={bev_stores[r.name]}: no BEV store there (expected a folder written by "
+                "'bsg extract-bev', with meta.json)"
+            )
+    if shards is not None and not Path(shards).is_dir():
+        raise InputError(f"--shards {shards}: no such build folder (expected a 'm3d2 build' output)")
     det_rows = [r for r in rows if r.bev in ("untrained", "variant")]
     if det_rows:
         names = ", ".join(r.name for r in det_rows)
         if shards is None:
             raise InputError(f"--table {table}: row(s) {names} need --shards (a 'm3d2 build' folder)")
-        if not Path(shards).is_dir():
-            raise InputError(f"--shards {shards}: no such build folder (expected a 'm3d2 build' output)")
         if det_base is None:
             raise InputError(f"--table {table}: row(s) {names} need a detector config (--det-config)")
     pre_rows = [r.name for r in rows if r.init == "pretrain"]
@@ -932,6 +985,19 @@ def run_ablation(
                     }
                 )
             det_info[r.name] = per
+    store_rows = [r for r in rows if r.bev == "store"]
+    for r in store_rows:
+        info = {"store": bev_stores[r.name]}
+        if shards is not None and not dry_run:
+            if steps.det is None:
+                from bsg.det.table import Steps
+
+                steps.det = Steps()
+            echo(f"detector of {r.name}: scoring {bev_stores[r.name]} on {split} of {shards}")
+            info |= score_store_detector(
+                Path(bev_stores[r.name]), digest(bev_stores[r.name]), shards, split, out, steps.det, progress
+            )
+        det_info[r.name] = [info]
 
     plan: list[tuple[Row, list[NavRun], list[dict]]] = []
     specs: dict[str, NavRun] = {}
@@ -942,6 +1008,9 @@ def run_ablation(
             info = {}
             if r.bev == "given":
                 row_bev = bev
+            elif r.bev == "store":
+                info = det_info[r.name][0]
+                row_bev = info["store"]
             elif dry_run:
                 row_bev, info = None, {"store": f"<{r.bev} detector store, made when run>"}
             else:
@@ -1038,7 +1107,9 @@ def run_ablation(
             entry |= {
                 k: v for k, v in info.items() if k in ("det_run", "det_seed", "det", "pretrain_run", "pretrain_seed")
             }
-            if r.bev != "given":
+            if r.bev == "store":  # given, outside the table folder
+                entry["bev_store"] = provenance_path(info["store"], out)
+            elif r.bev != "given":
                 entry["bev_store"] = _rel(Path(info["store"]), out)
             run_json = folder / "run.json"
             if run_json.exists():  # the steps a time budget gave (they differ between CPUs) and the selected one
@@ -1064,11 +1135,11 @@ def run_ablation(
             "paper": {**r.paper.get(dataset, {}), **({"det": r.paper["det"]} if "det" in r.paper else {})},
             "note": "; ".join(filter(None, [r.note, r.paper.get("note", "")])),
         }
-        if r.det is not None:
+        if r.det is not None or (r.bev == "store" and "det" in det_info[r.name][0]):
             distinct = {e["det_run"]: e["det"] for e in per_seed}  # detector runs shared by navigator seeds count once
             det_stats = {k: _mean_std([d[k] for d in distinct.values()]) for k in DET_METRICS}
             row |= {
-                "det_overrides": list(r.det.overrides),
+                "det_overrides": list(r.det.overrides) if r.det is not None else [],
                 "det_runs": list(distinct),
                 "det_mean": {k: m for k, (m, _) in det_stats.items()},
                 "det_std": {k: s for k, (_, s) in det_stats.items()},
@@ -1089,7 +1160,7 @@ def run_ablation(
         "budget": budget,
         "units": "rates as fractions in [0, 1] (the markdown and the PNG show percent)",
         "metrics": list(metrics),
-        "det_metrics": list(DET_METRICS) if table in DET_TABLES else [],
+        "det_metrics": list(DET_METRICS) if table in DET_TABLES or (store_rows and shards is not None) else [],
         "base_config": to_dict(base),
         "det_base_config": None if not det_rows else _det_dict(det_base),
         "pretrain_base_config": to_dict(pre_base) if pre_rows else None,
@@ -1098,6 +1169,10 @@ def run_ablation(
             k: {"path": provenance_path(p, out), "digest": digest(str(p))}
             for k, p in (("bev", bev), ("pano", pano), ("objects", objects))
             if p
+        },
+        "bev_stores": {
+            r.name: {"path": provenance_path(bev_stores[r.name], out), "digest": digest(bev_stores[r.name])}
+            for r in store_rows
         },
         "shards": None if shards is None else provenance_path(shards, out),
         "depth_shards": None if depth_shards is None else provenance_path(depth_shards, out),
@@ -1279,7 +1354,8 @@ def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest
     Small enough to commit, and copied back into a table folder the runs count as finished (their keys are
     content-addressed), so the same ``ablate`` command on another machine trains only what is missing. Detector runs
     are left out: the BEV store a navigator row reads is made from the detector's checkpoint, so a fresh machine
-    trains them again either way. Returns the run folders copied, relative to ``dest``."""
+    trains them again either way; a given store's detection scores (``bev-stores``) are copied, so the table is
+    rebuilt without its checkpoint. Returns the run folders copied, relative to ``dest``."""
     out, dest = Path(out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     for p in paths:
@@ -1288,6 +1364,8 @@ def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest
     for row in result["rows"]:
         for e in row["per_seed"]:
             folders.update(e[k] for k in ("run", "pretrain_run") if e.get(k))
+            if row["bev"] == "store" and e.get("det_run"):  # a given store's detection scores (its eval/)
+                folders.add(e["det_run"])
     for rel in sorted(folders):
         src, dst = out / rel, dest / rel
         dst.mkdir(parents=True, exist_ok=True)
@@ -1323,6 +1401,9 @@ __all__ = [
     "run_state",
     "complete_nav_run",
     "untrained_bev_store",
+    "BEV_STORES",
+    "store_checkpoint",
+    "score_store_detector",
     "run_ablation",
     "markdown",
     "plot",

@@ -9,6 +9,8 @@
     bsg ablate --table bev-models --shards BUILD --depth-shards BUILD_DEPTH ... --out ablate/
     bsg ablate --table decision --budget paper ... --out ablate_gpu/ --dry-run   # write the configs only
     bsg ablate --table pretraining ... --objects OBJ --out ablate/     # from scratch vs finetuned from bsg pretrain
+    bsg ablate --table bev-stores --bev-store "global=BEV1" --bev-store "deformable=BEV2" --shards BUILD ...
+                                                                       # the full model on given stores
 
 ``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows, ``pretrain_demo`` for the pretrained one);
 ``--budget paper``: ``nav_paper`` / ``det_paper`` / ``pretrain_paper``, the same code. Runs are content-addressed
@@ -48,6 +50,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", required=True, help=f"{' or '.join(DATASETS)}")
     parser.add_argument("--data", required=True, help="world folder holding connectivity/ and tasks/ (m3d2 synth)")
     parser.add_argument("--bev", help="BEV store ('bsg extract-bev'): the navigator tables' BSG branch")
+    parser.add_argument(
+        "--bev-store",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="--table bev-stores: one row per store, the full model on it (repeatable; with --shards each store's "
+        "detector is scored on the same split)",
+    )
     parser.add_argument("--pano", help="panoramic store ('bsg extract-pano') or a DUET .hdf5 file")
     parser.add_argument("--objects", help="object store ('bsg extract-objects'); required on REVERIE (RGS)")
     parser.add_argument("--shards", help="'m3d2 build' folder: the w/o detection row and the detector tables")
@@ -123,6 +133,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action="store_true", help="show the training progress")
 
 
+def parse_bev_stores(items: list[str]) -> dict[str, str]:
+    """``["global=bench/bev_store", ...]`` -> ``{"global": "bench/bev_store", ...}`` in order (the name before the
+    first ``=``)."""
+    out = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise InputError(f"--bev-store {item}: expected NAME=PATH (a row name and a BEV store folder)")
+        if name in out:
+            raise InputError(f"--bev-store {item}: row name {name!r} given twice")
+        out[name] = path
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     if args.table not in TABLES:
         raise InputError(f"--table {args.table}: unknown (choose from {', '.join(TABLES)})")
@@ -157,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
         seeds_for=parse_seeds_for(args.seeds_for, "row"),
         pre_base=pre_base,
         pre_seeds=args.pretrain_seeds,
+        bev_stores=parse_bev_stores(args.bev_store),
         split=args.split,
         instructions=args.instructions,
         budget=args.budget,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +84,9 @@ def _mtimes(out):
 
 def test_tables_hold_the_papers_rows():
     assert TABLES == ("components", "neighbourhood", "bev-update", "pretraining", "decision", "bev-models", "z",
-                      "targets")  # fmt: skip
+                      "targets", "bev-stores")  # fmt: skip
+    stores, _ = table_rows("bev-stores", {"b": "x", "a": "y"})  # the given stores' rows, in their order
+    assert [(r.name, r.bev, r.overrides, r.paper) for r in stores] == [("b", "store", (), {}), ("a", "store", (), {})]
     scratch, pretrained = table_rows("pretraining")[0]
     assert (scratch.init, pretrained.init) == ("", "pretrain") and scratch.overrides == pretrained.overrides == ()
     rows, source = table_rows("components")
@@ -610,6 +613,72 @@ def test_z_table_retrains_the_detector_per_variant(tiny_world, built, stores, tm
     _, steps = run_ablation("z", base, "reverie", str(tiny_world), out, shards=str(built), det_base=det,
                             only=("Z=2", "Z=4"), seeds=1, **stores, **QUIET)  # fmt: skip
     assert (steps.det.trained, steps.det.predicted, steps.trained, steps.navigated) == (0, 0, 0, 0)
+
+
+def test_bev_stores_table_runs_the_full_model_on_given_stores_and_scores_their_detectors(
+    tiny_world, built, stores, tmp_path, capsys
+):
+    from bsg.det.table import Steps, complete_run
+
+    torch.set_num_threads(1)
+    det_run = tmp_path / "detector" / "run"  # a detector trained elsewhere, its BEV store beside it
+    det_summary = complete_run(load_det_config("det_tiny", DET), str(built), det_run, "val_unseen", Steps())
+    trained = det_run / "bev_store"
+    assert (trained / json.loads((trained / "meta.json").read_text())["checkpoint"]).is_file()  # relative to the store
+    out, base = tmp_path / "ablate", load_config("nav_demo", NAV)
+    given = {"made-up": stores["bev"], "trained": str(trained)}
+    common = {"pano": stores["pano"], "objects": stores["objects"], "seeds": 1, **QUIET}
+
+    # without --shards: the navigator rows only, the same runs as the other tables' full model on the same store
+    result, steps = run_ablation("bev-stores", base, "r2r", str(tiny_world), out, bev_stores=given, **common)
+    assert steps.trained == 2 and steps.det is None and result["det_metrics"] == []
+    assert [(r["name"], r["bev"]) for r in result["rows"]] == [("made-up", "store"), ("trained", "store")]
+    assert result["rows"][0]["per_seed"][0]["bev_store"] == Path(os.path.relpath(stores["bev"], out)).as_posix()
+    assert set(result["bev_stores"]) == set(given)
+    assert result["bev_stores"]["trained"]["digest"] == store_digest(trained)
+    _, steps = run_ablation("components", base, "r2r", str(tiny_world), out, only=("full model",), bev=stores["bev"],
+                            **common)  # fmt: skip
+    assert steps.trained == 0  # the components table's full model on that store is the made-up row's run
+
+    # with --shards: each store's detector (its meta.json's checkpoint) scored on the split, beside the row
+    only_trained = {"trained": str(trained)}
+    result, steps = run_ablation("bev-stores", base, "r2r", str(tiny_world), out, bev_stores=only_trained,
+                                 shards=str(built), **common)  # fmt: skip
+    assert (steps.trained, steps.det.predicted, steps.det.evaluated) == (0, 1, 1)
+    (row,) = result["rows"]
+    assert result["det_metrics"] == list(DET_METRICS) and row["det_overrides"] == []
+    assert row["det_mean"] == {k: pytest.approx(float(det_summary[k])) for k in DET_METRICS}  # same detector, split
+    (seed,) = row["per_seed"]
+    assert seed["det_run"].startswith("det/stores/") and (out / seed["det_run"] / "eval" / "val_unseen").is_dir()
+    paths = write_table(result, out)
+    assert "mAP@0.25" in paths[1].read_text() and paths[2].read_bytes()[:4] == b"\x89PNG"
+
+    # the scores are kept: without the checkpoint (a copied table folder) the table is rebuilt, nothing recomputed
+    for ckpt in det_run.glob("*.pt"):
+        ckpt.rename(ckpt.with_suffix(".moved"))
+    again, steps = run_ablation("bev-stores", base, "r2r", str(tiny_world), out, bev_stores=only_trained,
+                                shards=str(built), **common)  # fmt: skip
+    assert (steps.trained, steps.det.predicted, steps.det.evaluated) == (0, 0, 0)
+    assert again["rows"][0]["det_mean"] == row["det_mean"]
+    copied = export_records(result, paths, out, tmp_path / "docs")
+    assert seed["det_run"] in copied and (tmp_path / "docs" / seed["det_run"] / "eval" / "val_unseen").is_dir()
+
+    # a store whose detector cannot be found, with --shards: one line naming the file and what was expected
+    with pytest.raises(InputError, match=r"meta.json: checkpoint .*no such file \(expected the detector checkpoint"):
+        run_ablation("bev-stores", base, "r2r", str(tiny_world), out, bev_stores={"made-up": stores["bev"]},
+                     shards=str(built), **common)  # fmt: skip
+    cases = [
+        (["--bev-store", "x"], "--bev-store x: expected NAME=PATH"),
+        (["--bev-store", f"a={stores['bev']}", "--bev-store", f"a={stores['bev']}"], "row name 'a' given twice"),
+        (["--bev-store", f"a={tmp_path / 'none'}"], f"--bev-store a={tmp_path / 'none'}: no BEV store there"),
+        ([], "--table bev-stores: needs --bev-store NAME=PATH"),
+    ]
+    for extra, expected in cases:
+        assert bsg_main(_args("bev-stores", tiny_world, tmp_path / "x", stores, *extra)) == 2
+        err = capsys.readouterr().err
+        assert expected in err and err.count("\n") == 1, (expected, err)
+    assert bsg_main(_args("bev-update", tiny_world, tmp_path / "x", stores, "--bev-store", f"a={stores['bev']}")) == 2
+    assert "--bev-store: only for --table bev-stores" in capsys.readouterr().err
 
 
 @pytest.mark.slow

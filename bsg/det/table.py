@@ -188,13 +188,7 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
         if not preds.exists():
-            keys = reader.keys(split=split)
-            if not keys:
-                raise InputError(f"--split {split}: no viewpoints in {shards}")
-            ds = build_dataset(ckpt_cfg, reader, keys, filter_to_range=False)
-            loader = DataLoader(ds, ckpt_cfg.train.batch_size, shuffle=False, collate_fn=collate)
-            m = ckpt_cfg.model
-            write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress)), preds)
+            predict_split(model, ckpt_cfg, reader, shards, split, device, preds, progress)
             steps.predicted += 1
         if not _evaluated(eval_dir):
             write_results(evaluate(shards, split, preds), eval_dir)
@@ -206,12 +200,44 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
         if not (store / "meta.json").exists():
             extract(model, ckpt_cfg, reader, reader.keys(), store, float16=False,
                     batch_size=ckpt_cfg.train.batch_size, workers=0, device=device,
-                    ckpt=str(_checkpoint(run).relative_to(run)), progress=progress)  # fmt: skip
+                    ckpt=provenance_path(_checkpoint(run), store), progress=progress)  # fmt: skip
             steps.extracted += 1
     summary = json.loads((eval_dir / SUMMARY_FILE).read_text())
     if (aabb_dir / SUMMARY_FILE).exists():
         summary["on_aabb_annotations"] = json.loads((aabb_dir / SUMMARY_FILE).read_text())
     return summary
+
+
+def predict_split(model, cfg: DetConfig, reader, shards: str, split: str, device, path: Path, progress: bool) -> None:
+    """Write the predictions of ``model`` (``cfg`` its checkpoint's config) for every viewpoint of ``split`` of the
+    build ``shards`` (opened as ``reader``) to ``path`` (atomically)."""
+    keys = reader.keys(split=split)
+    if not keys:
+        raise InputError(f"--split {split}: no viewpoints in {shards}")
+    ds = build_dataset(cfg, reader, keys, filter_to_range=False)
+    loader = DataLoader(ds, cfg.train.batch_size, shuffle=False, collate_fn=collate)
+    m = cfg.model
+    write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress)), path)
+
+
+def score_checkpoint(
+    ckpt: Path | None, shards: str, split: str, folder: Path, steps: Steps, progress: bool = False
+) -> dict:
+    """Predict ``split`` of ``shards`` with the detector checkpoint ``ckpt`` into ``folder/predictions/<split>.parquet``
+    and evaluate it into ``folder/eval/<split>/`` (``m3d2 eval``), skipping what is complete; returns the evaluation's
+    ``metrics_summary.json``. Once evaluated the checkpoint is not read (None will do: a copied folder scores
+    without it)."""
+    preds = folder / "predictions" / f"{split}.parquet"
+    eval_dir = folder / "eval" / split
+    if not _evaluated(eval_dir):
+        if not preds.exists():
+            device = resolve_device("auto")
+            model, cfg = load_model(ckpt, device)
+            predict_split(model, cfg, open_reader(shards), shards, split, device, preds, progress)
+            steps.predicted += 1
+        write_results(evaluate(shards, split, preds), eval_dir)
+        steps.evaluated += 1
+    return json.loads((eval_dir / SUMMARY_FILE).read_text())
 
 
 def aabb_ground_truth(gt: GroundTruth) -> GroundTruth:
@@ -423,6 +449,8 @@ __all__ = [
     "run_key",
     "variant_configs",
     "complete_run",
+    "predict_split",
+    "score_checkpoint",
     "run_table",
     "markdown",
     "plot",
