@@ -27,14 +27,27 @@ CAMERA_FLIP = np.diag([-1.0, 1.0, 1.0, 1.0])  # F: camera x -> -x
 EGO_MIRROR = np.diag([1.0, -1.0, 1.0, 1.0])  # M: ego y -> -y
 
 
+def turn_boxes(boxes: np.ndarray, angle: float) -> np.ndarray:
+    """(n, 7) boxes in the ego frame turned by ``angle`` radians about +z: centres rotated, ``angle`` added to the
+    yaws; canonical."""
+    b = np.array(boxes, dtype=np.float64).reshape(-1, 7)
+    b[:, :3] = b[:, :3] @ rotation_z(angle).T
+    b[:, 6] += angle
+    return canonical_boxes(b)
+
+
+def mirror_boxes(boxes: np.ndarray) -> np.ndarray:
+    """(n, 7) boxes mirrored in the ego x-z plane: ``cy -> -cy``, ``yaw -> -yaw``; canonical."""
+    b = np.array(boxes, dtype=np.float64).reshape(-1, 7)
+    b[:, 1], b[:, 6] = -b[:, 1], -b[:, 6]
+    return canonical_boxes(b)
+
+
 def rotate_viewpoint(cam2ego: np.ndarray, boxes: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
     """Turn the ego frame by ``angle`` radians about +z. Returns the new cam2ego (N, 4, 4) and boxes (n, 7)."""
     T = np.eye(4)
     T[:3, :3] = rotation_z(angle)
-    b = np.array(boxes, dtype=np.float64).reshape(-1, 7)
-    b[:, :3] = b[:, :3] @ T[:3, :3].T
-    b[:, 6] += angle
-    return T @ np.asarray(cam2ego, dtype=np.float64), canonical_boxes(b)
+    return T @ np.asarray(cam2ego, dtype=np.float64), turn_boxes(boxes, angle)
 
 
 def mirror_viewpoint(
@@ -45,9 +58,7 @@ def mirror_viewpoint(
     pixel_flip = np.array([[-1.0, 0.0, W], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     K_new = pixel_flip @ np.asarray(K, dtype=np.float64) @ CAMERA_FLIP[:3, :3]
     cam2ego_new = EGO_MIRROR @ np.asarray(cam2ego, dtype=np.float64) @ CAMERA_FLIP
-    b = np.array(boxes, dtype=np.float64).reshape(-1, 7)
-    b[:, 1], b[:, 6] = -b[:, 1], -b[:, 6]
-    return np.ascontiguousarray(images[:, :, ::-1]), K_new, cam2ego_new, canonical_boxes(b)
+    return np.ascontiguousarray(images[:, :, ::-1]), K_new, cam2ego_new, mirror_boxes(boxes)
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,9 @@ Table (Parquet, :data:`m3d2.eval.predictions.PREDICTION_SCHEMA`): one row per de
 viewpoint, class_name`` (str), ``score`` (float64 in [0, 1]), ``cx, cy, cz, dx, dy, dz, yaw`` (float64; ego
 frame, gravity centre, full extents, canonical ``dx >= dy``, ``yaw in [-pi/2, pi/2)``). Rows are ordered by
 key, then by descending score.
+
+``--tta-turns N [--tta-mirror]``: test-time augmentation (:mod:`bsg.det.tta`), N passes per viewpoint with the ego
+frame turned by 360 / N degrees each (twice as many with the mirror), fused per class within ``--tta-radius``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from bsg.det.baseline import prior_from_reader
 from bsg.det.checkpoint import load_model
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.postprocess import Detections, postprocess
+from bsg.det.tta import TestTimeAugment, fuse, to_ego, transform_batch
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import bar_interval
 from m3d2.annotations import SPLITS, class_names
@@ -67,15 +71,33 @@ def to_device(batch: dict, device: torch.device) -> dict:
 
 
 @torch.no_grad()
-def predict(model, loader, device: torch.device, topk: int, yaw_code: str, progress: bool = True) -> list:
+def predict(
+    model,
+    loader,
+    device: torch.device,
+    topk: int,
+    yaw_code: str,
+    progress: bool = True,
+    tta: TestTimeAugment | None = None,
+) -> list:
     """[(key, Detections)] for every viewpoint of ``loader`` (model in eval mode; ``yaw_code`` the
-    ``model.yaw_code`` of the checkpoint's config: no default, a wrong one gives wrong yaws)."""
+    ``model.yaw_code`` of the checkpoint's config: no default, a wrong one gives wrong yaws); with an active
+    ``tta``, every pass's ``topk`` detections fused into ``topk``."""
     model.eval()
     results = []
     for batch in tqdm(loader, desc="predict", disable=not progress, leave=False, mininterval=bar_interval()):
         b = to_device(batch, device)
-        out = model(b["K"], b["cam2ego"], images=b["images"])
-        results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)))
+        if tta is None or not tta.active:
+            out = model(b["K"], b["cam2ego"], images=b["images"])
+            results += list(zip(b["keys"], postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)))
+            continue
+        passes = []
+        for angle, mirror in tta.passes():
+            images, K, cam2ego = transform_batch(b["images"], b["K"], b["cam2ego"], angle, mirror)
+            out = model(K, cam2ego, images=images)
+            dets = postprocess(out["logits"][-1], out["codes"][-1], topk, yaw_code)
+            passes.append([to_ego(d, angle, mirror) for d in dets])
+        results += [(key, fuse(list(seen), tta.radius, topk)) for key, seen in zip(b["keys"], zip(*passes))]
     return results
 
 
@@ -91,6 +113,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--out", required=True, help="output Parquet file")
     parser.add_argument("--topk", type=int, default=None, help="detections per viewpoint (default: model.topk, 50)")
     parser.add_argument("--min-score", type=float, default=0.0, help="drop detections scoring below this")
+    parser.add_argument(
+        "--tta-turns",
+        type=int,
+        default=1,
+        metavar="N",
+        help="test-time augmentation: N passes, the ego frame turned by 360/N degrees each, fused (default 1: off)",
+    )
+    parser.add_argument("--tta-mirror", action="store_true", help="test-time augmentation: each pass also mirrored")
+    parser.add_argument(
+        "--tta-radius",
+        type=float,
+        default=TestTimeAugment.radius,
+        metavar="M",
+        help=f"test-time augmentation: fuse same-class centres within M metres (default {TestTimeAugment.radius})",
+    )
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
@@ -102,6 +139,9 @@ def run(args: argparse.Namespace) -> int:
     keys = reader.keys(split=args.split)
     if not keys:
         raise InputError(f"--split {args.split}: no viewpoints in {args.shards}")
+    tta = TestTimeAugment(args.tta_turns, args.tta_mirror, args.tta_radius)
+    if args.prior and tta.active:
+        raise InputError("--tta-turns / --tta-mirror: only with --ckpt (the --prior baseline sees no images)")
     if args.prior:
         prior = prior_from_reader(reader, "train", topk=args.topk or 50)
         results = [(key, prior) for key in keys]
@@ -110,10 +150,10 @@ def run(args: argparse.Namespace) -> int:
         model, cfg = load_model(args.ckpt, device)
         ds = build_dataset(cfg, reader, keys, filter_to_range=False)
         loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)
-        results = predict(
-            model, loader, device, args.topk or cfg.model.topk, cfg.model.yaw_code, progress=not args.no_progress
-        )
+        topk = args.topk or cfg.model.topk
+        results = predict(model, loader, device, topk, cfg.model.yaw_code, progress=not args.no_progress, tta=tta)
     table = predictions_table(results, args.min_score)
     write_predictions(table, args.out)
-    print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split} to {args.out}")
+    how = f" ({len(tta.passes())} test-time passes, fused)" if tta.active else ""
+    print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split}{how} to {args.out}")
     return 0
