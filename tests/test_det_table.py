@@ -119,6 +119,19 @@ def test_z_table_end_to_end_rerun_and_interrupted_variant(built, tmp_path):
     assert again["variants"] == result["variants"] and _mtimes(out) == before
     assert again["shards"]["manifest_sha256"] == shards_digest(built)
 
+    # the same runs scored with test-time augmentation: no training, their own predictions, evaluations and table
+    plain_md = (out / "z.md").read_text()
+    assert bsg_main([*args, "--tta-turns", "2", "--tta-mirror"]) == 0
+    tta = json.loads((out / "z-tta2m.json").read_text())
+    assert tta["tag"] == "tta2m" and tta["tta"]["turns"] == 2 and tta["tta"]["mirror"] and _mtimes(out) == before
+    for v in tta["variants"]:
+        run = out / v["runs"][0]
+        assert (run / "predictions" / "val_unseen-tta2m.parquet").exists()
+        summary = json.loads((run / "eval" / "val_unseen-tta2m" / "metrics_summary.json").read_text())
+        assert v["per_seed"][0]["mAP@0.25"] == summary["mAP@0.25"]
+    assert "Test-time augmentation: 4 test-time passes (2 turns, each mirrored)" in (out / "z-tta2m.md").read_text()
+    assert (out / "z.md").read_text() == plain_md
+
     # a second seed for one variant only: one new training, the other variant's row unchanged
     again, steps = run_table("z", base, str(built), out, only=("Z=2", "Z=4"), seeds_for={"Z=2": 2}, echo=lambda s: None)
     assert steps.trained == 1 and [v["seeds"] for v in again["variants"]] == [[0, 1], [0]]

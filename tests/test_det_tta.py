@@ -32,6 +32,8 @@ def test_passes_are_equal_turns_each_mirrored_on_request():
     assert TestTimeAugment(4).passes() == [(k * math.pi / 2, False) for k in range(4)]
     assert TestTimeAugment(2, mirror=True).passes() == [(0.0, False), (0.0, True), (math.pi, False), (math.pi, True)]
     assert TestTimeAugment(1, mirror=True).active and TestTimeAugment().radius == 0.5  # m3d2 eval's TP distance
+    tags = [TestTimeAugment(*a).tag for a in ((1,), (8,), (8, True), (4, False, 0.3))]
+    assert tags == ["", "tta8", "tta8m", "tta4-r0.3"]
     for bad, match in (({"turns": 0}, "--tta-turns 0: expected a whole number >= 1"), ({"radius": 0.0}, "> 0")):
         with pytest.raises(InputError, match=match):
             TestTimeAugment(**bad)
@@ -129,7 +131,7 @@ def test_cli_predicts_with_test_time_augmentation_and_rejects_it_without_a_detec
     out = tmp_path / "p.parquet"
     common = ["predict", "--shards", str(built), "--split", "val_unseen", "--workers", "0", "--no-progress"]
     assert bsg_main([*common, "--ckpt", str(ckpt), "-o", str(out), "--tta-turns", "2", "--tta-mirror"]) == 0
-    assert "(4 test-time passes, fused) to" in capsys.readouterr().out
+    assert "(4 test-time passes (2 turns, each mirrored), fused within 0.5 m) to" in capsys.readouterr().out
     table = pq.read_table(out)
     assert table.num_rows > 0 and 0 <= min(table["score"].to_pylist()) <= max(table["score"].to_pylist()) <= 1
     cases = [

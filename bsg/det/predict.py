@@ -21,6 +21,7 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
+from bsg.det import tta as test_time
 from bsg.det.baseline import prior_from_reader
 from bsg.det.checkpoint import load_model
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
@@ -113,21 +114,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--out", required=True, help="output Parquet file")
     parser.add_argument("--topk", type=int, default=None, help="detections per viewpoint (default: model.topk, 50)")
     parser.add_argument("--min-score", type=float, default=0.0, help="drop detections scoring below this")
-    parser.add_argument(
-        "--tta-turns",
-        type=int,
-        default=1,
-        metavar="N",
-        help="test-time augmentation: N passes, the ego frame turned by 360/N degrees each, fused (default 1: off)",
-    )
-    parser.add_argument("--tta-mirror", action="store_true", help="test-time augmentation: each pass also mirrored")
-    parser.add_argument(
-        "--tta-radius",
-        type=float,
-        default=TestTimeAugment.radius,
-        metavar="M",
-        help=f"test-time augmentation: fuse same-class centres within M metres (default {TestTimeAugment.radius})",
-    )
+    test_time.add_arguments(parser)
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
@@ -139,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     keys = reader.keys(split=args.split)
     if not keys:
         raise InputError(f"--split {args.split}: no viewpoints in {args.shards}")
-    tta = TestTimeAugment(args.tta_turns, args.tta_mirror, args.tta_radius)
+    tta = test_time.from_args(args)
     if args.prior and tta.active:
         raise InputError("--tta-turns / --tta-mirror: only with --ckpt (the --prior baseline sees no images)")
     if args.prior:
@@ -154,6 +141,6 @@ def run(args: argparse.Namespace) -> int:
         results = predict(model, loader, device, topk, cfg.model.yaw_code, progress=not args.no_progress, tta=tta)
     table = predictions_table(results, args.min_score)
     write_predictions(table, args.out)
-    how = f" ({len(tta.passes())} test-time passes, fused)" if tta.active else ""
+    how = f" ({tta.describe()})" if tta.active else ""
     print(f"wrote {table.num_rows} detections for {len(keys)} viewpoints of {args.split}{how} to {args.out}")
     return 0

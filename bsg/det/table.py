@@ -23,7 +23,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ from bsg.det.data import build_dataset, collate, open_reader
 from bsg.det.engine import train
 from bsg.det.extract import extract
 from bsg.det.predict import predict, predictions_table, write_predictions
+from bsg.det.tta import TestTimeAugment
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
@@ -167,9 +168,18 @@ class Steps:
     extracted: int = 0
 
 
-def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Steps, progress: bool = False) -> dict:
+def complete_run(
+    cfg: DetConfig,
+    shards: str,
+    run: Path,
+    split: str,
+    steps: Steps,
+    progress: bool = False,
+    tta: TestTimeAugment | None = None,
+) -> dict:
     """Train, predict ``split``, evaluate and extract the BEV store into ``run``, skipping complete steps; returns
-    the evaluation's ``metrics_summary.json``."""
+    the evaluation's ``metrics_summary.json``. With an active ``tta`` the predictions and evaluations are
+    ``<split>-<tta.tag>`` (the plain ones stay)."""
     quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
     if not _finished(run):
         reader = open_reader(shards)
@@ -178,9 +188,10 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
         if not summary.get("finished"):
             raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
         steps.trained += 1
-    preds = run / "predictions" / f"{split}.parquet"
-    eval_dir = run / "eval" / split
-    aabb_dir = run / "eval_aabb" / split  # box_mode aabb only
+    name = f"{split}-{tta.tag}" if tta is not None and tta.active else split
+    preds = run / "predictions" / f"{name}.parquet"
+    eval_dir = run / "eval" / name
+    aabb_dir = run / "eval_aabb" / name  # box_mode aabb only
     store = run / "bev_store"
     evaluated = _evaluated(eval_dir) and (cfg.model.box_mode != "aabb" or _evaluated(aabb_dir))
     if not (preds.exists() and evaluated and (store / "meta.json").exists()):
@@ -188,7 +199,7 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
         if not preds.exists():
-            predict_split(model, ckpt_cfg, reader, shards, split, device, preds, progress)
+            predict_split(model, ckpt_cfg, reader, shards, split, device, preds, progress, tta)
             steps.predicted += 1
         if not _evaluated(eval_dir):
             write_results(evaluate(shards, split, preds), eval_dir)
@@ -208,16 +219,18 @@ def complete_run(cfg: DetConfig, shards: str, run: Path, split: str, steps: Step
     return summary
 
 
-def predict_split(model, cfg: DetConfig, reader, shards: str, split: str, device, path: Path, progress: bool) -> None:
+def predict_split(
+    model, cfg: DetConfig, reader, shards: str, split: str, device, path: Path, progress: bool, tta=None
+) -> None:
     """Write the predictions of ``model`` (``cfg`` its checkpoint's config) for every viewpoint of ``split`` of the
-    build ``shards`` (opened as ``reader``) to ``path`` (atomically)."""
+    build ``shards`` (opened as ``reader``) to ``path`` (atomically); ``tta``: :mod:`bsg.det.tta`."""
     keys = reader.keys(split=split)
     if not keys:
         raise InputError(f"--split {split}: no viewpoints in {shards}")
     ds = build_dataset(cfg, reader, keys, filter_to_range=False)
     loader = DataLoader(ds, cfg.train.batch_size, shuffle=False, collate_fn=collate)
     m = cfg.model
-    write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress)), path)
+    write_predictions(predictions_table(predict(model, loader, device, m.topk, m.yaw_code, progress, tta)), path)
 
 
 def score_checkpoint(
@@ -278,13 +291,14 @@ def run_table(
     seeds_for: dict[str, int] | None = None,
     split: str = "val_unseen",
     only: tuple[str, ...] = (),
+    tta: TestTimeAugment | None = None,
     progress: bool = False,
     echo: Callable[[str], None] = print,
 ) -> tuple[dict, Steps]:
     """Complete every run of ``table`` (variants named in ``only``, or all) under ``out`` and return the table
     (the content of ``<table>.json``) with the step counts. Each variant has ``seeds`` runs, or
     ``seeds_for[name]`` (e.g. a second seed for the best and the worst only). Variants with ``depth`` train on
-    ``depth_shards``."""
+    ``depth_shards``. An active ``tta`` scores the same runs with test-time augmentation (``<table>-<tag>.*``)."""
     if table not in TABLES:
         raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
     seeds_for = dict(seeds_for or {})
@@ -309,7 +323,7 @@ def run_table(
         n_seeds = seeds_for.get(v.name, seeds)
         for cfg in variant_configs(base, v, n_seeds):
             run = out / "runs" / run_key(cfg, digest)
-            summary = complete_run(cfg, root, run, split, steps, progress)
+            summary = complete_run(cfg, root, run, split, steps, progress, tta)
             entry = {"seed": cfg.train.seed, "run": run.relative_to(out).as_posix()}
             entry |= {k: float(summary[k]) for k in METRICS}
             if "on_aabb_annotations" in summary:
@@ -350,6 +364,8 @@ def run_table(
         "depth_shards": None if depth_shards is None else {"path": provenance_path(depth_shards, out),
                                                            "manifest_sha256": shards_digest(depth_shards)},
         "paper_note": "the paper's rows are real Matterport3D^2 at IoU 0.5; ours are this build's split",
+        "tta": None if tta is None or not tta.active else {**asdict(tta), "tag": tta.tag, "about": tta.describe()},
+        "tag": "" if tta is None else tta.tag,
         "variants": rows,
     }  # fmt: skip
     return result, steps
@@ -361,6 +377,8 @@ def markdown(result: dict) -> str:
     head = ["variant", "overrides", "seeds", *METRICS, "paper mAP@0.50", "paper mAR@0.50", "runs"]
     lines = [f"# {result['table']} ({result['split']}, %)", "", "| " + " | ".join(head) + " |",
              "|" + "---|" * len(head)]  # fmt: skip
+    if result.get("tta"):
+        lines[1:1] = ["", f"Test-time augmentation: {result['tta']['about']} (`bsg.det.tta`)."]
     notes = []
     for r in result["variants"]:
         one = len(r["runs"]) == 1  # one seed has no spread: the value alone, not "± 0.00"

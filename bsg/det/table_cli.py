@@ -3,6 +3,7 @@
     bsg det-table --table z --shards BUILD --config det_demo --out DIR [--seeds 3] [--set train.max_steps=2000]
     bsg det-table --table view-transformers --shards BUILD --depth-shards DEPTH_BUILD --config det_demo --out DIR \
         [--seeds-for BEVFormer=2 --seeds-for LSS=2]
+    bsg det-table ... --tta-turns 8     # the same runs scored with test-time augmentation: DIR/<table>-tta8.*
 
 Runs are content-addressed under DIR/runs/ and every step is resumable (:mod:`bsg.det.table`); the table is
 DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 
+from bsg.det import tta as test_time
 from bsg.det.config import DetConfig
 from bsg.det.table import TABLES, run_table, write_table
 from bsg.runtime.config import load_config
@@ -44,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--variants", nargs="+", default=(), metavar="NAME", help="only these variants (e.g. Z=2 Z=4; default all)"
     )
+    test_time.add_arguments(parser)
     parser.add_argument("--progress", action="store_true", help="show the training / prediction progress")
 
 
@@ -71,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         seeds_for=parse_seeds_for(args.seeds_for),
         split=args.split,
         only=tuple(args.variants),
+        tta=test_time.from_args(args),
         progress=args.progress,
     )
     paths = write_table(result, args.out)

@@ -15,6 +15,7 @@ the plain prediction, unchanged.
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass
 
@@ -49,9 +50,46 @@ class TestTimeAugment:
     def active(self) -> bool:
         return self.turns > 1 or self.mirror
 
+    @property
+    def tag(self) -> str:
+        """Name suffix of the predictions and evaluations it makes (``tta8``, ``tta8m``, ``tta8-r0.3``); "" when
+        inactive."""
+        if not self.active:
+            return ""
+        radius = "" if self.radius == TP_DISTANCE else f"-r{self.radius:g}"
+        return f"tta{self.turns}" + ("m" if self.mirror else "") + radius
+
+    def describe(self) -> str:
+        """E.g. '8 test-time passes (8 turns), fused within 0.5 m'."""
+        mirrored = ", each mirrored" if self.mirror else ""
+        return f"{len(self.passes())} test-time passes ({self.turns} turns{mirrored}), fused within {self.radius:g} m"
+
     def passes(self) -> list[tuple[float, bool]]:
         """(turn in radians, mirrored) of every pass; the first is the viewpoint as it is."""
         return [(2 * math.pi * k / self.turns, m) for k in range(self.turns) for m in (False, True)[: 1 + self.mirror]]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--tta-turns``, ``--tta-mirror``, ``--tta-radius`` (``bsg predict``, ``bsg det-table``)."""
+    parser.add_argument(
+        "--tta-turns",
+        type=int,
+        default=1,
+        metavar="N",
+        help="test-time augmentation: N passes, the ego frame turned by 360/N degrees each, fused (default 1: off)",
+    )
+    parser.add_argument("--tta-mirror", action="store_true", help="test-time augmentation: each pass also mirrored")
+    parser.add_argument(
+        "--tta-radius",
+        type=float,
+        default=TP_DISTANCE,
+        metavar="M",
+        help=f"test-time augmentation: fuse same-class centres within M metres (default {TP_DISTANCE})",
+    )
+
+
+def from_args(args: argparse.Namespace) -> TestTimeAugment:
+    return TestTimeAugment(args.tta_turns, args.tta_mirror, args.tta_radius)
 
 
 def transform_batch(images: torch.Tensor, K: torch.Tensor, cam2ego: torch.Tensor, angle: float, mirror: bool):
@@ -114,4 +152,4 @@ def fuse(passes: list[Detections], radius: float, topk: int) -> Detections:
     return Detections(score[keep], labels[head][keep], canonical_boxes(fused[keep]))
 
 
-__all__ = ["TestTimeAugment", "transform_batch", "to_ego", "fuse"]
+__all__ = ["TestTimeAugment", "add_arguments", "from_args", "transform_batch", "to_ego", "fuse"]

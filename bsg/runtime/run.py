@@ -48,11 +48,14 @@ def write_table_files(result: dict, out, markdown, plot) -> list[Path]:
     and ``<name>.png`` (``plot(result, path)``); ``<name>`` is ``result["table"]`` for the selection split
     (``val_unseen``, or no split) and ``<table>-<split>`` for any other, so that scoring a table on ``test`` never
     overwrites the table it was selected on. Every file is written under a temporary name, then renamed; returns the
-    three paths. ``result["instruction_mode"]`` other than ``given`` (the vision-only probe) adds ``-<mode>``."""
+    three paths. ``result["instruction_mode"]`` other than ``given`` (the vision-only probe) adds ``-<mode>``, a
+    ``result["tag"]`` ``-<tag>``."""
     out, split = Path(out), result.get("split", "val_unseen")
     name = result["table"] if split == "val_unseen" else f"{result['table']}-{split}"
     if result.get("instruction_mode", "given") != "given":
         name += f"-{result['instruction_mode']}"
+    if result.get("tag"):  # e.g. a detector table scored with test-time augmentation
+        name += f"-{result['tag']}"
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     write_json(paths[0], result)
     write_text_atomic(paths[1], markdown(result))
