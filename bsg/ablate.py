@@ -1215,6 +1215,7 @@ def markdown(result: dict) -> str:
     """The table as GitHub markdown: our mean ± std per metric (percent), the paper's row, the run folders."""
     metrics, det = result["metrics"], result.get("det_metrics") or []
     paper_keys = [k for k in metrics if any(k in r["paper"] for r in result["rows"])]
+    paper_det = [k for k in det if k.endswith("0.50") and any(k in r["paper"].get("det", {}) for r in result["rows"])]
     head = [
         "row",
         "overrides",
@@ -1222,7 +1223,7 @@ def markdown(result: dict) -> str:
         *(LABELS[k] for k in metrics),
         *det,
         *(f"paper {LABELS[k]}" for k in paper_keys),
-        *(f"paper {k}" for k in det if k.endswith("0.50")),
+        *(f"paper {k}" for k in paper_det),
         "seeds' SR / TL (m)",
         "seeds' steps (best)",
         "runs",
@@ -1241,9 +1242,10 @@ def markdown(result: dict) -> str:
             return f"{100 * mean:.2f}" if one else f"{100 * mean:.2f} ± {100 * std:.2f}"
 
         ours = [cell(r["mean"][k], r["std"][k]) for k in metrics]
-        dets = [cell(r["det_mean"][k], r["det_std"][k]) for k in det] if det else []
+        one_det = len(r.get("det_runs", [])) == 1  # one detector read by every seed: its value, no spread
+        dets = [cell(r["det_mean"][k], r["det_std"][k], one_det) for k in det] if "det_mean" in r else ["—"] * len(det)
         paper = [_pct(r["paper"].get(k)) for k in paper_keys]
-        paper += [_pct(r["paper"].get("det", {}).get(k)) for k in det if k.endswith("0.50")]
+        paper += [_pct(r["paper"].get("det", {}).get(k)) for k in paper_det]
         overrides = [*r["overrides"], *r.get("det_overrides", [])]
         cells = [
             r["name"].replace("|", "\\|"),
@@ -1294,8 +1296,9 @@ def plot(result: dict, path: str | os.PathLike) -> None:
         )
         for k in result["metrics"]
     ]
+    shown = ("mAP@0.25", "mAP@0.50") if result["table"] == BEV_STORES else ("mAP@0.50", "mAR@0.50")  # paper: IoU 0.5
     for k in result.get("det_metrics") or []:
-        if k.endswith("0.50"):
+        if k in shown and all("det_mean" in r for r in rows):
             panels.append(
                 (
                     k,
