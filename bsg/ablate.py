@@ -814,8 +814,7 @@ def score_store_detector(store: Path, digest: str, shards: str, split: str, out:
     from bsg.det.table import score_checkpoint
 
     folder = out / "det" / "stores" / digest[:16]
-    done = (folder / "eval" / split / "metrics_details.json").exists()
-    summary = score_checkpoint(None if done else store_checkpoint(store), shards, split, folder, steps, progress)
+    summary = score_checkpoint(lambda: store_checkpoint(store), shards, split, folder, steps, progress)
     return {"det_run": _rel(folder, out), "det": {k: float(summary[k]) for k in DET_METRICS}}
 
 

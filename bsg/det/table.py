@@ -234,18 +234,18 @@ def predict_split(
 
 
 def score_checkpoint(
-    ckpt: Path | None, shards: str, split: str, folder: Path, steps: Steps, progress: bool = False
+    checkpoint: Callable[[], Path], shards: str, split: str, folder: Path, steps: Steps, progress: bool = False
 ) -> dict:
-    """Predict ``split`` of ``shards`` with the detector checkpoint ``ckpt`` into ``folder/predictions/<split>.parquet``
-    and evaluate it into ``folder/eval/<split>/`` (``m3d2 eval``), skipping what is complete; returns the evaluation's
-    ``metrics_summary.json``. Once evaluated the checkpoint is not read (None will do: a copied folder scores
-    without it)."""
+    """Predict ``split`` of ``shards`` with a detector checkpoint into ``folder/predictions/<split>.parquet`` and
+    evaluate it into ``folder/eval/<split>/`` (``m3d2 eval``), skipping what is complete; returns the evaluation's
+    ``metrics_summary.json``. ``checkpoint()`` gives the checkpoint's path and is called only when predictions must
+    be made (a copied folder with its evaluation scores without it)."""
     preds = folder / "predictions" / f"{split}.parquet"
     eval_dir = folder / "eval" / split
     if not _evaluated(eval_dir):
         if not preds.exists():
             device = resolve_device("auto")
-            model, cfg = load_model(ckpt, device)
+            model, cfg = load_model(checkpoint(), device)
             predict_split(model, cfg, open_reader(shards), shards, split, device, preds, progress)
             steps.predicted += 1
         write_results(evaluate(shards, split, preds), eval_dir)
