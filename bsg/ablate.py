@@ -800,6 +800,8 @@ def store_checkpoint(store: Path) -> Path:
     meta = json.loads((store / "meta.json").read_text())
     ckpt = meta.get("checkpoint")
     path = store / ckpt if ckpt else None
+    if path is not None and not path.is_file() and (store.parent / ckpt).is_file():
+        path = store.parent / ckpt  # a bsg det-table store written before 2026-12-24 names it from the run folder
     if path is None or not path.is_file():
         raise InputError(
             f"{store / 'meta.json'}: checkpoint {ckpt!r} -> {path}: no such file (expected the detector checkpoint "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -625,6 +626,12 @@ def test_bev_stores_table_runs_the_full_model_on_given_stores_and_scores_their_d
     det_summary = complete_run(load_det_config("det_tiny", DET), str(built), det_run, "val_unseen", Steps())
     trained = det_run / "bev_store"
     assert (trained / json.loads((trained / "meta.json").read_text())["checkpoint"]).is_file()  # relative to the store
+    older = tmp_path / "detector" / "older" / "bev_store"  # a det-table store written before: "best.pt" from the run
+    shutil.copytree(trained, older)
+    meta = json.loads((older / "meta.json").read_text())
+    (older.parent / "best.pt").write_bytes(b"")
+    (older / "meta.json").write_text(json.dumps({**meta, "checkpoint": "best.pt"}))
+    assert ablate.store_checkpoint(older) == older.parent / "best.pt"
     out, base = tmp_path / "ablate", load_config("nav_demo", NAV)
     given = {"made-up": stores["bev"], "trained": str(trained)}
     common = {"pano": stores["pano"], "objects": stores["objects"], "seeds": 1, **QUIET}
