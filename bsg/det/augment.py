@@ -43,21 +43,31 @@ def mirror_boxes(boxes: np.ndarray) -> np.ndarray:
     return canonical_boxes(b)
 
 
-def rotate_viewpoint(cam2ego: np.ndarray, boxes: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """Turn the ego frame by ``angle`` radians about +z. Returns the new cam2ego (N, 4, 4) and boxes (n, 7)."""
+def turn_cameras(cam2ego: np.ndarray, angle: float) -> np.ndarray:
+    """(..., 4, 4) camera poses with the ego frame turned by ``angle`` radians about +z."""
     T = np.eye(4)
     T[:3, :3] = rotation_z(angle)
-    return T @ np.asarray(cam2ego, dtype=np.float64), turn_boxes(boxes, angle)
+    return T @ np.asarray(cam2ego, dtype=np.float64)
+
+
+def mirror_cameras(K: np.ndarray, cam2ego: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 3, 3) intrinsics and (..., 4, 4) poses of cameras whose ``width``-pixel images are flipped left-right,
+    with the ego frame mirrored (y -> -y): ``K' = P K F``, ``cam2ego' = M cam2ego F``."""
+    pixel_flip = np.array([[-1.0, 0.0, width], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    K_new = pixel_flip @ np.asarray(K, dtype=np.float64) @ CAMERA_FLIP[:3, :3]
+    return K_new, EGO_MIRROR @ np.asarray(cam2ego, dtype=np.float64) @ CAMERA_FLIP
+
+
+def rotate_viewpoint(cam2ego: np.ndarray, boxes: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Turn the ego frame by ``angle`` radians about +z. Returns the new cam2ego (N, 4, 4) and boxes (n, 7)."""
+    return turn_cameras(cam2ego, angle), turn_boxes(boxes, angle)
 
 
 def mirror_viewpoint(
     images: np.ndarray, K: np.ndarray, cam2ego: np.ndarray, boxes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Mirror the viewpoint in the ego x-z plane (y -> -y). Returns images, K, cam2ego and boxes."""
-    W = images.shape[2]
-    pixel_flip = np.array([[-1.0, 0.0, W], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    K_new = pixel_flip @ np.asarray(K, dtype=np.float64) @ CAMERA_FLIP[:3, :3]
-    cam2ego_new = EGO_MIRROR @ np.asarray(cam2ego, dtype=np.float64) @ CAMERA_FLIP
+    K_new, cam2ego_new = mirror_cameras(K, cam2ego, images.shape[2])
     return np.ascontiguousarray(images[:, :, ::-1]), K_new, cam2ego_new, mirror_boxes(boxes)
 
 

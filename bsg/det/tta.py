@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from bsg.det.augment import CAMERA_FLIP, EGO_MIRROR, mirror_boxes, turn_boxes
+from bsg.det.augment import mirror_boxes, mirror_cameras, turn_boxes, turn_cameras
 from bsg.det.postprocess import Detections
 from m3d2.errors import InputError
 from m3d2.eval.evaluate import TP_DISTANCE
-from m3d2.geometry import canonical_boxes, rotation_z
+from m3d2.geometry import canonical_boxes
 
 
 @dataclass(frozen=True)
@@ -95,18 +95,17 @@ def from_args(args: argparse.Namespace) -> TestTimeAugment:
 def transform_batch(images: torch.Tensor, K: torch.Tensor, cam2ego: torch.Tensor, angle: float, mirror: bool):
     """A collated batch (images (B, N, 3, H, W), K (B, N, 3, 3), cam2ego (B, N, 4, 4)) seen with the ego frame
     turned by ``angle`` and then, with ``mirror``, mirrored; as :func:`bsg.det.augment.rotate_viewpoint` and
-    :func:`~bsg.det.augment.mirror_viewpoint` do to one viewpoint."""
-    T = torch.eye(4, dtype=torch.float64)
-    T[:3, :3] = torch.from_numpy(rotation_z(angle))
-    cam2ego = (T @ cam2ego.double()).to(cam2ego.dtype)
+    :func:`~bsg.det.augment.mirror_viewpoint` do to one viewpoint (the same camera functions)."""
+    new_cam2ego = turn_cameras(cam2ego.cpu().double().numpy(), angle)
+    new_K = K.cpu().double().numpy()
     if mirror:
-        W = images.shape[-1]
-        flip = torch.tensor([[-1.0, 0.0, W], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
-        F, M = torch.from_numpy(CAMERA_FLIP), torch.from_numpy(EGO_MIRROR)
-        K = (flip @ K.double() @ F[:3, :3]).to(K.dtype)
-        cam2ego = (M @ cam2ego.double() @ F).to(cam2ego.dtype)
+        new_K, new_cam2ego = mirror_cameras(new_K, new_cam2ego, images.shape[-1])
         images = images.flip(-1)
-    return images, K, cam2ego
+    return (
+        images,
+        torch.from_numpy(new_K).to(K.device, K.dtype),
+        torch.from_numpy(new_cam2ego).to(K.device, cam2ego.dtype),
+    )
 
 
 def to_ego(det: Detections, angle: float, mirror: bool) -> Detections:
