@@ -13,6 +13,7 @@ dataset, a digest of the world's task and connectivity files and a digest of eve
     DIR/runs/<key>/eval/<split>.json  ``bsg eval-nav``'s mean metrics (fractions, metres)
     (``<split>-shuffled.json`` for both when the instructions are shuffled, the vision-only probe)
     DIR/det/runs/<key>/               detector tables: a ``bsg det-table`` run (train, m3d2 eval, BEV store)
+    DIR/det/runs/<key>/over/<digest>/ with ``det_shards``: that detector over the navigation build (eval, BEV store)
     DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
     DIR/det/stores/<digest>/          ``bev-stores``: a given store's detector scored (predictions/, eval/)
     DIR/pretrain/<key>/               the pretraining table: a ``bsg pretrain`` run its pretrained row starts from
@@ -27,7 +28,12 @@ its ``ablate.json`` names the run it grew from (``grown_from``).
 
 The detector tables (``bev-models``, ``z``, ``targets``) run each detector variant of :mod:`bsg.det.table` (its
 content-addressed runs and resumable steps, under ``DIR/det``) and then the full navigator on that variant's BEV
-store; one row holds the detection mAP / mAR and the navigation scores. ``bev-stores`` takes the stores instead
+store; one row holds the detection mAP / mAR and the navigation scores. With ``det_shards`` (``--det-shards``) the
+detectors train on another build than the navigation world's ``--shards`` (a larger world; their keys are
+``bsg det-table``'s on that build, so its finished runs, copied or hard-linked into ``DIR/det/runs``, are reused):
+the row's detection scores are the detector's on that build's split, as in the detector's own table, and each
+detector is also scored on the same split of ``--shards`` and its BEV store extracted over every viewpoint of it
+(:func:`bsg.det.table.extract_over`), the store its navigator runs read. ``bev-stores`` takes the stores instead
 (``--bev-store NAME=PATH``, detectors trained elsewhere, at any budget): one full-model row per store, and with
 ``--shards`` the detector named in each store's ``meta.json`` scored on the same split of that build, under
 ``DIR/det/stores/<store digest>/`` (``predictions/``, ``eval/``). Its runs are the runs of the other tables on the
@@ -73,6 +79,7 @@ from m3d2.io.atomic import write_text_atomic
 DATASETS = ("r2r", "reverie")
 NAV_METRICS = {"r2r": ("sr", "spl"), "reverie": ("sr", "spl", "rgs", "rgspl")}
 DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
+NAV_DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50")  # the markdown's one column of the detectors on the nav world
 LABELS = {"sr": "SR", "spl": "SPL", "rgs": "RGS", "rgspl": "RGSPL"}
 BUDGETS = {"small": ("nav_demo", "det_demo", "pretrain_demo"), "paper": ("nav_paper", "det_paper", "pretrain_paper")}
 DET_TABLES = {"bev-models": "view-transformers", "z": "z", "targets": "targets"}  # ours -> bsg.det.table's
@@ -868,6 +875,7 @@ def run_ablation(
     objects: str | None = None,
     shards: str | None = None,
     depth_shards: str | None = None,
+    det_shards: str | None = None,
     det_base=None,
     seeds: int = 3,
     det_seeds: int = 1,
@@ -890,7 +898,9 @@ def run_ablation(
     (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
     detector seed ``i mod det_seeds``; ``seeds_for[name]`` replaces ``seeds`` for that row (e.g. three seeds for the
     comparison the table is about, one for the others). ``bev_stores`` (name -> BEV store): the rows of
-    ``bev-stores``, each store's detector scored on ``split`` of ``shards`` when ``shards`` is given. ``dry_run``:
+    ``bev-stores``, each store's detector scored on ``split`` of ``shards`` when ``shards`` is given.
+    ``det_shards``: the build the detector variants train on, when it is not ``shards`` (``depth_shards`` is then its
+    ``--with-depth`` build); see the module docstring. ``dry_run``:
     print the plan, write ``out/configs/<key>.yaml``, run nothing. ``adopt``: :func:`adopt_records` before anything
     runs."""
     rows, source = table_rows(table, bev_stores)
@@ -923,8 +933,13 @@ def run_ablation(
                 f"--bev-store {r.name}={bev_stores[r.name]}: no BEV store there (expected a folder written by "
                 "'bsg extract-bev', with meta.json)"
             )
-    if shards is not None and not Path(shards).is_dir():
-        raise InputError(f"--shards {shards}: no such build folder (expected a 'm3d2 build' output)")
+    for flag, build in (("--shards", shards), ("--det-shards", det_shards)):
+        if build is not None and not Path(build).is_dir():
+            raise InputError(f"{flag} {build}: no such build folder (expected a 'm3d2 build' output)")
+    if det_shards is not None and not any(r.bev == "variant" for r in rows):
+        raise InputError(
+            f"--det-shards {det_shards}: table {table} trains no detector (only bev-models, z and targets do)"
+        )
     det_rows = [r for r in rows if r.bev in ("untrained", "variant")]
     if det_rows:
         names = ", ".join(r.name for r in det_rows)
@@ -962,7 +977,7 @@ def run_ablation(
     # the BEV store(s) of each row, per navigator seed
     det_info: dict[str, list[dict]] = {}  # row name -> per detector seed: store, run, metrics
     if det_rows and not dry_run:
-        from bsg.det.table import Steps, complete_run, run_key, shards_digest, variant_configs
+        from bsg.det.table import Steps, complete_run, extract_over, run_key, shards_digest, variant_configs
 
         steps.det = Steps()
         for r in det_rows:
@@ -971,20 +986,22 @@ def run_ablation(
                 steps.untrained += int(new)
                 det_info[r.name] = [{"store": str(store), "det_run": _rel(store.parent, out)}]
                 continue
-            root = depth_shards if r.det.depth else shards
+            root = depth_shards if r.det.depth else (det_shards or shards)
             per = []
             for cfg in variant_configs(det_base, r.det, det_seeds):
                 run = out / "det" / "runs" / run_key(cfg, shards_digest(root))
                 echo(f"detector {r.name} seed {cfg.train.seed}: {_rel(run, out)}")
-                summary = complete_run(cfg, root, run, split, steps.det, progress)
-                per.append(
-                    {
-                        "store": str(run / "bev_store"),
-                        "det_run": _rel(run, out),
-                        "det_seed": cfg.train.seed,
-                        "det": {k: float(summary[k]) for k in DET_METRICS},
-                    }
-                )
+                summary = complete_run(cfg, root, run, split, steps.det, progress, store=det_shards is None)
+                entry = {
+                    "store": str(run / "bev_store"),
+                    "det_run": _rel(run, out),
+                    "det_seed": cfg.train.seed,
+                    "det": {k: float(summary[k]) for k in DET_METRICS},
+                }
+                if det_shards is not None:  # the navigator reads the detector over its own world
+                    store, over = extract_over(run, shards, split, steps.det, progress)
+                    entry |= {"store": str(store), "det_nav": {k: float(over[k]) for k in DET_METRICS}}
+                per.append(entry)
             det_info[r.name] = per
     store_rows = [r for r in rows if r.bev == "store"]
     for r in store_rows:
@@ -1106,7 +1123,9 @@ def run_ablation(
                 "summary": {k: float(v) for k, v in summary.items()},  # every eval-nav metric (TL, NE, OSR, ...)
             }
             entry |= {
-                k: v for k, v in info.items() if k in ("det_run", "det_seed", "det", "pretrain_run", "pretrain_seed")
+                k: v
+                for k, v in info.items()
+                if k in ("det_run", "det_seed", "det", "det_nav", "pretrain_run", "pretrain_seed")
             }
             if r.bev == "store":  # given, outside the table folder
                 entry["bev_store"] = provenance_path(info["store"], out)
@@ -1145,6 +1164,13 @@ def run_ablation(
                 "det_mean": {k: m for k, (m, _) in det_stats.items()},
                 "det_std": {k: s for k, (_, s) in det_stats.items()},
             }
+            if all("det_nav" in e for e in per_seed):  # the same detectors on the navigation world (--det-shards)
+                nav_det = {e["det_run"]: e["det_nav"] for e in per_seed}
+                nav_stats = {k: _mean_std([d[k] for d in nav_det.values()]) for k in DET_METRICS}
+                row |= {
+                    "det_nav_mean": {k: m for k, (m, _) in nav_stats.items()},
+                    "det_nav_std": {k: s for k, (_, s) in nav_stats.items()},
+                }
         out_rows.append(row)
         m = row["mean"]
         echo(
@@ -1177,6 +1203,7 @@ def run_ablation(
         },
         "shards": None if shards is None else provenance_path(shards, out),
         "depth_shards": None if depth_shards is None else provenance_path(depth_shards, out),
+        "det_shards": None if det_shards is None else provenance_path(det_shards, out),
         "paper_note": "the paper's rows are real Matterport3D / R2R / REVERIE val unseen after pretraining; ours are "
         "the procedural world's split at this budget",
         "rows": out_rows,
@@ -1217,12 +1244,14 @@ def markdown(result: dict) -> str:
     metrics, det = result["metrics"], result.get("det_metrics") or []
     paper_keys = [k for k in metrics if any(k in r["paper"] for r in result["rows"])]
     paper_det = [k for k in det if k.endswith("0.50") and any(k in r["paper"].get("det", {}) for r in result["rows"])]
+    nav_det = any("det_nav_mean" in r for r in result["rows"])  # --det-shards: the detectors on the navigation world
     head = [
         "row",
         "overrides",
         "seeds",
         *(LABELS[k] for k in metrics),
         *det,
+        *(["detector on the navigation world: " + " / ".join(NAV_DET_METRICS)] if nav_det else []),
         *(f"paper {LABELS[k]}" for k in paper_keys),
         *(f"paper {k}" for k in paper_det),
         "seeds' SR / TL (m)",
@@ -1245,6 +1274,12 @@ def markdown(result: dict) -> str:
         ours = [cell(r["mean"][k], r["std"][k]) for k in metrics]
         one_det = len(r.get("det_runs", [])) == 1  # one detector read by every seed: its value, no spread
         dets = [cell(r["det_mean"][k], r["det_std"][k], one_det) for k in det] if "det_mean" in r else ["—"] * len(det)
+        if nav_det:
+            dets.append(
+                " / ".join(cell(r["det_nav_mean"][k], r["det_nav_std"][k], one_det) for k in NAV_DET_METRICS)
+                if "det_nav_mean" in r
+                else "—"
+            )
         paper = [_pct(r["paper"].get(k)) for k in paper_keys]
         paper += [_pct(r["paper"].get("det", {}).get(k)) for k in paper_det]
         overrides = [*r["overrides"], *r.get("det_overrides", [])]
@@ -1267,6 +1302,13 @@ def markdown(result: dict) -> str:
         notes.append(
             f"- adopted (`--adopt`): {', '.join(dict.fromkeys(adopted))}, records trained on a world and "
             "stores of the same identities with other bytes (another CPU); their ablate.json names the original key."
+        )
+    if nav_det:
+        notes.insert(
+            0,
+            f"- Detectors trained on `{result['det_shards']}`: the detection columns score them on its "
+            f"{result['split']}, the navigation-world column on the {result['split']} of `{result['shards']}`, "
+            "over which their BEV stores (what the navigator reads) were extracted.",
         )
     lines += [
         "",

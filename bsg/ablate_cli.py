@@ -7,6 +7,7 @@
     bsg ablate --table neighbourhood|bev-update|decision ... --out ablate/ [--jobs 2] [--set train.max_steps=200]
     bsg ablate --table z|targets --shards BUILD ... --out ablate/      # retrain the detector per variant
     bsg ablate --table bev-models --shards BUILD --depth-shards BUILD_DEPTH ... --out ablate/
+    bsg ablate --table z --det-shards BIG_BUILD --shards BUILD ...    # detectors of a larger world, stores over BUILD
     bsg ablate --table decision --budget paper ... --out ablate_gpu/ --dry-run   # write the configs only
     bsg ablate --table pretraining ... --objects OBJ --out ablate/     # from scratch vs finetuned from bsg pretrain
     bsg ablate --table bev-stores --bev-store "global=BEV1" --bev-store "deformable=BEV2" --shards BUILD ...
@@ -61,7 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pano", help="panoramic store ('bsg extract-pano') or a DUET .hdf5 file")
     parser.add_argument("--objects", help="object store ('bsg extract-objects'); required on REVERIE (RGS)")
     parser.add_argument("--shards", help="'m3d2 build' folder: the w/o detection row and the detector tables")
-    parser.add_argument("--depth-shards", help="'m3d2 build --with-depth' folder: the bev-models table's BEVDepth")
+    parser.add_argument(
+        "--depth-shards",
+        help="'m3d2 build --with-depth' folder: the bev-models table's BEVDepth (of the --det-shards world, if given)",
+    )
+    parser.add_argument(
+        "--det-shards",
+        help="detector tables: train the detectors on this build (a larger world) instead of --shards; each is "
+        "then scored on --split of --shards and its BEV store extracted over --shards, which the navigator reads",
+    )
     parser.add_argument("--config", help="navigator base config instead of the budget's (a YAML file or a name)")
     parser.add_argument("--det-config", help="detector base config instead of the budget's (det_demo, det_paper)")
     parser.add_argument("--out", required=True, help="table folder (runs/, det/ and the table files)")
@@ -173,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
         objects=args.objects,
         shards=args.shards,
         depth_shards=args.depth_shards,
+        det_shards=args.det_shards,
         det_base=det_base,
         seeds=args.seeds,
         det_seeds=args.det_seeds,

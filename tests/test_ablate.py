@@ -616,6 +616,62 @@ def test_z_table_retrains_the_detector_per_variant(tiny_world, built, stores, tm
     assert (steps.det.trained, steps.det.predicted, steps.trained, steps.navigated) == (0, 0, 0, 0)
 
 
+def test_det_shards_trains_the_detectors_on_another_build_and_the_navigator_reads_them_over_its_own(
+    tiny_world, built, stores, tmp_path, capsys
+):
+    """--det-shards: the detector of a row trains on another build (here the tiny world built again with depth, so
+    its manifest differs and its images are the same), keyed as ``bsg det-table`` keys it there; the navigator reads
+    its BEV store over --shards, and the row holds its scores on both builds."""
+    from bsg.det.table import over_folder, run_key, shards_digest, variant_configs
+
+    torch.set_num_threads(1)
+    from build_fixtures import build
+
+    other = tmp_path / "other_build"
+    build(tiny_world, other, with_depth=True)
+    assert shards_digest(other) != shards_digest(built)
+    out, base, det = tmp_path / "ablate", load_config("nav_demo", NAV), load_det_config("det_tiny", DET)
+    common = {"shards": str(built), "det_shards": str(other), "det_base": det, "only": ("Z=2",), "seeds": 1,
+              "pano": stores["pano"], "bev": stores["bev"], **QUIET}  # fmt: skip
+    result, steps = run_ablation("z", base, "r2r", str(tiny_world), out, **common)
+    assert (steps.det.trained, steps.det.predicted, steps.det.extracted, steps.trained) == (1, 2, 1, 1)
+    (row,) = result["rows"]
+    (seed,) = row["per_seed"]
+    (cfg,) = variant_configs(det, DET_VARIANTS["z"][0], 1)
+    run = out / "det" / "runs" / run_key(cfg, shards_digest(other))  # bsg det-table's run of it on that build
+    assert seed["det_run"] == Path(os.path.relpath(run, out)).as_posix()
+    over = over_folder(run, built)
+    assert seed["bev_store"] == Path(os.path.relpath(over / "bev_store", out)).as_posix()
+    assert not (run / "bev_store").exists()  # no store over the build it trained on: the navigator never reads it
+    own = json.loads((run / "eval" / "val_unseen" / "metrics_summary.json").read_text())
+    on_nav = json.loads((over / "eval" / "val_unseen" / "metrics_summary.json").read_text())
+    assert row["det_mean"] == {k: pytest.approx(float(own[k])) for k in DET_METRICS}
+    assert row["det_nav_mean"] == {k: pytest.approx(float(on_nav[k])) for k in DET_METRICS}
+    assert result["det_shards"] == Path(os.path.relpath(other, out)).as_posix()
+    # the store over --shards is that detector's: the same features as `bsg extract-bev` of its checkpoint gives
+    checkpoint = next(p for p in (run / "best.pt", run / "last.pt") if p.exists())
+    assert bsg_main(["extract-bev", "--ckpt", str(checkpoint), "--shards", str(other), "-o", str(tmp_path / "x"),
+                     "--no-progress"]) == 0  # fmt: skip
+    got = np.load(over / "bev_store" / "features.npy")
+    # same images, same model (float32 sums in another batch order differ in the last bits)
+    np.testing.assert_allclose(got, np.load(tmp_path / "x" / "features.npy"), rtol=0, atol=1e-5)
+    text = write_table(result, out)[1].read_text()
+    assert "detector on the navigation world: mAP@0.25 / mAR@0.25 / mAP@0.50" in text
+    assert f"Detectors trained on `{result['det_shards']}`" in text
+    _, steps = run_ablation("z", base, "r2r", str(tiny_world), out, **common)  # nothing again
+    assert (steps.det.trained, steps.det.predicted, steps.det.extracted, steps.trained) == (0, 0, 0, 0)
+
+    cases = [
+        (["--table", "z", "--det-shards", str(tmp_path / "none")], f"--det-shards {tmp_path / 'none'}: no such build"),
+        (["--table", "bev-update", "--det-shards", str(other)], "table bev-update trains no detector"),
+    ]
+    for extra, expected in cases:
+        args = _args(extra[1], tiny_world, tmp_path / "y", stores, "--shards", str(built), *extra[2:])
+        assert bsg_main(args) == 2
+        err = capsys.readouterr().err
+        assert expected in err and err.count("\n") == 1, (expected, err)
+
+
 def test_bev_stores_table_runs_the_full_model_on_given_stores_and_scores_their_detectors(
     tiny_world, built, stores, tmp_path, capsys
 ):

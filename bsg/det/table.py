@@ -9,6 +9,8 @@ digest of the shards' ``manifest.json``, so the same variant in another table, o
     DIR/runs/<key>/eval/<split>/metrics_summary.json, metrics_details.json (``m3d2 eval``)
     DIR/runs/<key>/eval_aabb/<split>/  box_mode aabb only: scored on axis-aligned ground truth (the paper's '*')
     DIR/runs/<key>/bev_store/  BEV feature store of every viewpoint (``bsg extract-bev``; meta.json marks it complete)
+    DIR/runs/<key>/over/<digest>/  the detector over another build (``bsg ablate --det-shards``): predictions/,
+                               eval/, bev_store/ (``digest``: 16 hex digits of that build's manifest digest)
     DIR/<table>.md, DIR/<table>.json, DIR/<table>.png  (``<table>-<split>.*`` for a split other than val_unseen)
 
 Each step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
@@ -176,10 +178,12 @@ def complete_run(
     steps: Steps,
     progress: bool = False,
     tta: TestTimeAugment | None = None,
+    store: bool = True,
 ) -> dict:
     """Train, predict ``split``, evaluate and extract the BEV store into ``run``, skipping complete steps; returns
     the evaluation's ``metrics_summary.json``. With an active ``tta`` the predictions and evaluations are
-    ``<split>-<tta.tag>`` (the plain ones stay)."""
+    ``<split>-<tta.tag>`` (the plain ones stay). ``store=False`` leaves the BEV store out (a detector whose store
+    is extracted over another build, :func:`extract_over`)."""
     quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
     if not _finished(run):
         reader = open_reader(shards)
@@ -192,9 +196,10 @@ def complete_run(
     preds = run / "predictions" / f"{name}.parquet"
     eval_dir = run / "eval" / name
     aabb_dir = run / "eval_aabb" / name  # box_mode aabb only
-    store = run / "bev_store"
+    bev_store = run / "bev_store"
+    stored = not store or (bev_store / "meta.json").exists()
     evaluated = _evaluated(eval_dir) and (cfg.model.box_mode != "aabb" or _evaluated(aabb_dir))
-    if not (preds.exists() and evaluated and (store / "meta.json").exists()):
+    if not (preds.exists() and evaluated and stored):
         device = resolve_device(cfg.train.device)
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
@@ -208,15 +213,41 @@ def complete_run(
             gt = aabb_ground_truth(load_ground_truth(shards, split))
             write_results(evaluate_loaded(gt, load_predictions(preds, gt), load_eval_config()), aabb_dir)
             steps.evaluated += 1
-        if not (store / "meta.json").exists():
-            extract(model, ckpt_cfg, reader, reader.keys(), store, float16=False,
-                    batch_size=ckpt_cfg.train.batch_size, workers=0, device=device,
-                    ckpt=provenance_path(_checkpoint(run), store), progress=progress)  # fmt: skip
+        if not stored:
+            _extract_store(model, ckpt_cfg, reader, run, bev_store, device, progress)
             steps.extracted += 1
     summary = json.loads((eval_dir / SUMMARY_FILE).read_text())
     if (aabb_dir / SUMMARY_FILE).exists():
         summary["on_aabb_annotations"] = json.loads((aabb_dir / SUMMARY_FILE).read_text())
     return summary
+
+
+def _extract_store(model, cfg: DetConfig, reader, run: Path, store: Path, device, progress: bool) -> None:
+    """The BEV store of every viewpoint of ``reader`` (``bsg extract-bev``), naming ``run``'s checkpoint relative to
+    the store."""
+    extract(model, cfg, reader, reader.keys(), store, float16=False, batch_size=cfg.train.batch_size, workers=0,
+            device=device, ckpt=provenance_path(_checkpoint(run), store), progress=progress)  # fmt: skip
+
+
+def over_folder(run: Path, shards: str | os.PathLike) -> Path:
+    """Where :func:`extract_over` writes the finished detector ``run`` over the build ``shards``."""
+    return run / "over" / shards_digest(shards)[:16]
+
+
+def extract_over(run: Path, shards: str, split: str, steps: Steps, progress: bool = False) -> tuple[Path, dict]:
+    """The finished detector ``run`` over another build than the one it trained on (the navigation world of a
+    detector trained on a larger one): its scores on ``split`` of ``shards`` and its BEV store of every viewpoint,
+    in :func:`over_folder` (``predictions/``, ``eval/``, ``bev_store/``), skipping what is complete; returns
+    (store, the evaluation's ``metrics_summary.json``)."""
+    folder = over_folder(run, shards)
+    summary = score_checkpoint(lambda: _checkpoint(run), shards, split, folder, steps, progress)
+    store = folder / "bev_store"
+    if not (store / "meta.json").exists():
+        device = resolve_device("auto")
+        model, cfg = load_model(_checkpoint(run), device)
+        _extract_store(model, cfg, open_reader(shards), run, store, device, progress)
+        steps.extracted += 1
+    return store, summary
 
 
 def predict_split(
