@@ -758,6 +758,13 @@ def run_pending(
 
 
 # -- the BEV stores of the detector rows -----------------------------------------------------------------------------
+def untrained_folder(det_cfg, shards: str, out: Path) -> Path:
+    """``out/det/untrained/<key>``: where :func:`untrained_bev_store` puts the store of ``det_cfg`` over ``shards``."""
+    from bsg.det.table import run_key, shards_digest
+
+    return out / "det" / "untrained" / run_key(det_cfg, shards_digest(shards))
+
+
 def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False) -> tuple[Path, bool]:
     """The BEV store of ``det_cfg``'s detector at its random initialisation (``torch.manual_seed(train.seed)``) over
     every viewpoint of ``shards``, under ``out/det/untrained/<key>``; (store path, whether it was written now)."""
@@ -765,9 +772,8 @@ def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False)
     from bsg.det.data import open_reader
     from bsg.det.extract import extract
     from bsg.det.model import build_model
-    from bsg.det.table import run_key, shards_digest
 
-    folder = out / "det" / "untrained" / run_key(det_cfg, shards_digest(shards))
+    folder = untrained_folder(det_cfg, shards, out)
     store = folder / "bev_store"
     if (store / "meta.json").exists():
         return store, False
@@ -974,22 +980,40 @@ def run_ablation(
     def digests_of(paths: dict[str, str]) -> dict[str, str]:  # a store not made yet keys by its path (dry run)
         return {k: (digest(p) if Path(p).exists() else p) for k, p in paths.items()}
 
-    # the BEV store(s) of each row, per navigator seed
+    # the BEV store(s) of each row, per navigator seed (a dry run: where they are or will be, and the detectors' state)
     det_info: dict[str, list[dict]] = {}  # row name -> per detector seed: store, run, metrics
-    if det_rows and not dry_run:
-        from bsg.det.table import Steps, complete_run, extract_over, run_key, shards_digest, variant_configs
+    if det_rows:
+        from bsg.det.table import (
+            Steps,
+            complete_run,
+            extract_over,
+            over_folder,
+            run_key,
+            shards_digest,
+            variant_configs,
+        )
 
-        steps.det = Steps()
+        if not dry_run:
+            steps.det = Steps()
         for r in det_rows:
             if r.bev == "untrained":
-                store, new = untrained_bev_store(det_base, shards, out, progress)
-                steps.untrained += int(new)
+                if dry_run:
+                    store = untrained_folder(det_base, shards, out) / "bev_store"
+                else:
+                    store, new = untrained_bev_store(det_base, shards, out, progress)
+                    steps.untrained += int(new)
                 det_info[r.name] = [{"store": str(store), "det_run": _rel(store.parent, out)}]
                 continue
             root = depth_shards if r.det.depth else (det_shards or shards)
             per = []
             for cfg in variant_configs(det_base, r.det, det_seeds):
                 run = out / "det" / "runs" / run_key(cfg, shards_digest(root))
+                if dry_run:
+                    store = (over_folder(run, shards) if det_shards is not None else run) / "bev_store"
+                    made = "made" if (store / "meta.json").exists() else "to extract"
+                    echo(f"detector {r.name} seed {cfg.train.seed}: {_rel(run, out)} ({run_state(run)}; store {made})")
+                    per.append({"store": str(store), "det_run": _rel(run, out), "det_seed": cfg.train.seed})
+                    continue
                 echo(f"detector {r.name} seed {cfg.train.seed}: {_rel(run, out)}")
                 summary = complete_run(cfg, root, run, split, steps.det, progress, store=det_shards is None)
                 entry = {
@@ -1029,8 +1053,6 @@ def run_ablation(
             elif r.bev == "store":
                 info = det_info[r.name][0]
                 row_bev = info["store"]
-            elif dry_run:
-                row_bev, info = None, {"store": f"<{r.bev} detector store, made when run>"}
             else:
                 info = det_info[r.name][i % len(det_info[r.name])]
                 row_bev = info["store"]
@@ -1088,7 +1110,7 @@ def run_ablation(
         echo(
             f"dry run: wrote {len(specs)} configs to {out / 'configs'}"
             + (f" and {len(pretrains)} pretraining configs (pretrain-<key>.yaml)" if pretrains else "")
-            + " (keys of the detector rows are final only once their stores exist)"
+            + (" (the keys of a detector row are final once its store exists)" if det_rows else "")
         )
         return {"table": table, "dry_run": True, "runs": {k: s.stores for k, s in specs.items()}}, steps
 

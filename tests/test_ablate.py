@@ -633,13 +633,22 @@ def test_det_shards_trains_the_detectors_on_another_build_and_the_navigator_read
     out, base, det = tmp_path / "ablate", load_config("nav_demo", NAV), load_det_config("det_tiny", DET)
     common = {"shards": str(built), "det_shards": str(other), "det_base": det, "only": ("Z=2",), "seeds": 1,
               "pano": stores["pano"], "bev": stores["bev"], **QUIET}  # fmt: skip
-    result, steps = run_ablation("z", base, "r2r", str(tiny_world), out, **common)
-    assert (steps.det.trained, steps.det.predicted, steps.det.extracted, steps.trained) == (1, 2, 1, 1)
-    (row,) = result["rows"]
-    (seed,) = row["per_seed"]
+    said = []
+    run_ablation("z", base, "r2r", str(tiny_world), out, **{**common, "echo": said.append}, dry_run=True)
+    assert not (out / "det").exists() and not (out / "runs").exists()  # a dry run trains and extracts nothing
     (cfg,) = variant_configs(det, DET_VARIANTS["z"][0], 1)
     run = out / "det" / "runs" / run_key(cfg, shards_digest(other))  # bsg det-table's run of it on that build
-    assert seed["det_run"] == Path(os.path.relpath(run, out)).as_posix()
+    rel = Path(os.path.relpath(run, out)).as_posix()
+    assert f"detector Z=2 seed {cfg.train.seed}: {rel} (missing; store to extract)" in said
+    result, steps = run_ablation("z", base, "r2r", str(tiny_world), out, **common)
+    assert (steps.det.trained, steps.det.predicted, steps.det.extracted, steps.trained) == (1, 2, 1, 1)
+    said.clear()
+    run_ablation("z", base, "r2r", str(tiny_world), out, **{**common, "echo": said.append}, dry_run=True)
+    assert f"detector Z=2 seed {cfg.train.seed}: {rel} (finished; store made)" in said
+    assert any("1 navigator runs, 1 distinct: 1 finished" in line for line in said)  # the store exists: final keys
+    (row,) = result["rows"]
+    (seed,) = row["per_seed"]
+    assert seed["det_run"] == rel
     over = over_folder(run, built)
     assert seed["bev_store"] == Path(os.path.relpath(over / "bev_store", out)).as_posix()
     assert not (run / "bev_store").exists()  # no store over the build it trained on: the navigator never reads it
