@@ -104,7 +104,7 @@ def transform_batch(images: torch.Tensor, K: torch.Tensor, cam2ego: torch.Tensor
     return (
         images,
         torch.from_numpy(new_K).to(K.device, K.dtype),
-        torch.from_numpy(new_cam2ego).to(K.device, cam2ego.dtype),
+        torch.from_numpy(new_cam2ego).to(cam2ego.device, cam2ego.dtype),
     )
 
 
