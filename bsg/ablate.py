@@ -98,6 +98,7 @@ class Row:
     det: object = None  # a bsg.det.table.Variant for the detector tables
     note: str = ""
     init: str = ""  # "pretrain": finetuned from a ``bsg pretrain`` run (the pretraining table)
+    probe: bool = False  # a detector table's variant the paper has no row of: runs only when named in ``--rows``
 
 
 def _paper(reverie: tuple[float, float, float], r2r: tuple[float, float], note: str = "") -> dict:
@@ -236,7 +237,7 @@ def table_rows(table: str, bev_stores: dict[str, str] | None = None) -> tuple[tu
             paper["det"] = {k: x for k, x in v.paper.items() if k in DET_METRICS}
             if v.paper.get("note"):
                 paper["note"] = "; ".join(filter(None, [paper.get("note"), v.paper["note"]]))
-        rows.append(Row(v.name, (), paper, bev="variant", det=v))
+        rows.append(Row(v.name, (), paper, bev="variant", det=v, probe=not v.paper))
     return tuple(rows), _DET_SOURCE[table]
 
 
@@ -903,7 +904,8 @@ def run_ablation(
     content of ``<table>.json``) with the step counts. ``det_base`` is the detector config of the untrained store
     (``components``) and of the detector variants (detector tables); navigator seed ``i`` reads the store of
     detector seed ``i mod det_seeds``; ``seeds_for[name]`` replaces ``seeds`` for that row (e.g. three seeds for the
-    comparison the table is about, one for the others). ``bev_stores`` (name -> BEV store): the rows of
+    comparison the table is about, one for the others); a detector table's probes (variants the paper has no row
+    of) run only when named in ``only``. ``bev_stores`` (name -> BEV store): the rows of
     ``bev-stores``, each store's detector scored on ``split`` of ``shards`` when ``shards`` is given.
     ``det_shards``: the build the detector variants train on, when it is not ``shards`` (``depth_shards`` is then its
     ``--with-depth`` build); see the module docstring. ``dry_run``:
@@ -925,7 +927,7 @@ def run_ablation(
                 f"{flag} {', '.join(sorted(unknown))}: not in table {table} "
                 f"(choose from {', '.join(r.name for r in rows)})"
             )
-    rows = tuple(r for r in rows if not only or r.name in only)
+    rows = tuple(r for r in rows if r.name in only) if only else tuple(r for r in rows if not r.probe)
     if not Path(data, "connectivity").is_dir():
         raise InputError(f"--data {data}: no connectivity folder (expected a world written by 'm3d2 synth')")
     _check_path("--pano", pano, "a panoramic store written by 'bsg extract-pano', or a DUET .hdf5 file")

@@ -112,7 +112,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override a detector config field for every detector (repeatable)",
     )
-    parser.add_argument("--rows", nargs="+", default=(), metavar="NAME", help="only these rows (default all)")
+    parser.add_argument(
+        "--rows",
+        nargs="+",
+        default=(),
+        metavar="NAME",
+        help="only these rows (default all, but a detector table's probes, its variants the paper has no row of, "
+        "run only when named)",
+    )
     parser.add_argument("--split", default="val_unseen", choices=SPLITS, help="split to score (default val_unseen)")
     parser.add_argument(
         "--instructions",

@@ -113,6 +113,8 @@ def test_tables_hold_the_papers_rows():
     assert {r.name: r.paper.get("r2r", {}).get("sr") for r in targets} == {"OBB": 0.74, "AABB": 0.73,
                                                                           "OBB, sincos4": None}  # fmt: skip
     assert targets[2].det.overrides == ("model.box_mode=obb", "model.yaw_code=sincos4")
+    assert [r.probe for r in models] == [False, False, False, True] and [r.probe for r in targets] == [0, 0, 1]
+    assert not any(r.probe for name in TABLES if name != "bev-stores" for r in table_rows(name)[0] if not r.det)
     assert "AABB annotations" in targets[1].paper["note"]
 
 
@@ -614,6 +616,18 @@ def test_z_table_retrains_the_detector_per_variant(tiny_world, built, stores, tm
     _, steps = run_ablation("z", base, "reverie", str(tiny_world), out, shards=str(built), det_base=det,
                             only=("Z=2", "Z=4"), seeds=1, **stores, **QUIET)  # fmt: skip
     assert (steps.det.trained, steps.det.predicted, steps.trained, steps.navigated) == (0, 0, 0, 0)
+
+
+def test_a_detector_tables_probes_run_only_when_named(tiny_world, built, stores, tmp_path):
+    """The paper's rows by default: ``OBB, sincos4`` (no row in the paper) is planned only when --rows names it."""
+    base, det = load_config("nav_demo", NAV), load_det_config("det_tiny", DET)
+    common = {"shards": str(built), "det_base": det, "seeds": 1, "dry_run": True, **stores}
+    for only, planned in (((), ["OBB", "AABB"]), (("OBB, sincos4",), ["OBB, sincos4"])):
+        said = []
+        run_ablation("targets", base, "r2r", str(tiny_world), tmp_path / "a", only=only, echo=said.append, **common)
+        assert [line.split(" seed ")[0].removeprefix("detector ") for line in said if line.startswith("detector ")] \
+            == planned, said  # fmt: skip
+        assert f"targets: {len(planned)} rows x 1 seed = {len(planned)} navigator runs" in "\n".join(said)
 
 
 def test_det_shards_trains_the_detectors_on_another_build_and_the_navigator_reads_them_over_its_own(
