@@ -113,7 +113,8 @@ def test_tables_hold_the_papers_rows():
     assert {r.name: r.paper.get("r2r", {}).get("sr") for r in targets} == {"OBB": 0.74, "AABB": 0.73,
                                                                           "OBB, sincos4": None}  # fmt: skip
     assert targets[2].det.overrides == ("model.box_mode=obb", "model.yaw_code=sincos4")
-    assert [r.probe for r in models] == [False, False, False, True] and [r.probe for r in targets] == [0, 0, 1]
+    assert [r.probe for r in models] == [False, False, False, True]  # the probes: variants without a paper row
+    assert [r.probe for r in targets] == [False, False, True]
     assert not any(r.probe for name in TABLES if name != "bev-stores" for r in table_rows(name)[0] if not r.det)
     assert "AABB annotations" in targets[1].paper["note"]
 
