@@ -98,7 +98,11 @@ class Row:
     det: object = None  # a bsg.det.table.Variant for the detector tables
     note: str = ""
     init: str = ""  # "pretrain": finetuned from a ``bsg pretrain`` run (the pretraining table)
-    probe: bool = False  # a detector table's variant the paper has no row of: runs only when named in ``--rows``
+
+    @property
+    def probe(self) -> bool:
+        """A detector table's variant the paper has no row of: it runs only when ``--rows`` names it."""
+        return self.det is not None and not self.det.paper
 
 
 def _paper(reverie: tuple[float, float, float], r2r: tuple[float, float], note: str = "") -> dict:
@@ -237,7 +241,7 @@ def table_rows(table: str, bev_stores: dict[str, str] | None = None) -> tuple[tu
             paper["det"] = {k: x for k, x in v.paper.items() if k in DET_METRICS}
             if v.paper.get("note"):
                 paper["note"] = "; ".join(filter(None, [paper.get("note"), v.paper["note"]]))
-        rows.append(Row(v.name, (), paper, bev="variant", det=v, probe=not v.paper))
+        rows.append(Row(v.name, (), paper, bev="variant", det=v))
     return tuple(rows), _DET_SOURCE[table]
 
 
