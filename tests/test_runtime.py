@@ -25,13 +25,15 @@ def test_precision_choice(monkeypatch):
     assert precision.resolve_amp(True, cpu)[0] is True
     assert precision.resolve_amp(False, cpu)[0] is False
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
-    use, why = precision.resolve_amp("auto", cpu)
+    use, why = precision.resolve_amp("fastest", cpu)
     assert use is False and "no native bfloat16" in why  # emulated bfloat16 is never chosen
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: True)
     monkeypatch.setattr(precision, "probe_speedup", lambda device: 1.4)
-    assert precision.resolve_amp("auto", cpu)[0] is True
+    assert precision.resolve_amp("fastest", cpu)[0] is True
+    use, why = precision.resolve_amp("auto", cpu)  # the default: float32 on any CPU, native bfloat16 or not
+    assert use is False and "every CPU kind" in why
     monkeypatch.setattr(precision, "probe_speedup", lambda device: 0.98)
-    assert precision.resolve_amp("auto", cpu)[0] is False
+    assert precision.resolve_amp("fastest", cpu)[0] is False
 
 
 def test_probe_measures_both_precisions():
@@ -40,7 +42,8 @@ def test_probe_measures_both_precisions():
 
 def test_amp_field_accepts_auto_and_rejects_other_strings():
     assert load_config("det_tiny", ["train.amp=auto"]).train.amp == "auto"
-    with pytest.raises(InputError, match="true, false or auto"):
+    assert load_config("det_tiny", ["train.amp=fastest"]).train.amp == "fastest"
+    with pytest.raises(InputError, match="true, false, auto or fastest"):
         load_config("det_tiny", ["train.amp=fast"])
 
 

@@ -40,4 +40,5 @@ train:
   log_every: 20
   eval_every: 250
   ckpt_every: 250
-  amp: auto                    # bfloat16 autocast where the CPU runs it natively and faster (1.25x on AVX-512 BF16 / AMX), else float32 (bsg.runtime.precision)
+  amp: auto                    # bfloat16 autocast on a GPU, float32 on every CPU (the same numbers on any CPU kind);
+                               # fastest: also a CPU's native bfloat16 where a probe shows it faster (bsg.runtime.precision)

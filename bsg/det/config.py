@@ -178,8 +178,9 @@ class TrainConfig:
     ckpt_every: int = 1000
     seed: int = 0
     device: str = "auto"  # auto | cpu | cuda
-    amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, or auto
-    #   (bfloat16 only where the device runs it natively and a short probe shows it faster: bsg.runtime.precision)
+    amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, auto (a GPU's
+    #   bfloat16, float32 on any CPU) or fastest (also a CPU's native bfloat16 when a probe shows it faster):
+    #   bsg.runtime.precision
     max_minutes: float = 0.0  # wall-clock budget: stop at max_steps or after this many minutes of training (0: off)
     select_metric: str = "mAP@0.25"  # best.pt maximises this val metric (val loss when m3d2 eval is missing)
 
@@ -187,7 +188,7 @@ class TrainConfig:
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
             _check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
         _check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
-        _check(self.amp in (True, False, "auto"), "train.amp", "true, false or auto")
+        _check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
         _check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
 
 

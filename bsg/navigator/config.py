@@ -143,7 +143,7 @@ class TrainConfig:
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
             check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
         check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
-        check(self.amp in (True, False, "auto"), "train.amp", "true, false or auto")
+        check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
         check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
         check(self.threads >= 0, "train.threads", ">= 0 (0: torch's default)")
 

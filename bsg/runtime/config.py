@@ -19,6 +19,7 @@ import yaml
 from m3d2.errors import FormatError, InputError
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+AMP_SETTINGS = (True, False, "auto", "fastest")  # what train.amp accepts (bsg.runtime.precision resolves it)
 
 
 def check(ok: bool, where: str, expected: str) -> None:
