@@ -22,8 +22,6 @@ from pathlib import Path
 
 import torch
 
-from bsg.runtime.config import AMP_SETTINGS
-
 NATIVE_BF16_FLAGS = ("avx512_bf16", "amx_bf16")
 
 
@@ -75,8 +73,6 @@ def resolve_amp(setting, device: torch.device) -> tuple[bool, str]:
     """(use bfloat16 autocast, why) for ``train.amp`` = True, False, ``"auto"`` or ``"fastest"`` on ``device``."""
     if setting is True or setting is False:
         return setting, "set in the config"
-    if setting not in AMP_SETTINGS:
-        raise ValueError(f"train.amp: {setting!r}, expected one of {AMP_SETTINGS}")
     if device.type == "cuda":
         ok = torch.cuda.is_bf16_supported()
         return ok, f"{setting}: the GPU " + ("supports bfloat16" if ok else "lacks bfloat16")
