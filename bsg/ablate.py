@@ -615,6 +615,14 @@ def scored_name(split: str, instructions: str = "given") -> str:
     return split if instructions == "given" else f"{split}-{instructions}"
 
 
+def _unscorable(run: Path, split: str) -> InputError:
+    """The error of a finished run that must navigate ``split`` but holds no checkpoint."""
+    return InputError(
+        f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
+        "cannot be scored; remove the folder to retrain it"
+    )
+
+
 def complete_nav_run(
     spec: NavRun,
     data: str,
@@ -669,10 +677,7 @@ def complete_nav_run(
         from bsg.nav.submission import write_submission
 
         if not ckpt.exists():
-            raise InputError(
-                f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
-                "cannot be scored; remove the folder to retrain it"
-            )
+            raise _unscorable(run, split)
 
         stores = open_stores(spec.stores.get("bev"), spec.stores.get("pano"), spec.stores.get("objects"))
         threads = torch.get_num_threads()
@@ -739,6 +744,11 @@ def run_pending(
     results, steps = {}, NavSteps()
     name = scored_name(split, instructions)
     todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{name}.json").exists()]
+    for s in todo:  # before anything is scored: one unscorable record would stop the table half done
+        run = out / "runs" / s.key
+        if run_state(run) == "finished" and not (run / "submission" / f"{name}.json").exists():
+            if not checkpoint_of(run).exists():
+                raise _unscorable(run, split)
     for s in specs:
         if s not in todo:
             results[s.key], _ = complete_nav_run(s, data, dataset, out, split, instructions=instructions)

@@ -374,6 +374,25 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
         run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
 
 
+def test_an_unscorable_record_stops_the_table_before_any_run_is_scored(tiny_world, stores, tmp_path):
+    """Restored records without checkpoints cannot navigate a new split: the error comes before the scorable runs
+    beside them are navigated, so nothing is left half done."""
+    import shutil
+
+    torch.set_num_threads(1)
+    base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
+    run = dict(seeds=2, only=("w/ BEV updating",), **stores, **QUIET)
+    first, _ = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", **run)
+    scorable, bare = first["rows"][0]["runs"]  # in the order the runs are completed
+    export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", tmp_path / "docs")
+    shutil.copytree(tmp_path / "docs" / "runs", tmp_path / "b" / "runs")
+    shutil.copy(tmp_path / "a" / scorable / "best.pt", tmp_path / "b" / scorable / "best.pt")
+    with pytest.raises(InputError, match=f"{bare.split('/')[-1]}: finished but has no best.pt or last.pt"):
+        run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
+    assert not (tmp_path / "b" / scorable / "eval" / "test.json").exists()
+    assert not (tmp_path / "b" / scorable / "submission").exists()
+
+
 def test_shuffled_instructions_score_the_finished_runs_into_their_own_files(tiny_world, stores, tmp_path, monkeypatch,
                                                                           capsys):  # fmt: skip
     """``--instructions shuffled``: the trained runs navigate again with other paths' instructions (the vision-only
