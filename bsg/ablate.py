@@ -746,9 +746,9 @@ def run_pending(
     todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{name}.json").exists()]
     for s in todo:  # before anything is scored: one unscorable record would stop the table half done
         run = out / "runs" / s.key
-        if run_state(run) == "finished" and not (run / "submission" / f"{name}.json").exists():
-            if not checkpoint_of(run).exists():
-                raise _unscorable(run, split)
+        scored = (run / "submission" / f"{name}.json").exists()
+        if run_state(run) == "finished" and not scored and not checkpoint_of(run).exists():
+            raise _unscorable(run, split)
     for s in specs:
         if s not in todo:
             results[s.key], _ = complete_nav_run(s, data, dataset, out, split, instructions=instructions)
