@@ -17,7 +17,7 @@ With ``--decoders global deformable deformable+image`` every forward row is repe
 cross-attention to the BEV: ``model.decoder_attention``, and ``model.decoder_image_attention``), with its ratios
 to the global one; the default is today's, the deformable decoder alone.
 
-    .venv/bin/python bench/bench_det.py [--device cpu|cuda] [--reps N] [--views bevformer lss bevdepth]
+    .venv/bin/python bench/bench_det.py [--device auto|cpu|cuda|cuda:N] [--reps N] [--views bevformer lss bevdepth]
         [--decoders global deformable deformable+image] [--skip-paper] [--skip-train]
 """
 
@@ -40,6 +40,8 @@ from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
 from bsg.det.predict import to_device
 from bsg.det.toy import ToyReader, horizontal_rig
+from bsg.runtime.distributed import add_device_argument, resolve_device
+from m3d2.errors import InputError
 
 
 class ToyDepthReader(ToyReader):
@@ -217,7 +219,7 @@ DECODERS = {
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    add_device_argument(parser)
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--views", nargs="+", choices=VIEWS, default=list(VIEWS), help="view transformers to run")
     parser.add_argument("--decoders", nargs="+", choices=list(DECODERS), default=["deformable"],
@@ -225,7 +227,10 @@ def main() -> None:
     parser.add_argument("--skip-paper", action="store_true", help="skip the paper-sized model at 1280x1024")
     parser.add_argument("--skip-train", action="store_true", help="skip the train-step timings")
     args = parser.parse_args()
-    device = torch.device(args.device)
+    try:
+        device = resolve_device(args.device)
+    except InputError as e:
+        parser.error(str(e))
     gemm = matmul_rate(device)
     print(f"device {device}, {torch.get_num_threads()} threads; dense fp32 matmul (2048^3): {gemm / 1e9:.1f} GFLOP/s")
     print(

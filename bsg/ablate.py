@@ -64,11 +64,13 @@ import numpy as np
 import torch
 
 from bsg.det.config import key_dict
+from bsg.features.store import read_meta
 from bsg.nav.data import get_spec
 from bsg.navigator.config import NavConfig, apply_overrides, to_dict, to_yaml
 from bsg.navigator.engine import train as train_nav
 from bsg.navigator.navigate import navigate
-from bsg.navigator.stores import open_stores
+from bsg.navigator.stores import match_checkpoint, open_stores
+from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, update_json, write_json, write_table_files
@@ -298,7 +300,9 @@ def store_identity(path: str | os.PathLike) -> str:
 
 def _description(store: Path) -> bytes:
     """A store folder's ``meta.json`` without the :data:`PROVENANCE_FIELDS`, as canonical JSON bytes."""
-    meta = json.loads((store / "meta.json").read_text())
+    if not (store / "meta.json").is_file():
+        raise InputError(f"{store}: not a store folder (no meta.json)")
+    meta = read_meta(store)
     if isinstance(meta.get("config"), dict):  # the detector's config (bsg.det.config.KEY_NEUTRAL)
         meta["config"] = key_dict(meta["config"])
     return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
@@ -689,7 +693,7 @@ def complete_nav_run(
                 split,
                 stores,
                 16,
-                resolve_device(spec.cfg.train.device),
+                resolve_device(spec.cfg.train.device, "train.device"),
                 instructions=instructions,
             )
         finally:
@@ -803,7 +807,7 @@ def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False)
         },
     )
     torch.manual_seed(det_cfg.train.seed)
-    device = resolve_device(det_cfg.train.device)
+    device = resolve_device(det_cfg.train.device, "detector train.device")
     model = build_model(det_cfg).to(device).eval()
     reader = open_reader(shards)
     extract(
@@ -846,6 +850,21 @@ def score_store_detector(store: Path, digest: str, shards: str, split: str, out:
     folder = out / "det" / "stores" / digest[:16]
     summary = score_checkpoint(lambda: store_checkpoint(store), shards, split, folder, steps, progress)
     return {"det_run": _rel(folder, out), "det": {k: float(summary[k]) for k in DET_METRICS}}
+
+
+def check_restored_runs(specs: dict[str, NavRun], pretrains: dict[str, tuple], out: Path) -> None:
+    """Before any work: every store of the table opens (its meta against its arrays), and every run or pretraining
+    that holds a checkpoint matches the stores it continues or is scored with (:func:`match_checkpoint`)."""
+    opened: dict[tuple, object] = {}
+    folders = [(out / "runs" / key, spec.stores, "nav") for key, spec in specs.items()]
+    folders += [(folder, paths, "pretrain") for _, paths, folder, _ in pretrains.values()]
+    for folder, paths, kind in folders:
+        key = tuple(sorted(paths.items()))
+        if key not in opened:
+            opened[key] = open_stores(paths.get("bev"), paths.get("pano"), paths.get("objects"))
+        last = folder / "last.pt"
+        if last.is_file():
+            match_checkpoint(opened[key], load_checkpoint(last, kind=kind), f"the run {_rel(folder, out)}", last)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -976,6 +995,11 @@ def run_ablation(
         raise InputError(
             f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
         )
+    if not dry_run:  # a dry run writes the configs for another machine
+        configs = {"train.device": base, "detector train.device": det_base, "pretraining train.device": pre_base}
+        for what, cfg in configs.items():
+            if cfg is not None:
+                resolve_device(cfg.train.device, what)
     out = Path(out)
     steps = NavSteps()
     world = world_digest(data, dataset)
@@ -1130,6 +1154,7 @@ def run_ablation(
         )
         return {"table": table, "dry_run": True, "runs": {k: s.stores for k, s in specs.items()}}, steps
 
+    check_restored_runs(specs, pretrains, out)
     for n, (pre_cfg, pre_paths, folder, pre_inputs) in enumerate(pretrains.values(), 1):
         echo(f"pretraining {n}/{len(pretrains)} (seed {pre_cfg.train.seed}): {_rel(folder, out)} ({run_state(folder)})")
         world_now = world_id() if run_state(folder) != "finished" else ""  # the identity, only when it trains

@@ -130,6 +130,7 @@ def test_changed_input_or_output_rebuilds_that_scan(built, build_world, tmp_path
     assert (out / "mcap" / f"{scans[1]}.mcap").read_bytes() == (built / "mcap" / f"{scans[1]}.mcap").read_bytes()
 
 
+@pytest.mark.timeout(120)  # a safety net: the pool's shutdown is bounded (m3d2.build.lifeline.stop_pool)
 def test_a_dead_worker_fails_its_scan_and_the_build_goes_on(build_world, tmp_path, monkeypatch):
     import m3d2.build.runner as runner
 

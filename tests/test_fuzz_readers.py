@@ -100,6 +100,22 @@ def mutated(draw, data: bytes) -> bytes:
     return bytes(out)
 
 
+def _fuzz_file(path: Path, data: bytes, read, examples: int) -> None:
+    """``read()`` after ``path`` is overwritten by each mutation of ``data``: only the project's one-line errors."""
+
+    @settings(max_examples=examples, derandomize=True, deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(mutated(data))
+    def check(blob):
+        path.write_bytes(blob)
+        try:
+            read()
+        except (FormatError, InputError) as e:
+            assert "\n" not in str(e)
+
+    check()
+
+
 def _fuzz_reader(name: str, examples: int) -> None:
     read = _readers()[name]
     file_name, data = VALID[name]
@@ -107,18 +123,7 @@ def _fuzz_reader(name: str, examples: int) -> None:
         path = Path(tmp) / file_name
         path.write_bytes(data)
         read(path)  # the seed itself is valid
-
-        @settings(max_examples=examples, derandomize=True, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))
-        @given(mutated(data))
-        def check(blob):
-            path.write_bytes(blob)
-            try:
-                read(path)
-            except (FormatError, InputError) as e:
-                assert "\n" not in str(e)
-
-        check()
+        _fuzz_file(path, data, lambda: read(path), examples)
 
 
 @pytest.mark.parametrize("name", sorted(VALID))
@@ -179,3 +184,90 @@ def test_cli_entry_points_exit_cleanly(tmp_path, capsys):
 @pytest.mark.slow
 def test_cli_entry_points_exit_cleanly_long(tmp_path, capsys):
     _fuzz_cli(tmp_path, examples=2000)
+
+
+# -- feature stores: one file of a valid store mutated, then the store opened and every key read ----------------------
+STORE_FILES = {
+    "pano": ("meta.json", "index.parquet", "features.npy", "angles.npy"),
+    "bev": ("meta.json", "cell_centres.npy"),
+    "objects": ("meta.json", "offsets.npy", "class_ids.npy"),
+}
+
+
+def _write_store(kind: str, root: Path) -> None:
+    from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
+
+    keys = [("s", "a"), ("s", "b"), ("t", "c")]
+    if kind == "pano":
+        write_pano_store(root, keys, [np.ones((3, 18, 4))], np.zeros((3, 18, 2)), "float16", {"views": 18})
+    elif kind == "bev":
+        write_bev_store(root, keys, [np.ones((3, 4, 2))], np.zeros((4, 2)), "float32",
+                        {"grid": {"bev_h": 2, "bev_w": 2}})
+    else:
+        items = [ViewpointObjects(np.ones((n, 3)), np.arange(n), np.zeros((n, 2)), np.full(n, -1)) for n in (2, 0, 1)]
+        write_object_store(root, keys, items, "float32", {})
+
+
+def _open_and_read(kind: str, root: Path) -> None:
+    from bsg.features import BevStore, ObjectStore, PanoStore
+
+    store = {"pano": PanoStore, "bev": BevStore, "objects": ObjectStore}[kind](root)
+    for key in store.keys():
+        np.asarray(store.get(*key)).sum()
+        if kind == "pano":
+            np.asarray(store.angles(*key)).sum()
+        if kind == "objects":
+            [np.asarray(a).sum() for a in store.objects(*key)]
+
+
+def _fuzz_store(kind: str, name: str, examples: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "store"
+        _write_store(kind, root)
+        _open_and_read(kind, root)  # the seed itself is valid
+        path = root / name
+        _fuzz_file(path, path.read_bytes(), lambda: _open_and_read(kind, root), examples)
+
+
+STORE_CASES = [(kind, name) for kind, names in STORE_FILES.items() for name in names]
+
+
+@pytest.mark.parametrize(("kind", "name"), STORE_CASES)
+def test_store_readers_raise_only_format_errors(kind, name):
+    _fuzz_store(kind, name, examples=40)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("kind", "name"), STORE_CASES)
+def test_store_readers_raise_only_format_errors_long(kind, name):
+    _fuzz_store(kind, name, examples=2000)
+
+
+def _fuzz_duet(examples: int) -> None:
+    h5py = pytest.importorskip("h5py")
+    from bsg.features import DuetPanoStore
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "duet.h5"
+        with h5py.File(path, "w") as f:
+            for vp in (corpus.VP, corpus.VP[::-1]):
+                f[f"{corpus.SCAN}_{vp}"] = np.ones((36, 4), np.float32)
+                f[f"{corpus.SCAN}_{vp}"].attrs["heading"] = 0.5
+
+        def read():
+            store = DuetPanoStore(path)
+            for key in store.keys():
+                store.get(*key).sum()
+            store.close()
+
+        read()  # the seed itself is valid
+        _fuzz_file(path, path.read_bytes(), read, examples)
+
+
+def test_duet_reader_raises_only_format_errors():
+    _fuzz_duet(examples=60)
+
+
+@pytest.mark.slow
+def test_duet_reader_raises_only_format_errors_long():
+    _fuzz_duet(examples=2000)

@@ -23,6 +23,7 @@ print(bsg.__file__)
 print(annotations_dir())
 print(len(load_classes()), load_classes()[0].name, len(load_scan_splits()))
 print(importlib.resources.files('bsg.configs').joinpath('det_demo.yaml').is_file())
+print(importlib.resources.files('bsg.navigator').joinpath('foxglove_layout.json').is_file())
 """
 
 
@@ -48,8 +49,9 @@ def test_wheel_installed_in_a_fresh_venv_loads_the_annotations(tmp_path):
     (site / "deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
     out = subprocess.run([python, "-c", CHECK], check=True, capture_output=True, text=True, cwd=tmp_path,
                          env={"PATH": "/usr/bin:/bin"}).stdout.splitlines()
-    m3d2_file, bsg_file, folder, counts, configs = out
+    m3d2_file, bsg_file, folder, counts, configs, layout = out
     assert Path(m3d2_file).is_relative_to(site) and Path(bsg_file).is_relative_to(site)
     assert Path(folder) == site / "m3d2" / "_annotations"
     assert counts == "17 chair 90" and configs == "True"
+    assert layout == "True"  # the Foxglove layout of navigate --record
     assert (env_dir / "bin" / "m3d2").is_file()  # console scripts installed

@@ -177,7 +177,7 @@ class TrainConfig:
     eval_every: int = 5000
     ckpt_every: int = 1000
     seed: int = 0
-    device: str = "auto"  # auto | cpu | cuda
+    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps (bsg.runtime.distributed.resolve_device)
     amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, auto (a GPU's
     #   bfloat16, float32 on any CPU) or fastest (also a CPU's native bfloat16 when a probe shows it faster):
     #   bsg.runtime.precision
@@ -187,7 +187,7 @@ class TrainConfig:
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
             _check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
-        _check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
+        _check(runtime_config.is_device_name(self.device), "train.device", runtime_config.DEVICE_FORMS)
         _check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
         _check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
 

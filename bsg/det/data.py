@@ -18,6 +18,7 @@ from torch.utils.data import Dataset
 from bsg.det.augment import GeometricAugment
 from bsg.det.boxes import axis_aligned, encode_boxes
 from bsg.det.depth_loss import DepthTargets, build_depth_targets, depth_off, depth_user, uses_depth
+from bsg.runtime.worker_errors import one_line_errors
 from m3d2.errors import FormatError, InputError
 
 
@@ -61,6 +62,8 @@ class DetectionDataset(Dataset):
     engine calls :meth:`set_epoch` before each epoch's loader iterator (worker processes copy the dataset then).
     ``depth_targets`` (BEVDepth or ``model.dense_depth_aux`` training) also reads the depth images and adds
     ``depth_target`` (6, Hf, Wf) int64 (:class:`bsg.det.depth_loss.DepthTargets`, mirrored with the images).
+    An image that does not decode raises FormatError naming it (in a DataLoader worker, a
+    :class:`~bsg.runtime.worker_errors.WorkerInputError` with the same message).
     """
 
     def __init__(
@@ -84,6 +87,7 @@ class DetectionDataset(Dataset):
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
+    @one_line_errors
     def __getitem__(self, i: int) -> dict:
         scan, vp = self.keys[i]
         depth = {"depth": True} if self.depth_targets is not None else {}  # readers without depth take no flag

@@ -29,6 +29,7 @@ from bsg.runtime.run import git_revision, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.schedule import warmup_cosine_scheduler
 from bsg.runtime.trainer import NonFiniteLoss, Schedule, Trainer, Validation
+from bsg.runtime.worker_errors import loader_batches
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
 
@@ -54,7 +55,7 @@ def evaluate(model, criterion, weights, loader, device, topk: int, yaw_code: str
     model.eval()
     sums: dict[str, float] = {}
     results, batches = [], 0
-    for batch in loader:
+    for batch in loader_batches(loader):
         b = to_device(batch, device)
         out = model(b["K"], b["cam2ego"], images=b["images"])
         terms = criterion(out, b["targets"], across_ranks=False)
@@ -83,7 +84,7 @@ class DetTask:
                 self.epoch, offset = divmod(step, self.steps_per_epoch)
                 self.sampler.set_epoch(self.epoch, offset * self.cfg.train.batch_size)
                 self.train_ds.set_epoch(self.epoch)  # before the iterator: worker processes copy the dataset then
-                self._batches = iter(self.loader)
+                self._batches = loader_batches(self.loader)
             try:
                 return next(self._batches)
             except StopIteration:
@@ -140,7 +141,7 @@ def train(
     best.pt is chosen by validation loss. ``stop_after`` ends the run after that many steps (as an
     interruption would) with a checkpoint, for resume tests. Under ``torchrun`` every process calls this.
     """
-    device = resolve_device(cfg.train.device)
+    device = resolve_device(cfg.train.device, "train.device")
     info = init_distributed(device)
     out = Path(out_dir)
     if not resume and (out / "last.pt").exists():

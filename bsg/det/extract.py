@@ -19,8 +19,9 @@ from bsg.det.config import to_dict
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.predict import to_device
 from bsg.features.bev import write_bev_store
-from bsg.runtime.distributed import resolve_device
+from bsg.runtime.distributed import add_device_argument, resolve_device
 from bsg.runtime.run import bar_interval, git_revision, provenance_path
+from bsg.runtime.worker_errors import loader_batches
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
 
@@ -29,7 +30,8 @@ from m3d2.errors import InputError
 def bev_batches(model, loader, device, progress: bool = True):
     """Yield (b, Q, D) float32 numpy BEV features, batch by batch, in the loader's order."""
     model.eval()
-    for batch in tqdm(loader, desc="extract-bev", disable=not progress, leave=False, mininterval=bar_interval()):
+    for batch in tqdm(loader_batches(loader), desc="extract-bev", total=len(loader), disable=not progress,
+                      leave=False, mininterval=bar_interval()):
         b = to_device(batch, device)
         yield model.encode_bev(b["K"], b["cam2ego"], images=b["images"]).float().cpu().numpy()
 
@@ -70,9 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--out", required=True, help="output store folder")
     parser.add_argument("--split", choices=SPLITS, default=None, help="only this split (default: every viewpoint)")
     parser.add_argument("--float16", action="store_true", help="store float16 (half the size)")
-    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per forward pass (default 4)")
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
-    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    add_device_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

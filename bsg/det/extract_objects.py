@@ -42,6 +42,7 @@ from bsg.det.extract_pano import prepare
 from bsg.features.objects import ViewpointObjects, write_object_store
 from bsg.features.pano import axis_angles
 from bsg.runtime.run import bar_interval, provenance_path
+from bsg.runtime.worker_errors import loader_batches, one_line_errors
 from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points
@@ -147,6 +148,7 @@ class ObjectViews(Dataset):
     def __len__(self) -> int:
         return len(self.keys)
 
+    @one_line_errors
     def __getitem__(self, i: int) -> dict:
         s = self.reader.sample(*self.keys[i], images=True)
         images, K = resize_views(np.asarray(s.images), s.K, self.image_size)
@@ -182,7 +184,8 @@ def viewpoint_objects(fmaps: torch.Tensor, item: dict, image_size: tuple[int, in
 @torch.no_grad()
 def object_items(encoder, loader, device, image_size, progress: bool = True):
     """Yield one :class:`ViewpointObjects` per viewpoint, in the loader's order, one backbone call per batch."""
-    for items in tqdm(loader, desc="extract-objects", disable=not progress, leave=False, mininterval=bar_interval()):
+    for items in tqdm(loader_batches(loader), desc="extract-objects", total=len(loader), disable=not progress,
+                      leave=False, mininterval=bar_interval()):
         images = torch.stack([it["images"] for it in items]).to(device)  # (B, 6, 3, H, W)
         B, C = images.shape[:2]
         fmaps = encoder(images.flatten(0, 1)).float()

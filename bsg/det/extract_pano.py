@@ -1,7 +1,7 @@
 """``bsg extract-pano``: the 18 raw views of every viewpoint through an image backbone, pooled, into a pano store.
 
     bsg extract-pano --ckpt RUN/best.pt --shards BUILD [--scans V1_SCANS] -o pano_store/ [--float16]
-                     [--batch-size B] [--workers W] [--device auto|cpu|cuda] [--timm NAME [--timm-pretrained]]
+                     [--batch-size B] [--workers W] [--device DEVICE] [--timm NAME [--timm-pretrained]]
 
 For each viewpoint of the build: the 18 colour JPEGs ``<vp>_i<camera>_<yaw>.jpg`` of the panorama (camera 0..2 =
 up / horizontal / down, yaw 0..5; view ``v = camera * 6 + yaw``) with their poses from the scan's ``.conf``, resized
@@ -26,8 +26,9 @@ from tqdm import tqdm
 
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD
 from bsg.features.pano import camera_angles, write_pano_store
-from bsg.runtime.distributed import resolve_device
+from bsg.runtime.distributed import add_device_argument, resolve_device
 from bsg.runtime.run import bar_interval, git_revision, provenance_path
+from bsg.runtime.worker_errors import loader_batches, one_line_errors
 from m3d2.annotations import SPLITS
 from m3d2.errors import FormatError, InputError
 from m3d2.geometry import opengl_to_opencv
@@ -128,6 +129,7 @@ class PanoImages(Dataset):
     def __len__(self) -> int:
         return len(self.paths)
 
+    @one_line_errors
     def __getitem__(self, i: int) -> torch.Tensor:
         images = np.stack([resize_image(read_color(p), self.image_size) for p in self.paths[i]])
         return torch.from_numpy(np.ascontiguousarray(images.transpose(0, 3, 1, 2)))
@@ -136,7 +138,8 @@ class PanoImages(Dataset):
 @torch.no_grad()
 def pano_batches(encoder: ImageEncoder, loader, device, progress: bool = True):
     """Yield (b, 18, D) float32 numpy features (global average of each view's feature map), batch by batch."""
-    for images in tqdm(loader, desc="extract-pano", disable=not progress, leave=False, mininterval=bar_interval()):
+    for images in tqdm(loader_batches(loader), desc="extract-pano", total=len(loader), disable=not progress,
+                       leave=False, mininterval=bar_interval()):
         B, V = images.shape[:2]
         f = encoder(images.to(device).flatten(0, 1))  # (B*V, D, Hf, Wf)
         yield f.float().mean(dim=(2, 3)).view(B, V, -1).cpu().numpy()
@@ -165,7 +168,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--float16", action="store_true", help="store float16 (half the size)")
     parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per backbone batch")
     parser.add_argument("--workers", type=int, default=2, help="image-decoding worker processes")
-    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    add_device_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--timm", default=None, metavar="NAME", help="a timm model by name instead of the "
                         "detector's backbone (needs pip install '.[timm]')")

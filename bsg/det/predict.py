@@ -27,8 +27,9 @@ from bsg.det.checkpoint import load_model
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.postprocess import Detections, postprocess
 from bsg.det.tta import TestTimeAugment, fuse, to_ego, transform_batch
-from bsg.runtime.distributed import resolve_device
+from bsg.runtime.distributed import add_device_argument, resolve_device
 from bsg.runtime.run import bar_interval
+from bsg.runtime.worker_errors import loader_batches
 from m3d2.annotations import SPLITS, class_names
 from m3d2.errors import InputError
 from m3d2.eval import predictions as m3d2_predictions
@@ -86,7 +87,8 @@ def predict(
     ``tta``, every pass's ``topk`` detections fused into ``topk``."""
     model.eval()
     results = []
-    for batch in tqdm(loader, desc="predict", disable=not progress, leave=False, mininterval=bar_interval()):
+    for batch in tqdm(loader_batches(loader), desc="predict", total=len(loader), disable=not progress, leave=False,
+                      mininterval=bar_interval()):
         b = to_device(batch, device)
         if tta is None or not tta.active:
             out = model(b["K"], b["cam2ego"], images=b["images"])
@@ -115,13 +117,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topk", type=int, default=None, help="detections per viewpoint (default: model.topk, 50)")
     parser.add_argument("--min-score", type=float, default=0.0, help="drop detections scoring below this")
     test_time.add_arguments(parser)
-    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per forward pass (default 4)")
     parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
-    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    add_device_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
+    device = None if args.prior else resolve_device(args.device)
     reader = open_reader(args.shards, args.scans)
     keys = reader.keys(split=args.split)
     if not keys:
@@ -133,7 +136,6 @@ def run(args: argparse.Namespace) -> int:
         prior = prior_from_reader(reader, "train", topk=args.topk or 50)
         results = [(key, prior) for key in keys]
     else:
-        device = resolve_device(args.device)
         model, cfg = load_model(args.ckpt, device)
         ds = build_dataset(cfg, reader, keys, filter_to_range=False)
         loader = DataLoader(ds, args.batch_size, shuffle=False, num_workers=args.workers, collate_fn=collate)

@@ -126,8 +126,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--preds", help="predictions table written by 'bsg predict'")
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
     parser.add_argument("--scans", metavar="DIR", help="where the source v1/scans folder is now, when it moved")
-    parser.add_argument("--scan", required=True)
-    parser.add_argument("--viewpoint", required=True)
+    parser.add_argument("--scan", required=True, help="scan id of the viewpoint to draw")
+    parser.add_argument("--viewpoint", required=True, help="viewpoint id (panorama) to draw")
     parser.add_argument("--min-score", type=float, default=0.3, help="draw predictions scoring at least this")
     parser.add_argument("-o", "--out", required=True, help="output PNG")
 

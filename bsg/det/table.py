@@ -200,7 +200,7 @@ def complete_run(
     stored = not store or (bev_store / "meta.json").exists()
     evaluated = _evaluated(eval_dir) and (cfg.model.box_mode != "aabb" or _evaluated(aabb_dir))
     if not (preds.exists() and evaluated and stored):
-        device = resolve_device(cfg.train.device)
+        device = resolve_device(cfg.train.device, "train.device")
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
         if not preds.exists():
@@ -345,6 +345,7 @@ def run_table(
         raise InputError(
             f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
         )
+    resolve_device(base.train.device, "train.device")  # before the first of many runs
     out, steps, rows = Path(out), Steps(), []
     digests: dict[str, str] = {}
     for i, v in enumerate(variants, 1):

@@ -16,6 +16,8 @@ from bsg.det.engine import NonFiniteLoss, train
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import plot_learning_curve
+from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import removed_on_failure
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,10 +49,13 @@ def resolve(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     cfg = resolve(args)
+    resolve_device(cfg.train.device, "train.device")  # before the data is opened
     reader = open_reader(args.shards, args.scans)
     evaluator = m3d2_evaluator(args.shards, cfg.data.val_split)
     try:
-        summary = train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator, progress=not args.no_progress)
+        with removed_on_failure(args.out):  # no stub run folder left by a run that fails before its checkpoint
+            summary = train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator,
+                            progress=not args.no_progress)
     except NonFiniteLoss as e:
         print(f"bsg train-det: {e}", file=sys.stderr)
         return 1

@@ -18,6 +18,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from bsg.features.store import MemmapStore, write_store
+from m3d2.errors import FormatError
 
 
 def write_bev_store(
@@ -50,12 +51,22 @@ class BevStore(MemmapStore):
     def __init__(self, root: str | os.PathLike):
         super().__init__(root)
         self.cell_centres = self.shared["cell_centres"]
-        if self.features.ndim != 3 or self.features.shape[1] != self.cell_centres.shape[0]:
-            from m3d2.errors import FormatError
-
-            raise FormatError(self.root / "features.npy", None, "shape",
-                              f"(V, {self.cell_centres.shape[0]}, D) to match cell_centres.npy",
+        if self.cell_centres.ndim != 2 or self.cell_centres.shape[1] != 2:
+            raise FormatError(self.root / "cell_centres.npy", None, "shape", "(Q, 2) cell centres",
+                              tuple(self.cell_centres.shape))
+        q = self.cell_centres.shape[0]
+        if self.features.ndim != 3 or self.features.shape[1] != q:
+            raise FormatError(self.root / "features.npy", None, "shape", f"(V, {q}, D) to match cell_centres.npy",
                               tuple(self.features.shape))
+        grid = self.meta.get("grid")
+        if grid is not None:
+            try:
+                cells = int(grid["bev_h"]) * int(grid["bev_w"])
+            except (TypeError, KeyError, ValueError):
+                raise FormatError(self.root / "meta.json", None, "grid", "bev_h and bev_w", grid) from None
+            if cells != q:
+                raise FormatError(self.root / "meta.json", None, "grid", f"bev_h x bev_w = {q} cells as in "
+                                  f"cell_centres.npy (write it again with '{self.writer}')", grid)
 
     @property
     def grid(self) -> tuple[int, int]:

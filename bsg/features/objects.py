@@ -28,12 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
-from bsg.features.store import KeyedStore, read_index
+from bsg.features.folder import replacing_folder
+from bsg.features.store import KeyedStore, check_meta, load_array, read_index, read_meta, write_index
 from m3d2.errors import FormatError, InputError
-from m3d2.io.atomic import atomic_write, write_text_atomic
 
 KIND = "objects"
 NOT_A_CLASS = -1  # class id of an object whose category is none of the 17 classes of annotations/classes.csv
@@ -60,13 +58,35 @@ def write_object_store(
 ) -> dict:
     """Stream one :class:`ViewpointObjects` per key (in the order of ``keys``) into an object store at ``root``.
 
-    The features stream to a temporary file next to the store (their count is known only at the end), then
-    ``features.npy`` is written from it; every file is atomic and ``meta.json`` comes last. Returns meta.
+    The whole store is written into a temporary folder beside ``root`` and replaces it in one step
+    (:func:`~bsg.features.folder.replacing_folder`). Returns meta.
     """
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
+    with replacing_folder(root) as tmp:
+        counts, ids, angles, classes, width = _stream_features(tmp, items, dtype)
+        if len(counts) != len(keys):
+            raise ValueError(f"{len(counts)} viewpoints of objects written for {len(keys)} keys")
+        arrays = {
+            "offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+            "object_ids": np.concatenate(ids),
+            "angles": np.concatenate(angles).reshape(-1, 2),
+            "class_ids": np.concatenate(classes),
+        }
+        for name, array in arrays.items():
+            np.save(tmp / f"{name}.npy", array)
+        write_index(tmp, keys)
+        m = int(sum(counts))
+        info = {"kind": KIND, "shape": [m, width], "dtype": np.dtype(dtype).name, "objects": m,
+                "bytes_per_object": width * np.dtype(dtype).itemsize + 28, **meta}
+        (tmp / "meta.json").write_text(json.dumps(info, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return info
+
+
+def _stream_features(folder: Path, items: Iterable[ViewpointObjects], dtype: str):
+    """Write ``folder/features.npy`` from the items' features; (counts, ids, angles, classes, width) of the items.
+
+    The features stream to a temporary file first (their count is known only at the end)."""
     counts, ids, angles, classes, width = [], [], [], [], None
-    with tempfile.TemporaryFile(dir=root, prefix=".features.", suffix=".raw") as raw:
+    with tempfile.TemporaryFile(dir=folder, prefix=".features.", suffix=".raw") as raw:
         for item in items:
             f = np.ascontiguousarray(item.features, dtype=dtype)
             n = len(f)
@@ -85,35 +105,16 @@ def write_object_store(
             ids.append(np.asarray(item.object_ids, dtype=np.int64))
             angles.append(np.asarray(item.angles, dtype=np.float32))
             classes.append(np.asarray(item.class_ids, dtype=np.int64))
-        if len(counts) != len(keys):
-            raise ValueError(f"{len(counts)} viewpoints of objects written for {len(keys)} keys")
         if width is None:
             raise ValueError("no viewpoints to write")
-        m = int(sum(counts))
         raw.seek(0)
-        with atomic_write(root / "features.npy", "wb") as out:
+        with open(folder / "features.npy", "wb") as out:
             header = {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
-                      "shape": (m, width)}
+                      "shape": (int(sum(counts)), width)}
             np.lib.format.write_array_header_1_0(out, header)
             while chunk := raw.read(1 << 24):
                 out.write(chunk)
-    arrays = {
-        "offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-        "object_ids": np.concatenate(ids),
-        "angles": np.concatenate(angles).reshape(-1, 2),
-        "class_ids": np.concatenate(classes),
-    }
-    for name, array in arrays.items():
-        with atomic_write(root / f"{name}.npy", "wb") as f:
-            np.save(f, array)
-    index = pa.table({"scan": [k[0] for k in keys], "viewpoint": [k[1] for k in keys],
-                      "row": pa.array(np.arange(len(keys), dtype=np.int64))})
-    with atomic_write(root / "index.parquet", "wb") as f:
-        pq.write_table(index, f)
-    info = {"kind": KIND, "shape": [m, width], "dtype": np.dtype(dtype).name, "objects": m,
-            "bytes_per_object": width * np.dtype(dtype).itemsize + 28, **meta}
-    write_text_atomic(root / "meta.json", json.dumps(info, indent=2, sort_keys=True) + "\n")
-    return info
+    return counts, ids, angles, classes, width
 
 
 class ObjectStore(KeyedStore):
@@ -128,17 +129,25 @@ class ObjectStore(KeyedStore):
             if not (self.root / name).is_file():
                 raise InputError(f"{self.root}: not an {self.label} store (missing {name}; write one "
                                  f"with '{self.writer}')")
-        self.meta = json.loads((self.root / "meta.json").read_text())
+        self.meta = read_meta(self.root)
         if self.meta.get("kind") != KIND:
             raise InputError(f"{self.root}: a {self.meta.get('kind')} store, expected an {KIND} store "
                              f"(written by '{self.writer}')")
-        self.features = np.load(self.root / "features.npy", mmap_mode="r")
-        a = {name: np.load(self.root / f"{name}.npy", mmap_mode="r") for name in _ARRAYS}
+        self.features = load_array(self.root / "features.npy")
+        if self.features.ndim != 2 or self.features.dtype.kind != "f":
+            raise FormatError(self.root / "features.npy", None, "array", "(M, D) rows of float features",
+                              f"{self.features.dtype.name} {tuple(self.features.shape)}")
+        check_meta(self.root, self.meta, self.features, self.writer)
+        a = {name: load_array(self.root / f"{name}.npy") for name in _ARRAYS}
         self.offsets, self.object_ids, self.object_angles, self.class_ids = (a[n] for n in _ARRAYS)
-        self._rows = read_index(self.root)
         m = self.features.shape[0]
-        if (self.features.ndim != 2 or len(self.offsets) != len(self._rows) + 1 or self.offsets[-1] != m
-                or len(self.object_ids) != m or self.object_angles.shape != (m, 2) or len(self.class_ids) != m):
+        if (self.offsets.ndim != 1 or len(self.offsets) == 0 or self.offsets.dtype.kind not in "iu"
+                or self.class_ids.dtype.kind not in "iu" or self.offsets[0] != 0 or np.any(np.diff(self.offsets) < 0)):
+            raise FormatError(self.root / "offsets.npy", None, "array", "(N + 1,) non-decreasing integer offsets "
+                              "from 0, and integer class ids", f"{self.offsets.dtype.name} {tuple(self.offsets.shape)}")
+        self._rows = read_index(self.root, len(self.offsets) - 1)
+        if (self.offsets.ndim != 1 or len(self.offsets) != len(self._rows) + 1 or self.offsets[-1] != m
+                or self.object_ids.shape != (m,) or self.object_angles.shape != (m, 2) or self.class_ids.shape != (m,)):
             raise FormatError(self.root, None, "arrays", f"offsets ({len(self._rows) + 1},) ending at the "
                               f"{m} feature rows, and object_ids / angles / class_ids of {m} rows")
         if m and int(np.min(self.class_ids)) < NOT_A_CLASS:

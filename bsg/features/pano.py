@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bsg.features.store import MemmapStore, write_store
+from bsg.features.store import MemmapStore, load_array, write_store
 from m3d2.errors import FormatError, InputError
 from m3d2.io.tasks import split_scan_viewpoint
 
@@ -113,11 +113,14 @@ class PanoStore(MemmapStore):
         if not path.is_file():
             raise InputError(f"{self.root}: not a {self.label} store (missing angles.npy; write one with "
                              f"'{self.writer}')")
-        self.view_angles = np.load(path, mmap_mode="r")
+        self.view_angles = load_array(path)
         n = self.features.shape[0]
         if self.features.ndim != 3 or self.view_angles.shape != (n, self.features.shape[1], 2):
             raise FormatError(path, None, "shape", f"(N, V, 2) to match features.npy {tuple(self.features.shape)}",
                               tuple(self.view_angles.shape))
+        if "views" in self.meta and self.meta["views"] != self.features.shape[1]:
+            raise FormatError(self.root / "meta.json", None, "views", f"{self.features.shape[1]} as in features.npy "
+                              f"(write it again with '{self.writer}')", self.meta["views"])
 
     def angles(self, scan: str, viewpoint: str) -> np.ndarray:
         try:
@@ -148,7 +151,7 @@ class DuetPanoStore:
         try:
             with h5py.File(self.path, "r") as f:
                 shapes = {name: f[name].shape for name in f.keys() if isinstance(f[name], h5py.Dataset)}
-        except OSError as e:
+        except (OSError, KeyError, ValueError, RuntimeError) as e:
             raise FormatError(self.path, None, "file", "an HDF5 file", str(e).split("\n")[0]) from None
         self._names = {}
         for name, shape in shapes.items():
@@ -195,9 +198,16 @@ class DuetPanoStore:
 
     def get(self, scan: str, viewpoint: str) -> np.ndarray:
         name = self._name(scan, viewpoint)
-        if self._file is None:
-            self._file = _import_h5py(self.path).File(self.path, "r")
-        return self._file[name][:, : self.dim]
+        try:
+            if self._file is None:
+                self._file = _import_h5py(self.path).File(self.path, "r")
+            features = np.asarray(self._file[name][:, : self.dim])
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:  # a damaged file read lazily
+            raise FormatError(self.path, None, name, f"a readable ({DUET_VIEWS}, {self.dim}) dataset",
+                              (str(e).splitlines() or [type(e).__name__])[0]) from None
+        if features.dtype.kind != "f":
+            raise FormatError(self.path, None, name, "float features", features.dtype.name)
+        return features
 
     def __getitem__(self, key: tuple[str, str]) -> np.ndarray:
         return self.get(*key)

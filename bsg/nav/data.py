@@ -96,7 +96,7 @@ def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
 
     Validates that every scan has a connectivity file, every reference viewpoint is an included node, consecutive
     reference viewpoints are joined by an edge, and (REVERIE) the target object is visible from some viewpoint;
-    errors name the task file, the entry and the field.
+    errors name the task file, the entry and the field. A file without instructions is an error.
     """
     spec = get_spec(dataset)
     if split not in NAV_SPLITS + (AUG_SPLIT,):
@@ -104,7 +104,10 @@ def load_episodes(world: NavWorld, dataset: str, split: str) -> list[Episode]:
     path = world.paths.task(spec.file_prefix, split)
     if not path.exists():
         raise InputError(f"{path}: no {spec.file_prefix} file for split '{split}'")
-    return _read_episodes(world, spec, path)
+    episodes = _read_episodes(world, spec, path)
+    if not episodes:  # nothing to train on, navigate or score: a file emptied by mistake, not an empty result
+        raise FormatError(path, None, "instructions", f"at least one {spec.file_prefix} instruction", "none")
+    return episodes
 
 
 def load_references(world: NavWorld, dataset: str, split: str) -> list[Episode]:

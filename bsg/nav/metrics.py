@@ -1,7 +1,7 @@
 """Navigation metrics as pure functions of a shortest-distance matrix and index paths (no I/O).
 
 ``dist`` is the (N, N) shortest-path distance matrix of one scan (metres); paths are sequences of node indices.
-The margin is 3.0 m. Formulas (the official R2R / DUET REVERIE / R4R evaluators):
+The margin is 3.0 m. Formulas (the official R2R / R4R evaluators and DUET's REVERIE one; SPL's L: see below):
 
 - NE = d(last, goal); SR = [NE < margin]; OSR = [min over the path of d(v, goal) < margin]
 - TL = sum of d over consecutive viewpoints; SPL = SR * L / max(TL, L, 0.01) with L = d(start, goal)
@@ -11,12 +11,16 @@ The margin is 3.0 m. Formulas (the official R2R / DUET REVERIE / R4R evaluators)
 - REVERIE: SR = [last in goal set], OSR = [any path viewpoint in goal set], RGS = [predicted object == target],
   RGSPL = RGS * L / max(TL, L, 0.01)
 
-The efficiency ratio ``L / max(TL, L, 0.01)`` is the official one: VLN-DUET's ``_eval_item``
-(``map_nav_src/r2r/env.py``, ``map_nav_src/reverie/env.py``, ``map_nav_src/r4r/env.py``) computes
-``success * gt_lengths / max(trajectory_lengths, gt_lengths, 0.01)``, so a reference path that starts at its
-goal (``L = 0``) scores SPL 0 however the agent walks, and any ``L`` below 1 cm is divided by 0.01. One case the
-official code leaves to float rounding is fixed here: the ratio is 1 when ``TL`` equals ``L >= 0.01`` up to
-rounding (two equally short paths summed in different orders). LS is 1 when ``EPL`` and ``L(P)`` are both 0.
+``L`` is d(start, goal), the shortest-path distance of SPL's definition (Anderson et al. 2018, "On Evaluation of
+Embodied Navigation Agents"). VLN-DUET's ``_eval_item`` (``map_nav_src/r2r/env.py``, which DUET also runs on R4R,
+and ``map_nav_src/reverie/env.py``) computes ``success * gt_lengths / max(trajectory_lengths, gt_lengths, 0.01)``
+with ``gt_lengths`` the reference path's length (d summed over consecutive reference viewpoints): the same number
+where the reference path is a shortest path (R2R, REVERIE), a larger one on R4R, whose joined reference paths are
+longer than d(start, goal). So on R4R DUET's rule gives an SPL at least this one, and a joined path that ends where
+it started (``L = 0`` here, so SPL 0 however the agent walks) scores above 0 under it. Any ``L`` below 1 cm is
+divided by 0.01 under both. One case the official code leaves to float rounding is fixed here: the ratio is 1 when
+``TL`` equals ``L >= 0.01`` up to rounding (two equally short paths summed in different orders). LS is 1 when ``EPL``
+and ``L(P)`` are both 0.
 """
 
 from __future__ import annotations
@@ -62,7 +66,7 @@ def success(error: float, margin: float = MARGIN) -> float:
 
 
 def efficiency(shortest: float, length: float) -> float:
-    """``shortest / max(length, shortest, 0.01)`` (the official rule, see the module docstring): 0 when
+    """``shortest / max(length, shortest, 0.01)`` (see the module docstring for whose rule): 0 when
     ``shortest`` is 0, 1 when ``length`` only exceeds ``shortest >= 0.01`` by float rounding."""
     denominator = max(length, shortest, SPL_MIN_LENGTH)
     if shortest >= SPL_MIN_LENGTH and math.isclose(denominator, shortest, rel_tol=_REL_TOL):

@@ -92,7 +92,9 @@ class Agent:
     def __init__(self, model, cfg, env: NavEnv, tokenizer, stores: Stores, device, r4r: bool = False, budget: int = 15):
         self.model, self.cfg, self.env, self.tok, self.stores = model, cfg, env, tokenizer, stores
         self.device, self.r4r, self.budget = torch.device(device), r4r, budget
-        self.trace: list | None = None  # a list: every step of the batch's first episode is recorded (show-nav)
+        # a dict: every step of every episode of a batch is recorded, trace[b] the steps of episode b (show-nav,
+        # navigate --record); None: nothing is kept
+        self.trace: dict[int, list[dict]] | None = None
         if model.use_bsg:
             self.cells = np.asarray(stores.bev.cell_centres, dtype=np.float64)
             self.extent = grid_extent(self.cells)
@@ -170,8 +172,8 @@ class Agent:
                         )
             n_steps += len(active)
             probs = torch.softmax(logits.detach(), dim=-1)
-            if self.trace is not None and active[0] == 0:
-                self._record(out, s, maps[0], obs, probs[0])
+            if self.trace is not None:
+                self._record(out, s, active, maps, obs, probs)
             if mode == "teacher":
                 choice = targets
             elif mode == "sample":
@@ -204,24 +206,36 @@ class Agent:
             "pred_objects": pred,
         }
 
-    def _record(self, out, s, tmap: TopoMap, obs, probs) -> None:
-        """One step of episode 0 for ``bsg show-nav`` (numpy copies; first row of every batched tensor)."""
-        k = int(s["cand_mask"][0].sum())
-        step = {
-            "viewpoint": obs.viewpoints[0],
-            "position": obs.position[0].copy(),
-            "map_ids": list(tmap.ids),
-            "map_positions": np.stack(tmap.positions),
-            "visited": list(tmap.visited),
-            "cand_nodes": (s["cand_node"][0, :k] - 1).tolist(),
-            "probs": probs.cpu().numpy(),
-        }
+    def _record(self, out, s, active, maps, obs, probs) -> None:
+        """One step of every ``active`` episode into :attr:`trace` (numpy copies, row i of the batched tensors for
+        episode ``active[i]``): where the agent is, its map (nodes, positions, visited flags, edges), the candidates
+        (map nodes), the map-space scores (stop first, 1 + len(map) entries) and the BSG grid scores (Q,)."""
+        cand_mask, cand_node = s["cand_mask"].cpu().numpy(), s["cand_node"].cpu().numpy()
+        rows = {"probs": probs.cpu().numpy()}
         for key in ("logits", "pano", "bsg", "grid"):
             if key in out:
-                step[key] = out[key][0].detach().float().cpu().numpy()
+                rows[key] = out[key].detach().float().cpu().numpy()
+        pool = None
         if "pool_w" in s:
-            step["pool_idx"], step["pool_w"] = s["pool_idx"][0, :k].cpu().numpy(), s["pool_w"][0, :k].cpu().numpy()
-        self.trace.append(step)
+            pool = s["pool_idx"].cpu().numpy(), s["pool_w"].cpu().numpy()
+        for i, b in enumerate(active):
+            tmap, k = maps[b], int(cand_mask[i].sum())
+            n = 1 + len(tmap)  # stop + the map's nodes; the batch pads to its largest map
+            step = {
+                "viewpoint": obs.viewpoints[b],
+                "position": obs.position[b].copy(),
+                "heading": float(obs.heading[b]),
+                "map_ids": list(tmap.ids),
+                "map_positions": np.stack(tmap.positions),
+                "visited": list(tmap.visited),
+                "edges": tmap.edges,
+                "cand_nodes": (cand_node[i, :k] - 1).tolist(),
+            }
+            for key, value in rows.items():
+                step[key] = value[i] if key == "grid" else value[i, :n]
+            if pool is not None:
+                step["pool_idx"], step["pool_w"] = pool[0][i, :k], pool[1][i, :k]
+            self.trace.setdefault(b, []).append(step)
 
     # -- per-viewpoint caches ---------------------------------------------------------------------------------------
     def _viewpoint_geometry(self, key, position, cand_position) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

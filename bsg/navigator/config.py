@@ -133,7 +133,7 @@ class TrainConfig:
     eval_every: int = 1000
     ckpt_every: int = 1000
     seed: int = 0
-    device: str = "auto"
+    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps (bsg.runtime.distributed.resolve_device)
     amp: bool | str = False
     max_minutes: float = 0.0
     threads: int = 0  # torch intra-op threads (0: torch's default, one per core)
@@ -142,7 +142,7 @@ class TrainConfig:
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
             check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
-        check(self.device in ("auto", "cpu", "cuda"), "train.device", "auto, cpu or cuda")
+        check(runtime_config.is_device_name(self.device), "train.device", runtime_config.DEVICE_FORMS)
         check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
         check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
         check(self.threads >= 0, "train.threads", ">= 0 (0: torch's default)")

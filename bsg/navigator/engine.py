@@ -42,11 +42,12 @@ from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent, Stores
 from bsg.navigator.config import NavConfig, from_dict, to_dict, to_yaml
 from bsg.navigator.model import Navigator
+from bsg.navigator.stores import match_checkpoint, store_signature
 from bsg.navigator.warm_start import read_warm_start
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
-from bsg.runtime.run import git_revision, provenance_path, write_json
+from bsg.runtime.run import git_revision, provenance_path, removed_on_failure, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.schedule import warmup_cosine_scheduler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
@@ -147,8 +148,10 @@ def score(world, dataset, episodes, entries) -> dict[str, float]:
     return summary
 
 
-def run_policy(agent: Agent, episodes: list[Episode], batch_size: int = 16) -> list[dict]:
-    """Greedy rollouts of every episode; submission entries in episode order."""
+def run_policy(agent: Agent, episodes: list[Episode], batch_size: int = 16, object_goal: bool = False) -> list[dict]:
+    """Greedy rollouts of every episode; submission entries in episode order. With ``object_goal`` (REVERIE) every
+    entry carries ``predObjId``: -1 where the agent grounds no object (no object store: navigation only, so
+    ``eval-nav`` scores SR / SPL and RGS 0)."""
     entries = []
     was_training = agent.model.training
     agent.model.eval()
@@ -156,6 +159,8 @@ def run_policy(agent: Agent, episodes: list[Episode], batch_size: int = 16) -> l
         for i in range(0, len(episodes), batch_size):
             entries += agent.rollout(episodes[i : i + batch_size], "argmax")["entries"]
     agent.model.train(was_training)
+    if object_goal:
+        entries = [{**e, "predObjId": e.get("predObjId", -1)} for e in entries]
     return entries
 
 
@@ -222,7 +227,7 @@ class NavTask:
     def validate(self, step: int) -> Validation | None:
         if self.val_agent is None or not self.val_episodes:
             return None
-        entries = run_policy(self.val_agent, self.val_episodes)
+        entries = run_policy(self.val_agent, self.val_episodes, object_goal=get_spec(self.dataset).object_goal)
         summary = score(self.world, self.dataset, self.val_episodes, entries)
         return Validation(
             {f"val/{k}": v for k, v in summary.items()},
@@ -276,19 +281,9 @@ def train(
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     try:
-        return _train(
-            cfg,
-            data,
-            dataset,
-            stores,
-            out_dir,
-            resume=resume,
-            init=init,
-            stop_after=stop_after,
-            progress=progress,
-            echo=echo,
-            store_paths=store_paths,
-        )
+        with removed_on_failure(out_dir):  # no stub run folder left by a run that fails before its checkpoint
+            return _train(cfg, data, dataset, stores, out_dir, resume=resume, init=init, stop_after=stop_after,
+                          progress=progress, echo=echo, store_paths=store_paths)
     finally:
         torch.set_num_threads(threads)
 
@@ -300,18 +295,22 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     if not resume and (out / "last.pt").exists():
         raise InputError(f"--out {out}: already holds a run (last.pt); pass --resume or choose another folder")
     check_stores(cfg, dataset, stores)
+    if resume and (out / "last.pt").is_file():
+        match_checkpoint(stores, load_checkpoint(out / "last.pt", kind="nav"), f"--resume {out}", out / "last.pt")
+    start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
+    if start is not None:
+        match_checkpoint(stores, start.record, f"--init {init}", init)
     amp, amp_reason = run_amp(cfg.train.amp, device, out / "last.pt" if resume else None, kind="nav")
     cfg = replace(cfg, train=replace(cfg.train, amp=amp))
     t = cfg.train
     spec = get_spec(dataset)
     world = NavWorld(data)
     episodes, val_episodes = run_episodes(world, dataset, cfg, info.world)
-    start = read_warm_start(init) if init else None  # --init: its navigator weights and its vocabulary
     tokenizer = start.tokenizer if start is not None else make_tokenizer(cfg, episodes)
     if info.is_main:
         warn_long_instructions(tokenizer, cfg, {"train": episodes, "validation": val_episodes}, echo)
     if spec.object_goal and stores.objects is None:
-        echo("REVERIE without an object store (--objects): no object grounding, predObjId -1")
+        echo("REVERIE without an object store (--objects): navigation only, predObjId -1 (RGS and RGSPL 0)")
 
     seed_all(t.seed)
     dims = store_dims(stores)
@@ -322,7 +321,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     optimizer, scheduler = adam_with_schedule(model.parameters(), o, t.max_steps)
     torch.manual_seed(t.seed + info.rank)
     revision = git_revision()
-    extra = {"dataset": dataset, "vocab": tokenizer.vocab(), "dims": dims}
+    extra = {"dataset": dataset, "vocab": tokenizer.vocab(), "dims": dims, "stores": store_signature(stores)}
     trainer = Trainer(
         kind="nav",
         model=model,

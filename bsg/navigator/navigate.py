@@ -4,6 +4,7 @@ bsg navigate --ckpt RUN/best.pt --data WORLD --dataset r2r --split val_unseen --
 bsg eval-nav --data WORLD --dataset r2r --split val_unseen --preds sub.json
 bsg navigate ... --set policy.bsg_weight=1.0 -o bsg_only.json   # the same weights, decided by the BSG branch alone
 bsg navigate ... --instructions shuffled -o blind.json          # another path's instructions: does it read them?
+bsg navigate ... --record episodes/ -o sub.json                 # and one Foxglove MCAP per episode (see record.py)
 
 ``--set`` changes the decision rule of a trained model: only the fields of :data:`INFERENCE_FIELDS`, which weigh,
 pool or fall back on the scores the weights produce (no parameter depends on them).
@@ -15,16 +16,17 @@ import argparse
 
 import torch
 
-from bsg.nav.data import INSTRUCTION_MODES, add_task_arguments, load_episodes, shuffle_instructions
+from bsg.nav.data import INSTRUCTION_MODES, add_task_arguments, get_spec, load_episodes, shuffle_instructions
 from bsg.nav.env import NavEnv
 from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
 from bsg.navigator.config import NavConfig
 from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy, warn_long_instructions
-from bsg.navigator.stores import add_store_arguments, open_stores
+from bsg.navigator.record import record_rollouts
+from bsg.navigator.stores import add_store_arguments, match_checkpoint, open_stores
 from bsg.runtime.config import apply_overrides
-from bsg.runtime.distributed import resolve_device
+from bsg.runtime.distributed import add_device_argument, resolve_device
 from m3d2.errors import InputError
 
 INFERENCE_FIELDS = (
@@ -43,8 +45,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_task_arguments(parser)
     add_store_arguments(parser)
     parser.add_argument("-o", "--out", required=True, help="submission JSON to write")
-    parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--record", metavar="DIR", help="also write DIR/<instr_id>.mcap per episode: the map, pose, "
+                        "cameras, BEV scores and decisions of every step, to replay in Foxglove (the submission is "
+                        "the same; layout: bsg/navigator/foxglove_layout.json)")
+    parser.add_argument("--batch-size", type=int, default=16, help="episodes rolled out together (default 16)")
+    add_device_argument(parser)
     parser.add_argument(
         "--instructions",
         default="given",
@@ -87,11 +92,13 @@ def navigate(
     echo=None,
     instructions: str = "given",
     shuffle_seed: int = 0,
+    record=None,
 ) -> list[dict]:
     """Greedy rollouts of ``split`` by the checkpoint (its decision rule changed by ``overrides``); ``echo`` gets
     the warning when instructions are longer than the model reads. ``instructions="shuffled"``: each episode reads
     another path's instructions (:func:`~bsg.nav.data.shuffle_instructions`, seed ``shuffle_seed``), under its own
-    instruction id, so that ``eval-nav`` scores it against its own path."""
+    instruction id, so that ``eval-nav`` scores it against its own path. ``record``: a folder, where each episode's
+    recording goes (:func:`~bsg.navigator.record.record_rollouts`: the same entries)."""
     if instructions not in INSTRUCTION_MODES:
         raise InputError(f"instructions={instructions!r}: expected one of {', '.join(INSTRUCTION_MODES)}")
     model, cfg, tokenizer, meta = load_navigator(ckpt, device)
@@ -103,6 +110,7 @@ def navigate(
     if meta["dataset"] != dataset:
         raise InputError(f"--ckpt {ckpt}: trained on {meta['dataset']}, not {dataset}")
     check_stores(cfg, dataset, stores)
+    match_checkpoint(stores, meta, f"--ckpt {ckpt}", ckpt)
     world = NavWorld(data)
     episodes = load_episodes(world, dataset, split)
     if instructions == "shuffled":
@@ -113,12 +121,18 @@ def navigate(
     agent = Agent(
         model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
     )
-    return run_policy(agent, episodes, batch_size)
+    object_goal = get_spec(dataset).object_goal
+    if object_goal and stores.objects is None and echo is not None:
+        echo("REVERIE without an object store (--objects): navigation only, predObjId -1 (RGS and RGSPL 0)")
+    if record is not None:
+        return record_rollouts(agent, episodes, batch_size, object_goal, record, echo)
+    return run_policy(agent, episodes, batch_size, object_goal)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.batch_size < 1:
         raise InputError("--batch-size must be >= 1")
+    device = resolve_device(args.device)
     stores = open_stores(args.bev, args.pano, args.objects)
     entries = navigate(
         args.ckpt,
@@ -127,11 +141,12 @@ def run(args: argparse.Namespace) -> int:
         args.split,
         stores,
         args.batch_size,
-        resolve_device(args.device),
+        device,
         args.set,
         echo=print,
         instructions=args.instructions,
         shuffle_seed=args.shuffle_seed,
+        record=args.record,
     )
     write_submission(args.out, entries)
     note = f" (instructions shuffled, seed {args.shuffle_seed})" if args.instructions == "shuffled" else ""

@@ -74,11 +74,13 @@ from bsg.navigator.model import Navigator
 from bsg.navigator.pretrain_config import PretrainConfig
 from bsg.navigator.pretrain_heads import EncoderTap, PretrainHeads, branch_tokens
 from bsg.navigator.pretrain_targets import IGNORE, NUM_CLASSES, mask_words, progress_target, sample_steps, view_labels
+from bsg.navigator.stores import match_checkpoint, store_signature
 from bsg.navigator.topomap import FeatureBank, TopoMap
+from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.config import to_dict, to_yaml
 from bsg.runtime.distributed import init_distributed, mean_over_ranks, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
-from bsg.runtime.run import git_revision, provenance_path, write_json
+from bsg.runtime.run import git_revision, provenance_path, removed_on_failure, write_json
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
@@ -476,30 +478,23 @@ def pretrain(
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     try:
-        return _pretrain(
-            cfg,
-            data,
-            dataset,
-            stores,
-            out_dir,
-            resume=resume,
-            stop_after=stop_after,
-            progress=progress,
-            echo=echo,
-            store_paths=store_paths,
-        )
+        with removed_on_failure(out_dir):  # no stub run folder left by a run that fails before its checkpoint
+            return _pretrain(cfg, data, dataset, stores, out_dir, resume=resume, stop_after=stop_after,
+                             progress=progress, echo=echo, store_paths=store_paths)
     finally:
         torch.set_num_threads(threads)
 
 
 def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progress, echo, store_paths) -> dict:
-    device = resolve_device(cfg.train.device)
+    device = resolve_device(cfg.train.device, "train.device")
     info = init_distributed(device)
     out = Path(out_dir)
     if not resume and (out / "last.pt").exists():
         raise InputError(f"--out {out}: already holds a run (last.pt); pass --resume or choose another folder")
     nav_cfg = cfg.navigator()
     check_stores(nav_cfg, dataset, stores)
+    if resume and (out / "last.pt").is_file():  # (R2R / R4R record no object store: only its labels are read)
+        match_checkpoint(stores, load_checkpoint(out / "last.pt", kind="pretrain"), f"--resume {out}", out / "last.pt")
     amp, amp_reason = run_amp(cfg.train.amp, device, out / "last.pt" if resume else None, kind="pretrain")
     cfg = replace(cfg, train=replace(cfg.train, amp=amp))
     nav_cfg = cfg.navigator()
@@ -530,6 +525,7 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
         "dataset": dataset,
         "vocab": tokenizer.vocab(),
         "dims": dims,
+        "stores": store_signature(objective.agent.stores),
         "tasks": tasks,
         "pretrain_log": task.accum,
     }  # the dict itself: every checkpoint stores the per-task log accumulator
@@ -555,8 +551,6 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
     )
     if resume:
         trainer.resume(out / "last.pt")
-        from bsg.runtime.checkpoint import load_checkpoint
-
         task.accum.update(load_checkpoint(out / "last.pt", kind="pretrain").get("pretrain_log", {}))
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)

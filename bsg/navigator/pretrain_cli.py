@@ -22,6 +22,7 @@ from bsg.navigator.pretrain_config import PretrainConfig
 from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import plot_learning_curve
+from bsg.runtime.distributed import resolve_device
 from bsg.runtime.trainer import NonFiniteLoss
 
 CURVES = (
@@ -33,7 +34,7 @@ CURVES = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS))
+    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="the instructions to pretrain on")
     parser.add_argument("--data", required=True, help="folder holding connectivity/ and tasks/ (m3d2 synth --out)")
     add_store_arguments(parser)
     parser.add_argument("--config", help="YAML config, or the name of a shipped one (pretrain_demo, pretrain_paper)")
@@ -60,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = run_config(
         PretrainConfig, args.config, args.set, args.out, args.resume, "pretrain", "pretrain_demo / pretrain_paper"
     )
+    resolve_device(cfg.train.device, "train.device")  # before the stores are opened
     stores = open_stores(args.bev, args.pano, args.objects)
     paths = store_paths(args)
     try:

@@ -22,7 +22,7 @@ from bsg.nav.env import NavEnv
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent
 from bsg.navigator.engine import budget_of, check_stores, load_navigator
-from bsg.navigator.stores import add_store_arguments, open_stores
+from bsg.navigator.stores import add_store_arguments, match_checkpoint, open_stores
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_bytes_atomic
 
@@ -33,6 +33,7 @@ def trace_episode(ckpt: str, data, dataset: str, split: str, instr_id: str, stor
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     check_stores(cfg, dataset, stores)
+    match_checkpoint(stores, meta, f"--ckpt {ckpt}", ckpt)
     world = NavWorld(data)
     episodes = [ep for ep in load_episodes(world, dataset, split) if ep.instr_id == instr_id]
     if not episodes:
@@ -40,10 +41,10 @@ def trace_episode(ckpt: str, data, dataset: str, split: str, instr_id: str, stor
     budget = budget_of(cfg, dataset)
     agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
                   budget)
-    agent.trace = []
+    agent.trace = {}
     with torch.no_grad():
-        entry = agent.rollout(episodes, "argmax")["entries"][0]
-    return episodes[0], world, agent.trace, entry, np.asarray(stores.bev.cell_centres) if stores.bev else None
+        entry = agent.rollout(episodes[:1], "argmax")["entries"][0]
+    return episodes[0], world, agent.trace[0], entry, np.asarray(stores.bev.cell_centres) if stores.bev else None
 
 
 def draw_step(ep, world, step: dict, t: int, cells, entry) -> bytes:

@@ -112,6 +112,11 @@ class TopoMap:
         """(N, D) the mean of each node's observed features (every node has at least one once observed)."""
         return node_features([self], branch, bank, len(self))[0]
 
+    @property
+    def edges(self) -> np.ndarray:
+        """(E, 2) int64 node pairs (i < j) of the edges seen so far, in the order seen."""
+        return np.stack([self._edge_i, self._edge_j], axis=-1).astype(np.int64).reshape(-1, 2)
+
     def distances(self) -> np.ndarray:
         """(N, N) shortest-path lengths through the edges seen so far (metres, inf between unconnected nodes)."""
         return batch_distances([self], len(self))[0]

@@ -25,11 +25,12 @@ from bsg.navigator.engine import train
 from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
+from bsg.runtime.distributed import resolve_device
 from bsg.runtime.trainer import NonFiniteLoss
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS))
+    parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="the instructions to finetune on")
     parser.add_argument("--data", required=True, help="folder holding connectivity/ and tasks/ (m3d2 synth --out)")
     add_store_arguments(parser)
     parser.add_argument("--config", help="YAML config, or the name of a shipped one (nav_demo, nav_paper)")
@@ -60,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     """``bsg train-nav``; several processes: ``torchrun --nproc_per_node N -m bsg train-nav ...`` (every process
     runs this; see the module docstring)."""
     cfg = resolve(args)
+    resolve_device(cfg.train.device, "train.device")  # before the stores are opened
     stores = open_stores(args.bev, args.pano, args.objects)
     paths = store_paths(args)
     try:

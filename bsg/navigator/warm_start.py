@@ -37,6 +37,7 @@ class WarmStart:
     tokenizer: InstructionTokenizer
     weights: dict[str, torch.Tensor]
     dropped: tuple[str, ...]  # the pretraining heads' tensors
+    record: dict  # what the checkpoint records of its stores (bsg.navigator.stores.match_checkpoint reads it)
 
     def load_into(self, model: nn.Module, config: dict, dims: dict) -> str:
         """Load the shared tensors into ``model`` (built from the run's ``config`` dict and store ``dims``)."""
@@ -103,4 +104,5 @@ def read_warm_start(path: str | os.PathLike) -> WarmStart:
         tokenizer=InstructionTokenizer.from_tokens(ckpt["vocab"]),
         weights=weights,
         dropped=dropped,
+        record={k: ckpt[k] for k in ("dims", "stores") if k in ckpt},
     )

@@ -20,6 +20,14 @@ from m3d2.errors import FormatError, InputError
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 AMP_SETTINGS = (True, False, "auto", "fastest")  # what train.amp accepts (bsg.runtime.precision resolves it)
+DEVICE_FORMS = "auto, cpu, cuda, cuda:N or mps"  # what train.device and --device accept (resolve_device checks them)
+
+
+def is_device_name(name: str) -> bool:
+    """Whether ``name`` has one of the :data:`DEVICE_FORMS` (whether this machine has it is
+    :func:`bsg.runtime.distributed.resolve_device`'s question)."""
+    index = name.removeprefix("cuda:")
+    return name in ("auto", "cpu", "cuda", "mps") or (index != name and index.isdigit() and index.isascii())
 
 
 def check(ok: bool, where: str, expected: str) -> None:

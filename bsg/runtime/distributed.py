@@ -10,6 +10,9 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
+from bsg.runtime.config import DEVICE_FORMS, is_device_name
+from m3d2.errors import InputError
+
 
 @dataclass(frozen=True)
 class DistInfo:
@@ -52,11 +55,57 @@ def loopback_interface(master_addr: str) -> str | None:
     return next((n for n in names if n in ("lo", "lo0")), None)
 
 
-def resolve_device(name: str) -> torch.device:
-    """``auto`` picks CUDA when available (the process's ``LOCAL_RANK`` GPU under torchrun), else the CPU."""
-    if name == "cpu" or (name == "auto" and not torch.cuda.is_available()):
+DEVICE_HELP = (
+    "auto (default): the GPU when this torch sees CUDA (under torchrun the process's LOCAL_RANK GPU), else the "
+    "CPU; or cpu, cuda, cuda:N, mps"
+)
+
+
+def add_device_argument(parser) -> None:
+    """The ``--device`` flag of a command that runs a model (checked by :func:`resolve_device`)."""
+    parser.add_argument("--device", default="auto", metavar="DEVICE", help=DEVICE_HELP)
+
+
+def resolve_device(name: str, option: str = "--device") -> torch.device:
+    """The torch device that ``name`` (one of :data:`~bsg.runtime.config.DEVICE_FORMS`) means on this machine:
+    ``auto`` picks CUDA when available (the process's ``LOCAL_RANK`` GPU under torchrun), else the CPU; ``cuda``
+    is the ``LOCAL_RANK`` GPU. A device this machine or this torch lacks is an :class:`InputError` naming
+    ``option`` as the user gave it (a flag: ``--device cuda``; a config field: ``train.device=cuda``), the value
+    and what is available; commands call this before they read data or write files."""
+    given = f"{option} {name}" if option.startswith("-") else f"{option}={name}"
+    use = f"use {option} " if option.startswith("-") else f"use {option}="
+    cuda, mps = torch.cuda.is_available(), torch.backends.mps.is_available()
+    count = torch.cuda.device_count() if cuda else 0
+    if not is_device_name(name):
+        here = ", ".join(["auto", "cpu", *(f"cuda:{i}" for i in range(count)), *(["mps"] if mps else [])])
+        raise InputError(f"{given}: unknown device (expected {DEVICE_FORMS}; usable here: {here})")
+    if name == "cpu" or (name == "auto" and not cuda):
         return torch.device("cpu")
-    return torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+    if name == "mps":
+        if not mps:
+            raise InputError(
+                f"{given}: this torch sees no MPS (Apple GPU) device (torch {torch.__version__}); {use}cpu or auto"
+            )
+        return torch.device("mps")
+    if not cuda:
+        why = (
+            f"this torch has no CUDA (torch {torch.__version__})"
+            if torch.version.cuda is None
+            else f"this torch (built for CUDA {torch.version.cuda}) sees no CUDA device"
+        )
+        raise InputError(f"{given}: {why}; {use}cpu or auto")
+    if name.startswith("cuda:"):
+        index = int(name.removeprefix("cuda:"))
+        if index >= count:
+            raise InputError(f"{given}: this machine has {count} CUDA device(s), cuda:0 to cuda:{count - 1}")
+        return torch.device("cuda", index)
+    rank = int(os.environ.get("LOCAL_RANK", "0"))
+    if rank >= count:
+        raise InputError(
+            f"{given}: this process's LOCAL_RANK is {rank} but this machine has {count} CUDA "
+            f"device(s); start at most {count} processes per machine (torchrun --nproc_per_node)"
+        )
+    return torch.device("cuda", rank)
 
 
 def barrier(info: DistInfo) -> None:

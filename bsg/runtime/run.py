@@ -7,10 +7,13 @@ sizes, and at the end how the run stopped), ``log.jsonl`` (one JSON object per l
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from m3d2.io.atomic import write_text_atomic
@@ -30,6 +33,28 @@ def git_revision() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+@contextlib.contextmanager
+def removed_on_failure(out: str | os.PathLike) -> Iterator[None]:
+    """A run that fails before it has a checkpoint (``last.pt``) removes what it created in ``out``, the folder too
+    when it made it, so that no stub run (config, run.json, an empty log) is left to mislead a rerun; a run with a
+    checkpoint keeps everything (``--resume`` continues it). Only the main process removes (it alone writes)."""
+    out = Path(out)
+    before = set(out.iterdir()) if out.is_dir() else None
+    try:
+        yield
+    except BaseException:
+        if int(os.environ.get("RANK", "0")) == 0 and out.is_dir() and not (out / "last.pt").exists():
+            for p in set(out.iterdir()) - (before or set()):
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+            if before is None:
+                with contextlib.suppress(OSError):
+                    out.rmdir()
+        raise
 
 
 def provenance_path(path, out) -> str:

@@ -209,48 +209,48 @@ class Trainer:
         if self.step < end and self._over_budget(self.seconds):  # resumed after the budget was spent
             reason, end = "time budget", self.step
         self.net.train()
-        while self.step < end:
-            loss, values = self.task.train_step(self.step, self.autocast)
-            values = mean_over_ranks(values, info)
-            if not math.isfinite(values["loss"]):
-                bad = ", ".join(f"{k}={v:.4g}" for k, v in values.items())
-                bar.close()
-                log.close()
-                raise NonFiniteLoss(
-                    f"step {self.step + 1}: non-finite loss ({bad}); the run stopped before the update "
-                    f"(last checkpoint: {self.out / 'last.pt'}); lower optim.lr or check the data"
-                )
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if self.grad_clip > 0:
-                values["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.grad_clip))
-            lr = self.optimizer.param_groups[0]["lr"]
-            self.optimizer.step()
-            self.scheduler.step()
-            self.step += 1
-            bar.update(1)
-            self.seconds = base + time.perf_counter() - start
-            over = self._over_budget(self.seconds)
-            if over:
-                reason = "time budget"
-            for k, v in values.items():
-                self.accum[k] = self.accum.get(k, 0.0) + v
-            self.accum["_n"] = self.accum.get("_n", 0.0) + 1
-            if self.step % s.log_every == 0 or self.step == s.max_steps or over:
-                n = self.accum.pop("_n")
-                record = {k: v / n for k, v in self.accum.items()}
-                record.update(step=self.step, lr=lr, wall_s=round(self.seconds, 3), **self.task.log_fields())
-                log.write(record)
-                bar.set_postfix(loss=f"{record['loss']:.4f}", refresh=False)
-                self.accum = {}
-            if self.step % s.eval_every == 0 or self.step == s.max_steps or over:
-                self._validate(log, say)
-            if self.step % s.ckpt_every == 0 or self.step == end or over:
-                self.checkpoint(self.out / "last.pt")
-            if over:
-                break
-        bar.close()
-        log.close()
+        try:  # an error (a corrupt image, a non-finite loss) leaves the bar and the log closed
+            while self.step < end:
+                loss, values = self.task.train_step(self.step, self.autocast)
+                values = mean_over_ranks(values, info)
+                if not math.isfinite(values["loss"]):
+                    bad = ", ".join(f"{k}={v:.4g}" for k, v in values.items())
+                    raise NonFiniteLoss(
+                        f"step {self.step + 1}: non-finite loss ({bad}); the run stopped before the update "
+                        f"(last checkpoint: {self.out / 'last.pt'}); lower optim.lr or check the data"
+                    )
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if self.grad_clip > 0:
+                    values["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.grad_clip))
+                lr = self.optimizer.param_groups[0]["lr"]
+                self.optimizer.step()
+                self.scheduler.step()
+                self.step += 1
+                bar.update(1)
+                self.seconds = base + time.perf_counter() - start
+                over = self._over_budget(self.seconds)
+                if over:
+                    reason = "time budget"
+                for k, v in values.items():
+                    self.accum[k] = self.accum.get(k, 0.0) + v
+                self.accum["_n"] = self.accum.get("_n", 0.0) + 1
+                if self.step % s.log_every == 0 or self.step == s.max_steps or over:
+                    n = self.accum.pop("_n")
+                    record = {k: v / n for k, v in self.accum.items()}
+                    record.update(step=self.step, lr=lr, wall_s=round(self.seconds, 3), **self.task.log_fields())
+                    log.write(record)
+                    bar.set_postfix(loss=f"{record['loss']:.4f}", refresh=False)
+                    self.accum = {}
+                if self.step % s.eval_every == 0 or self.step == s.max_steps or over:
+                    self._validate(log, say)
+                if self.step % s.ckpt_every == 0 or self.step == end or over:
+                    self.checkpoint(self.out / "last.pt")
+                if over:
+                    break
+        finally:
+            bar.close()
+            log.close()
         finished = reason in ("max_steps", "time budget", "already complete")
         if info.is_main:
             update_json(self.out / "run.json", finished=finished, stopped_by=reason, steps=self.step,

@@ -9,6 +9,7 @@ build resumes where it stopped.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.context as mp_context
 import os
@@ -16,6 +17,7 @@ import shutil
 import sys
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from tqdm import tqdm
@@ -23,7 +25,7 @@ from tqdm import tqdm
 from m3d2 import __version__
 from m3d2.annotations import annotations_dir, load_scan_splits
 from m3d2.build.config import BuildConfig, RunOptions
-from m3d2.build.lifeline import bind_to_parent, build_lock
+from m3d2.build.lifeline import bind_to_parent, build_lock, servers_die_with_me, stop_pool
 from m3d2.build.resume import remove_outputs
 from m3d2.build.task import ScanTask
 from m3d2.errors import InputError
@@ -115,8 +117,9 @@ def _worker_died(task: ScanTask, error: Exception) -> tuple[str, dict, bool]:
     return task.scan, {"status": "failed", "split": task.split, "reason": reason}, False
 
 
-# What the pool's server imports once, before it forks the workers.
-POOL_PRELOAD = ["m3d2.build.scan"]
+# What the pool's server imports once, before it forks the workers; lifeline first: it binds the server to this
+# process (servers_die_with_me) before the long imports of the builder.
+POOL_PRELOAD = ["m3d2.build.lifeline", "m3d2.build.scan"]
 
 
 def run_scan(task: ScanTask) -> tuple[str, dict, bool]:
@@ -181,13 +184,14 @@ def _start_server_away_from_cwd() -> None:
     parent's ``sys.path`` and keeps ``''`` (its working directory) first, so a folder named ``m3d2`` where the
     command runs (``m3d2 build --out m3d2``) would be imported as the package by the server's preload, and every
     worker would die on its first task. The workers still run in the caller's directory: each one changes to it
-    before its task (``multiprocessing.spawn.prepare``)."""
+    before its task (``multiprocessing.spawn.prepare``). The server dies with this process (servers_die_with_me)."""
     from multiprocessing import forkserver
 
     here = os.getcwd()
     os.chdir(Path(__file__).resolve().parents[2])
     try:
-        forkserver.ensure_running()
+        with servers_die_with_me():
+            forkserver.ensure_running()
     finally:
         os.chdir(here)
 
@@ -200,16 +204,30 @@ def execute(tasks: list[ScanTask], workers: int, executor: str) -> Iterator[tupl
         for t in tasks:
             yield run_scan(t)
     else:
-        ctx = pool_context()
-        # bind_to_parent: a killed build takes its workers with it (no writer left in --out)
-        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx, initializer=bind_to_parent,
-                                 initargs=(os.getpid(),)) as pool:
-            futures = {pool.submit(run_scan, t): t for t in tasks}
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except Exception as e:  # a worker process died (killed, out of memory): fail its scan
-                    yield _worker_died(futures[future], e)
+        yield from _pool_results(tasks, workers)
+
+
+def _pool_results(tasks: list[ScanTask], workers: int) -> Iterator[tuple[str, dict, bool]]:
+    """Run the tasks in a process pool. A dead worker breaks the pool: its scan and every scan not finished yet
+    fail. However the iteration ends (done, broken pool, exception, closed early), the pool is gone within a few
+    seconds (:func:`stop_pool`)."""
+    # bind_to_parent: a killed build takes its workers with it (no writer left in --out)
+    pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=pool_context(), initializer=bind_to_parent,
+                               initargs=(os.getpid(),))
+    try:
+        futures = {}
+        for t in tasks:
+            try:
+                futures[pool.submit(run_scan, t)] = t
+            except BrokenProcessPool as e:  # a worker died before every scan was handed out: fail the rest too
+                yield _worker_died(t, e)
+        for future in as_completed(futures):
+            try:
+                yield future.result()
+            except Exception as e:  # a worker process died (killed, out of memory): fail its scan
+                yield _worker_died(futures[future], e)
+    finally:
+        stop_pool(pool)
 
 
 def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
@@ -239,15 +257,17 @@ def _run_tasks(cfg: BuildConfig, run: RunOptions, selected: list[tuple[str, str]
     bar = tqdm(total=len(tasks), desc="scans", unit="scan", disable=not run.progress)
     if swept:
         tqdm.write(f"removed {swept} temporary file(s) left in {run.out} by a killed build")
-    for scan, entry, reused in execute(tasks, run.workers, run.executor):
-        entries[scan] = entry
-        write_manifest(run.out, stored_config, entries)
-        kind = "failed" if entry["status"] != "ok" else "reused" if reused else "built"
-        done[kind].append(scan)
-        if kind == "failed":
-            tqdm.write(f"scan {scan} failed: {entry['reason']}")
-        bar.update(1)
-        bar.set_postfix(built=len(done["built"]), reused=len(done["reused"]), failed=len(done["failed"]))
+    # closing: an exception here stops the pool now, not when the generator is collected
+    with contextlib.closing(execute(tasks, run.workers, run.executor)) as results:
+        for scan, entry, reused in results:
+            entries[scan] = entry
+            write_manifest(run.out, stored_config, entries)
+            kind = "failed" if entry["status"] != "ok" else "reused" if reused else "built"
+            done[kind].append(scan)
+            if kind == "failed":
+                tqdm.write(f"scan {scan} failed: {entry['reason']}")
+            bar.update(1)
+            bar.set_postfix(built=len(done["built"]), reused=len(done["reused"]), failed=len(done["failed"]))
     bar.close()
     manifest = write_manifest(run.out, stored_config, entries)
     return {**manifest, "run": {**done, "swept": swept}}

@@ -133,20 +133,43 @@ def png_size(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None 
     return width, height
 
 
+PNG_GRAYSCALE = 0  # IHDR colour type of a single-channel PNG
+
+
+def decode_depth_units(path: str | os.PathLike, data: bytes, size: tuple[int, int] | None = None) -> np.ndarray:
+    """uint16 (H, W) depth units of the bytes of a single-channel 16-bit PNG: FormatError naming ``path`` when the
+    chunk structure or the size is wrong (:func:`png_size`; ``size`` = expected (width, height)), it is another
+    kind of PNG, a chunk fails its CRC or the pixel data does not decode. Pillow decodes it (the same values as
+    OpenCV's libpng, as fast) because libpng under OpenCV also prints an error line of its own on stderr."""
+    width, height = png_size(path, data, size)
+    if width * height > MAX_IMAGE_PIXELS:
+        raise FormatError(path, None, "depth image", f"at most {MAX_IMAGE_PIXELS} pixels", f"{width}x{height}")
+    bit_depth, colour = data[24], data[25]  # IHDR: after the signature, chunk length and type, width, height
+    if (bit_depth, colour) != (16, PNG_GRAYSCALE):
+        raise FormatError(path, None, "depth image", "a single-channel 16-bit PNG",
+                          f"bit depth {bit_depth}, colour type {colour}")
+    pos = 8
+    while pos + 12 <= len(data):  # Pillow skips the IDAT CRCs that libpng checks
+        length, kind = struct.unpack(">I4s", data[pos : pos + 8])
+        end = pos + 8 + length
+        if zlib.crc32(data[pos + 4 : end]) != struct.unpack(">I", data[end : end + 4])[0]:
+            raise FormatError(path, None, f"PNG chunk {kind.decode('latin-1')!r}", "a matching CRC", "another")
+        if kind == b"IEND":
+            break
+        pos = end + 4
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+            units = np.asarray(im)  # mode I;16 (Pillow < 10: I, int32 holding the same 16-bit values)
+    except Exception as e:  # Pillow raises OSError, SyntaxError, ValueError, zlib.error, ... for corrupt data
+        raise FormatError(path, None, "depth image", "a decodable PNG", f"{type(e).__name__}: {e}") from e
+    return units.astype(np.uint16, copy=False)
+
+
 def read_depth(path: str | os.PathLike, size: tuple[int, int] | None = None) -> np.ndarray:
     """float32 (H, W) z-depth in metres from a 16-bit PNG; 0 = no reading. The chunk structure and the claimed
-    size are checked before decoding (:func:`png_size`; ``size`` = expected (width, height))."""
-    data = _read_bytes(path)
-    png_size(path, data.tobytes(), size)
-    try:
-        units = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        units = None
-    if units is None:
-        raise FormatError(path, None, "depth image", "a decodable PNG", "corrupt data")
-    if units.ndim != 2 or units.dtype != np.uint16:
-        channels = 1 if units.ndim == 2 else units.shape[2]
-        raise FormatError(path, None, "depth image", "a single-channel 16-bit PNG", f"{channels} x {units.dtype}")
+    size are checked before decoding (:func:`decode_depth_units`; ``size`` = expected (width, height))."""
+    units = decode_depth_units(path, _read_bytes(path).tobytes(), size)
     return units.astype(np.float32) / np.float32(DEPTH_UNITS_PER_METRE)
 
 

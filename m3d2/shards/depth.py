@@ -11,13 +11,10 @@ from __future__ import annotations
 import os
 import struct
 
-import cv2
 import numpy as np
 
 from m3d2.errors import FormatError
-from m3d2.io.images import DEPTH_UNITS_PER_METRE, png_size
-
-PNG_GRAYSCALE = 0  # IHDR colour type of a single-channel PNG
+from m3d2.io.images import DEPTH_UNITS_PER_METRE, PNG_GRAYSCALE, decode_depth_units, png_size
 
 
 def check_depth_png(where: str | os.PathLike, data: bytes, size: tuple[int, int] | None = None) -> None:
@@ -32,16 +29,7 @@ def check_depth_png(where: str | os.PathLike, data: bytes, size: tuple[int, int]
 
 
 def decode_depth_png(data: bytes, where: str | os.PathLike = "depth PNG") -> np.ndarray:
-    """float32 (H, W) z-depth in metres of a depth PNG's bytes (``cv2.IMREAD_UNCHANGED`` units / 4000, 0 = no
-    reading); the same values as :func:`m3d2.io.images.read_depth` of the file. FormatError naming ``where`` when
-    the bytes are not a decodable single-channel 16-bit PNG."""
-    check_depth_png(where, data)
-    try:
-        units = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        units = None
-    if units is None:
-        raise FormatError(where, None, "depth image", "a decodable PNG", "corrupt data")
-    if units.ndim != 2 or units.dtype != np.uint16:
-        raise FormatError(where, None, "depth image", "a single-channel 16-bit PNG", f"{units.dtype} {units.shape}")
-    return units.astype(np.float32) / np.float32(DEPTH_UNITS_PER_METRE)
+    """float32 (H, W) z-depth in metres of a depth PNG's bytes (PNG units / 4000, 0 = no reading); the same values
+    as :func:`m3d2.io.images.read_depth` of the file. FormatError naming ``where`` when the bytes are not a
+    decodable single-channel 16-bit PNG (:func:`m3d2.io.images.decode_depth_units`)."""
+    return decode_depth_units(where, data).astype(np.float32) / np.float32(DEPTH_UNITS_PER_METRE)

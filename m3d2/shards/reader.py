@@ -38,7 +38,8 @@ class ViewpointSample:
     canonical; ``class_ids`` (N,) int64 (annotations/classes.csv); ``object_ids`` (N,) int64 .house O indices;
     ``visible_cams`` (N,) uint8 bitmask of the cameras that see each box centre. ``depth_png``: the six source
     depth PNGs (bytes: 16-bit z-depth, 0.25 mm units, 0 = no reading) when asked for (``depth=True``, a
-    ``--with-depth`` build), else None; :meth:`depth_metres` decodes them.
+    ``--with-depth`` build), else None; :meth:`depth_metres` decodes them, naming the file of a corrupt one from
+    ``depth_sources`` (the source PNG and the build file holding its copy) when the reader gave them.
     """
 
     scan: str
@@ -53,14 +54,16 @@ class ViewpointSample:
     object_ids: np.ndarray
     visible_cams: np.ndarray
     depth_png: tuple[bytes, ...] | None = None
+    depth_sources: tuple[str, ...] | None = None
 
     def depth_metres(self) -> np.ndarray:
         """(6, H, W) float32 z-depth in metres of cameras i1_0..i1_5 (PNG units / 4000, 0 = no reading)."""
         if self.depth_png is None:
             raise InputError(f"{self.scan}/{self.viewpoint}: the sample holds no depth (read it with "
                              "sample(..., depth=True) from a build made with 'm3d2 build --with-depth')")
-        return np.stack([decode_depth_png(png, f"depth PNG of {self.scan}/{self.viewpoint} camera i1_{k}")
-                         for k, png in enumerate(self.depth_png)])
+        where = self.depth_sources or [f"depth PNG of {self.scan}/{self.viewpoint} camera i1_{k}"
+                                       for k in range(len(self.depth_png))]
+        return np.stack([decode_depth_png(png, w) for png, w in zip(self.depth_png, where)])
 
 
 def _read_table(root: Path, table: str) -> pa.Table:
@@ -180,7 +183,7 @@ class ShardReader:
         """The sample of one viewpoint (see :class:`ViewpointSample`); ``images=False`` skips the JPEGs,
         ``depth=True`` adds the six depth PNGs (InputError on a build made without ``--with-depth``)."""
         i = self._row(scan, viewpoint)
-        depth_png = self.depth_png(scan, viewpoint) if depth else None
+        depth_png, depth_sources = self._depth_rows(scan, viewpoint) if depth else (None, None)
         sl = slice(self._start[i], self._stop[i])
         pixels = None
         if images:
@@ -195,7 +198,7 @@ class ShardReader:
             scan=scan, viewpoint=viewpoint, split=self._split[i], position=self._position[i].copy(), images=pixels,
             K=self._K[i].copy(), cam2ego=self._cam2ego[i].copy(), boxes=self._boxes[sl].copy(),
             class_ids=self._class_ids[sl].copy(), object_ids=self._object_ids[sl].copy(),
-            visible_cams=self._visible[sl].copy(), depth_png=depth_png,
+            visible_cams=self._visible[sl].copy(), depth_png=depth_png, depth_sources=depth_sources,
         )
 
     def _row(self, scan: str, viewpoint: str) -> int:
@@ -211,17 +214,22 @@ class ShardReader:
     def depth_png(self, scan: str, viewpoint: str) -> tuple[bytes, ...]:
         """The six depth PNGs of a viewpoint (cameras i1_0..i1_5), the source files' bytes, from the build's
         depth table; InputError when the build was made without ``--with-depth``."""
+        return self._depth_rows(scan, viewpoint)[0]
+
+    def _depth_rows(self, scan: str, viewpoint: str) -> tuple[tuple[bytes, ...], tuple[str, ...]]:
+        """:meth:`depth_png` and, per PNG, ``<source PNG> (copied into <depth file>)`` for error messages."""
         i = self._row(scan, viewpoint)
         if not self.has_depth:
             raise InputError(f"{self.root}: the build has no depth (it was made without --with-depth); rebuild it "
                              "with 'm3d2 build --with-depth' to read depth")
         path, group = self._depth_file[i], int(self._depth_group[i])
-        table = pq.ParquetFile(path).read_row_group(group, columns=["viewpoint", "camera", "png"])
+        table = pq.ParquetFile(path).read_row_group(group, columns=["viewpoint", "camera", "image", "png"])
         expected = ([viewpoint] * NUM_CAMERAS, list(range(NUM_CAMERAS)))
         if (table["viewpoint"].to_pylist(), table["camera"].to_pylist()) != expected:
             raise FormatError(path, None, f"row group {group}", f"the cameras of {scan}/{viewpoint}",
                               "other rows (the file changed after the reader opened the build)")
-        return tuple(table["png"].to_pylist())
+        sources = tuple(f"{self.scans_root / image} (copied into {path})" for image in table["image"].to_pylist())
+        return tuple(table["png"].to_pylist()), sources
 
     def depth_metres(self, scan: str, viewpoint: str) -> np.ndarray:
         """(6, H, W) float32 z-depth in metres of a viewpoint's cameras (see :meth:`ViewpointSample.depth_metres`)."""
