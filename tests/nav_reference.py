@@ -15,6 +15,7 @@ from bsg.nav.env import NavEnv
 from bsg.nav.graph import heading_elevation, wrap_angle
 from bsg.navigator.agent import DIST_SCALE, Stores, angle_features, nearest_direction
 from bsg.navigator.bsg_ops import node_embeddings, overlap_masks, pooling_weights
+from bsg.navigator.model import TextMemory
 
 
 class TopoMap:
@@ -152,7 +153,7 @@ class ReferenceAgent:
             text, text_mask = text_all[active], text_mask_all[active]
             ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
             with ctx:
-                out = model.step(text, text_mask, s)
+                out = model.step(TextMemory(text, text_mask, {}), s)
             logits = out["logits"].float()
             targets = None
             if train:

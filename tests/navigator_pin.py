@@ -29,21 +29,23 @@ STEPS, BATCH = 3, 4
 
 
 def pinned_run(dataset: str) -> dict:
-    """Losses of ``STEPS`` Adam steps of teacher + student forcing on a toy world, then the greedy logits."""
+    """Losses of ``STEPS`` SGD steps of teacher + student forcing on a toy world, then the greedy logits. Plain SGD:
+    Adam's per-parameter normalisation turns the float noise of a near-zero gradient into a full step, so two
+    equal computations that round differently end 1e-4 apart after three steps."""
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as root:
         write_toy_world(root, n_scans=2, rows=4, cols=5, paths_per_split=6)
         world = NavWorld(root)
         objects = FakeObjects(world) if dataset == "reverie" else None
         stores = Stores(bev=FakeBev(world), pano=FakePano(world), objects=objects)
-        cfg = load_config("nav_demo", [*TINY_NAVIGATOR, "optim.lr=1e-3", "optim.warmup_steps=0"])
+        cfg = load_config("nav_demo", [*TINY_NAVIGATOR, "optim.lr=0.1", "optim.warmup_steps=0"])
         episodes = load_episodes(world, dataset, "train")
         tok = make_tokenizer(cfg, episodes)
         torch.manual_seed(0)
         model = build_navigator(cfg, tok.vocab_size, store_dims(stores))
         agent = Agent(model, cfg, NavEnv(world, max_actions=16), tok, stores, "cpu", False, 15)
         objective = NavObjective(model, agent, cfg, dataset == "reverie")
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr)
+        optimizer = torch.optim.SGD(model.parameters(), lr=cfg.optim.lr)
         losses = []
         for step in range(STEPS):
             loss, values = objective(episodes[step * BATCH : (step + 1) * BATCH], None)
@@ -68,7 +70,16 @@ def compare(found: dict, pinned: dict, rtol: float = 1e-5) -> None:
     assert [len(x) for x in found["logits"]] == [len(x) for x in pinned["logits"]]
     for f, p in zip(found["logits"], pinned["logits"]):
         for a, b in zip(f, p):
-            np.testing.assert_allclose(a, b, rtol=rtol, atol=1e-4)  # masked entries are -1e4
+            a, b = np.asarray(a), np.asarray(b)
+            valid = b > -1e3  # masked entries are -1e4
+            np.testing.assert_array_equal(a > -1e3, valid)
+            # log-probabilities: a policy's logits are defined up to a constant per row, and Adam turns the float
+            # noise in the (zero) gradient of that constant into steps of the learning rate's size
+            np.testing.assert_allclose(log_softmax(a[valid]), log_softmax(b[valid]), rtol=rtol, atol=1e-5)
+
+
+def log_softmax(x: np.ndarray) -> np.ndarray:
+    return x - x.max() - np.log(np.exp(x - x.max()).sum())
 
 
 if __name__ == "__main__":

@@ -171,9 +171,9 @@ def _recorded_rollout(agent, episodes, mode):
     walks with revisits, backtracking and nodes observed several times."""
     steps, real = [], agent.model.step
 
-    def step(text, text_mask, s):
+    def step(text, s):
         steps.append({k: v.detach().clone() for k, v in s.items()})
-        out = dict(real(text, text_mask, s))
+        out = dict(real(text, s))
         out["logits"] = out["logits"].clone()
         out["logits"][:, 0] = NEG
         return out
@@ -205,7 +205,8 @@ def _recorded_rollout(agent, episodes, mode):
 def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
     """The batched input assembly (caches, grouped node-feature means, one shortest-path call) gives the model the
     same tensors, bit for bit, as the per-episode loops it replaced (tests/nav_reference.py), hence the same
-    actions and losses; gradients agree to float32 rounding (the backward sums in another order)."""
+    actions and losses; gradients agree to float32 rounding (the backward sums in another order: the text's keys and
+    values, projected once per rollout, gather every step's gradients before their projection's)."""
     world, stores = nav
     cfg = load_config(None, SMALL + extra)
     agent = _agent(world, stores, cfg, load_episodes(world, "r2r", "train"))
@@ -226,7 +227,7 @@ def test_batched_inputs_equal_the_per_episode_reference(nav, extra):
         assert torch.equal(out["loss"], out_ref["loss"]) and torch.equal(out["branch_loss"], out_ref["branch_loss"])
         assert grads.keys() == grads_ref.keys()
         for name in grads:
-            torch.testing.assert_close(grads[name], grads_ref[name], rtol=1e-5, atol=1e-7)
+            torch.testing.assert_close(grads[name], grads_ref[name], rtol=1e-5, atol=1e-6)
 
 
 def test_stop_at_current_puts_the_stop_token_at_the_current_node_in_the_distance_bias(nav):
@@ -314,8 +315,8 @@ def test_object_classes_switch_feeds_the_store_class_ids_to_the_object_tokens(na
             assert agent.model.obj_class.num_embeddings == 17 + 1
         seen, real = [], agent.model.step
 
-        def step(text, text_mask, s, seen=seen, real=real):
-            seen.append((s, real(text, text_mask, s)))
+        def step(text, s, seen=seen, real=real):
+            seen.append((s, real(text, s)))
             return seen[-1][1]
 
         agent.model.step = step
@@ -552,8 +553,8 @@ def test_navigate_changes_the_decision_rule_of_trained_weights(nav, tiny_world, 
         model, *rest = real_load(*args, **kwargs)
         step = model.step
 
-        def recorded(text, mask, s):
-            out = step(text, mask, s)
+        def recorded(text, s):
+            out = step(text, s)
             seen.append(out)
             return out
 

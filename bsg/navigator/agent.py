@@ -108,78 +108,75 @@ class Agent:
 
     def rollout(self, episodes: list[Episode], mode: str, autocast=None) -> dict:
         """``mode``: teacher | sample | argmax. Returns ``loss`` (sum over steps of the cross-entropy with the
-        demonstrator, / batch; 0 for argmax), ``og_loss``, ``steps``, the submission ``entries``, ``pred_objects``."""
+        demonstrator, / batch; 0 for argmax), ``branch_loss``, ``og_loss``, ``steps``, the submission ``entries``,
+        ``pred_objects``."""
+        return self.rollouts(episodes, (mode,), autocast)[0]
+
+    def rollouts(self, episodes: list[Episode], modes: tuple[str, ...], autocast=None) -> list[dict]:
+        """One rollout of ``episodes`` per mode, run as one batch of ``len(modes) x len(episodes)`` (the model sees
+        bigger matrices, the input assembly runs once per step for all): the list of what :meth:`rollout` returns
+        for each mode, in order. Each mode's episodes are scored, sampled and supervised as in a rollout of their
+        own; only the float rounding of the batched matrix products differs."""
+        n = len(episodes)
+        every = [ep for _ in modes for ep in episodes]
+        group = np.repeat(np.arange(len(modes)), n)  # row -> its mode
         model, p, dev = self.model, self.cfg.policy, self.device
-        train = mode != "argmax"
+        train = [m != "argmax" for m in modes]
         env = self.env
-        obs = env.reset(episodes)
-        B = len(episodes)
+        obs = env.reset(every)
+        B = len(every)
+        # the instructions encoded once for every mode, each cross-attention layer's keys and values projected once
         ids, mask = self.tok.encode([ep.instruction for ep in episodes], self.cfg.model.max_text_len)
         ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
         with ctx:
-            text_all = model.encode_text(self._t(ids, torch.long), self._t(mask, torch.bool))
-        text_mask_all = self._t(mask, torch.bool)
+            text_mask = self._t(mask, torch.bool)
+            memory = model.text_memory(model.encode_text(self._t(ids, torch.long), text_mask), text_mask)
         maps = [TopoMap() for _ in range(B)]
         banks = {"pano": FeatureBank(), "bsg": FeatureBank()}  # the batch's observed node features
         prev_bev: list = [None] * B
         prev_pos: list = [None] * B
         obj_pred: list[dict[int, int]] = [{} for _ in range(B)]
-        nav_loss = torch.zeros((), device=dev)
-        og_loss = torch.zeros((), device=dev)
-        branch_loss = torch.zeros((), device=dev)
-        n_steps = 0
+        zero = torch.zeros((), device=dev)
+        nav_loss, og_loss, branch_loss = [zero] * len(modes), [zero] * len(modes), [zero] * len(modes)
+        n_steps = [0] * len(modes)
         for t in range(self.budget + 2):
             active = [b for b in range(B) if not obs.done[b]]
             if not active:
                 break
             if t >= self.budget:  # the step limit: return to the best stop node (inference), else stop
                 actions: list = [None] * B
-                if not train and p.return_to_best:
-                    for b in active:
+                for b in active:
+                    if not train[group[b]] and p.return_to_best and t == self.budget:
                         here = maps[b].index[obs.viewpoints[b]]
                         best = max(maps[b].stop_scores, key=maps[b].stop_scores.get)
-                        if best != maps[b].ids[here] and t == self.budget:
+                        if best != maps[b].ids[here]:
                             actions[b] = best
                 obs = env.step(actions)
                 continue
             s, info = self._inputs(obs, active, maps, banks, prev_bev, prev_pos, t, autocast)
-            text, text_mask = text_all[active], text_mask_all[active]
             ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
-            with ctx:
-                out = model.step(text, text_mask, s)
+            if t == 0 and len(modes) > 1:  # every mode starts from the same inputs: its first step scored once
+                with ctx:
+                    out = model.step(memory, {k: v[:n] for k, v in s.items()})
+                out = {k: v.repeat(len(modes), *([1] * (v.dim() - 1))) for k, v in out.items()}
+            else:
+                with ctx:
+                    out = model.step(memory.rows(torch.as_tensor(np.asarray(active) % n, device=dev)), s)
             logits = out["logits"].float()
-            targets = None
-            if train:
-                targets = [
-                    demonstrator_target(
-                        episodes[b], env.world.graph(episodes[b].scan), maps[b], info["here"][i], self.r4r
-                    )
-                    for i, b in enumerate(active)
-                ]
-                tgt = torch.as_tensor(targets, device=dev)
-                nav_loss = nav_loss + F.cross_entropy(logits, tgt, reduction="sum")
-                if self.cfg.loss.branch_weight > 0 and "pano" in out and "bsg" in out:
-                    branch_loss = (
-                        branch_loss
-                        + F.cross_entropy(out["pano"].float(), tgt, reduction="sum")
-                        + F.cross_entropy(out["bsg"].float(), tgt, reduction="sum")
-                    )
-                if "objects" in out:
-                    og_t = torch.as_tensor(info["obj_target"], device=dev)
-                    if (og_t >= 0).any():
-                        og_loss = og_loss + F.cross_entropy(
-                            out["objects"].float()[og_t >= 0], og_t[og_t >= 0], reduction="sum"
-                        )
-            n_steps += len(active)
+            rows = group[active]  # (A,) the mode of each active row
+            targets = [
+                demonstrator_target(every[b], env.world.graph(every[b].scan), maps[b], info["here"][i], self.r4r)
+                if train[rows[i]] else 0
+                for i, b in enumerate(active)
+            ]
+            for g in range(len(modes)):
+                n_steps[g] += int((rows == g).sum())
+            if any(train[g] for g in rows):
+                self._add_losses(out, logits, targets, info, rows, train, nav_loss, branch_loss, og_loss)
             probs = torch.softmax(logits.detach(), dim=-1)
             if self.trace is not None:
                 self._record(out, s, active, maps, obs, probs)
-            if mode == "teacher":
-                choice = targets
-            elif mode == "sample":
-                choice = torch.distributions.Categorical(probs=probs).sample().tolist()
-            else:
-                choice = probs.argmax(dim=-1).tolist()
+            choice = self._choose(probs, targets, rows, modes, [len(maps[b]) for b in active])
             actions = [None] * B
             stop = probs[:, 0].tolist()
             for i, b in enumerate(active):
@@ -196,15 +193,68 @@ class Agent:
         for b in range(B):
             final = maps[b].index.get(trajectories[b][-1][0])
             pred.append(obj_pred[b].get(final) if final is not None else None)
-        scale = 1.0 / B
-        return {
-            "loss": nav_loss * scale,
-            "branch_loss": branch_loss * scale,
-            "og_loss": og_loss * scale,
-            "steps": n_steps,
-            "entries": env.submission(pred if self.stores.objects is not None else None),
-            "pred_objects": pred,
-        }
+        entries = env.submission(pred if self.stores.objects is not None else None)
+        scale = 1.0 / n
+        return [
+            {
+                "loss": nav_loss[g] * scale,
+                "branch_loss": branch_loss[g] * scale,
+                "og_loss": og_loss[g] * scale,
+                "steps": n_steps[g],
+                "entries": entries[g * n : (g + 1) * n],
+                "pred_objects": pred[g * n : (g + 1) * n],
+            }
+            for g in range(len(modes))
+        ]
+
+    def _add_losses(self, out, logits, targets, info, rows, train, nav_loss, branch_loss, og_loss) -> None:
+        """Add one step's summed cross-entropies with the demonstrator to each training mode's entries of the three
+        lists (in place): the fused logits, the two branches' own (``loss.branch_weight``), the objects (REVERIE)."""
+        dev = self.device
+        tgt = torch.as_tensor(targets, device=dev)
+        both = self.cfg.loss.branch_weight > 0 and "pano" in out and "bsg" in out
+        og_t = torch.as_tensor(info["obj_target"], device=dev) if "objects" in out else None
+        for g in range(len(train)):
+            if not train[g]:
+                continue
+            sel = np.flatnonzero(rows == g)
+            if len(sel) == 0:
+                continue
+            # the rows of one mode only (a single rollout): no selection
+            idx = None if len(sel) == len(rows) else torch.as_tensor(sel, device=dev)
+            t = _rows(tgt, idx)
+            nav_loss[g] = nav_loss[g] + F.cross_entropy(_rows(logits, idx), t, reduction="sum")
+            if both:
+                branch_loss[g] = (
+                    branch_loss[g]
+                    + F.cross_entropy(_rows(out["pano"], idx).float(), t, reduction="sum")
+                    + F.cross_entropy(_rows(out["bsg"], idx).float(), t, reduction="sum")
+                )
+            if og_t is not None:
+                ot = _rows(og_t, idx)
+                if (ot >= 0).any():
+                    og_loss[g] = og_loss[g] + F.cross_entropy(
+                        _rows(out["objects"], idx).float()[ot >= 0], ot[ot >= 0], reduction="sum"
+                    )
+
+    @staticmethod
+    def _choose(probs, targets, rows, modes, sizes) -> list[int]:
+        """Each active row's map-space choice by its mode: the demonstrator's target (teacher), a sample of the
+        policy (sample), the best (argmax). A mode's rows are drawn from as a rollout of their own would draw: one
+        draw over them, their columns only (1 + their largest map; ``sizes``: the map size of each active row)."""
+        choice = list(targets)
+        for g, mode in enumerate(modes):
+            sel = np.flatnonzero(rows == g)
+            if len(sel) == 0 or mode == "teacher":
+                continue
+            width = 1 + max(sizes[i] for i in sel)
+            part = _rows(probs, None if len(sel) == len(rows) else torch.as_tensor(sel, device=probs.device))
+            part = part[:, :width]
+            picked = (torch.distributions.Categorical(probs=part).sample() if mode == "sample"
+                      else part.argmax(dim=-1)).tolist()
+            for i, c in zip(sel, picked):
+                choice[i] = c
+        return choice
 
     def _record(self, out, s, active, maps, obs, probs) -> None:
         """One step of every ``active`` episode into :attr:`trace` (numpy copies, row i of the batched tensors for
@@ -440,6 +490,11 @@ class Agent:
             tmap.observe(
                 branch, np.concatenate([[here[i]], cand[i, u]]), np.concatenate([[here_rows[i]], cand_rows[i, u]])
             )
+
+
+def _rows(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
+    """``x[idx]``, or ``x`` itself when ``idx`` is None (every row)."""
+    return x if idx is None else x[idx]
 
 
 def _columns(x: np.ndarray, k: int) -> np.ndarray:

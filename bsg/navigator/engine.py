@@ -175,8 +175,7 @@ class NavObjective(nn.Module):
 
     def forward(self, batch: list[Episode], autocast) -> tuple[torch.Tensor, dict[str, float]]:
         lw = self.cfg.loss
-        tf = self.agent.rollout(batch, "teacher", autocast)
-        sf = self.agent.rollout(batch, "sample", autocast)
+        tf, sf = self.agent.rollouts(batch, ("teacher", "sample"), autocast)  # one batch of 2 x len(batch)
         loss = (
             lw.tf_weight * (tf["loss"] + lw.branch_weight * tf["branch_loss"])
             + lw.sf_weight * (sf["loss"] + lw.branch_weight * sf["branch_loss"])

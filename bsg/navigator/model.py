@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from bsg.navigator.bsg_ops import backtrack
@@ -47,6 +48,23 @@ def _constant_gate(d_in: int, value: float) -> nn.Linear:
     return gate
 
 
+class TextMemory:
+    """A rollout's encoded instructions ``text`` (B, L, D) and ``mask`` (B, L), with the keys and values of every
+    cross-attention layer of the model projected from them once (the text does not change between steps):
+    :meth:`rows` selects the episodes of a step. Passed to :meth:`Navigator.step` in place of the text."""
+
+    def __init__(self, text: torch.Tensor, mask: torch.Tensor, kv: dict):
+        self.text, self.mask, self.kv = text, mask, kv
+
+    def rows(self, idx) -> TextMemory:
+        return TextMemory(self.text[idx], self.mask[idx], {k: (a[idx], b[idx]) for k, (a, b) in self.kv.items()})
+
+
+def _heads(x: torch.Tensor, heads: int) -> torch.Tensor:
+    """(B, L, D) -> (B, heads, L, D / heads)."""
+    return x.unflatten(-1, (heads, -1)).transpose(1, 2)
+
+
 class CrossModalLayer(nn.Module):
     """LXMERT-style: cross-attention to the text, self-attention (with an optional additive bias), feed-forward."""
 
@@ -59,14 +77,22 @@ class CrossModalLayer(nn.Module):
         self.drop = nn.Dropout(dropout)
         self.heads = heads
 
-    def forward(self, x, mask, text, text_mask, bias=None):
-        h, _ = self.cross(x, text, text, key_padding_mask=~text_mask, need_weights=False)
-        x = self.norms[0](x + self.drop(h))
-        attn = torch.zeros(x.shape[0], 1, x.shape[1], x.shape[1], dtype=x.dtype, device=x.device)
-        attn = attn.masked_fill(~mask[:, None, None, :], NEG)
-        if bias is not None:
-            attn = attn + bias[:, None]
-        attn = attn.expand(-1, self.heads, -1, -1).reshape(-1, x.shape[1], x.shape[1])
+    def text_kv(self, text: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The cross-attention's keys and values of (B, L, D) ``text``, split into heads: (B, H, L, D / H) each."""
+        d = text.shape[-1]
+        w, b = self.cross.in_proj_weight, self.cross.in_proj_bias
+        return (_heads(F.linear(text, w[d : 2 * d], b[d : 2 * d]), self.heads),
+                _heads(F.linear(text, w[2 * d :], b[2 * d :]), self.heads))
+
+    def forward(self, x, attn, text, kv=None):
+        """``attn``: the self-attention's additive mask (B * heads, L, L) (:meth:`CrossModalEncoder.self_mask`);
+        ``text``: a :class:`TextMemory` (the keys and values of this layer in ``kv``, else projected here)."""
+        k, v = kv if kv is not None else self.text_kv(text.text)
+        d = x.shape[-1]
+        q = _heads(F.linear(x, self.cross.in_proj_weight[:d], self.cross.in_proj_bias[:d]), self.heads)
+        p = self.cross.dropout if self.training else 0.0
+        h = F.scaled_dot_product_attention(q, k, v, attn_mask=text.mask[:, None, None, :], dropout_p=p)
+        x = self.norms[0](x + self.drop(self.cross.out_proj(h.transpose(1, 2).flatten(2))))
         h, _ = self.self_attn(x, x, x, attn_mask=attn, need_weights=False)
         x = self.norms[1](x + self.drop(h))
         return self.norms[2](x + self.drop(self.ffn(x)))
@@ -76,10 +102,20 @@ class CrossModalEncoder(nn.Module):
     def __init__(self, layers: int, d: int, heads: int, ffn: int, dropout: float):
         super().__init__()
         self.layers = nn.ModuleList(CrossModalLayer(d, heads, ffn, dropout) for _ in range(layers))
+        self.heads = heads
 
-    def forward(self, x, mask, text, text_mask, bias=None):
+    def self_mask(self, mask, bias=None) -> torch.Tensor:
+        """The self-attention's additive mask of every layer: (B * heads, L, L), NEG at padded keys, + ``bias``."""
+        attn = torch.where(mask[:, None, :], 0.0, NEG).to(bias.dtype if bias is not None else torch.float32)
+        attn = attn.expand(-1, mask.shape[1], -1)
+        if bias is not None:
+            attn = attn + bias
+        return attn.repeat_interleave(self.heads, dim=0)
+
+    def forward(self, x, mask, text: TextMemory, bias=None):
+        attn = self.self_mask(mask, bias).to(x.dtype)
         for layer in self.layers:
-            x = layer(x, mask, text, text_mask, bias)
+            x = layer(x, attn, text, text.kv.get(id(layer)))
         return x
 
 
@@ -111,14 +147,14 @@ class GraphEncoder(nn.Module):
         self.encoder = CrossModalEncoder(layers, m.hidden, m.num_heads, m.ffn_dim, m.dropout)
         self.head = ffn_head(m.hidden)
 
-    def forward(self, nodes, node_pos, visited, mask, pair_dist, text, text_mask, stop_extra=None):
+    def forward(self, nodes, node_pos, visited, mask, pair_dist, text: TextMemory, stop_extra=None):
         b = nodes.shape[0]
         x = nodes + self.pos(node_pos) + self.visited(visited.long())
         stop = self.stop.expand(b, 1, -1) if stop_extra is None else self.stop + stop_extra[:, None]
         x = torch.cat([stop, x], dim=1)
         m = torch.cat([mask.new_ones(b, 1), mask], dim=1)
         bias = self.dist_bias(pair_dist[..., None]).squeeze(-1)
-        out = self.encoder(x, m, text, text_mask, bias)
+        out = self.encoder(x, m, text, bias)
         return self.head(out).squeeze(-1), out[:, 0]
 
 
@@ -177,6 +213,11 @@ class Navigator(nn.Module):
     def encode_text(self, ids, mask):
         return self.text(ids, mask)
 
+    def text_memory(self, text: torch.Tensor, mask: torch.Tensor) -> TextMemory:
+        """The :class:`TextMemory` of encoded ``text``: every cross-attention layer's keys and values, once."""
+        kv = {id(m): m.text_kv(text) for m in self.modules() if isinstance(m, CrossModalLayer)}
+        return TextMemory(text, mask, kv)
+
     def encode_views(self, feats, angles):
         """(B, V, Dp) view features and (B, V, 4) angle features (relative to the agent) -> (B, V, D)."""
         return self.view_proj(feats) + self.angle(angles)
@@ -194,8 +235,10 @@ class Navigator(nn.Module):
         return torch.where(allowed[..., None], self.update_norm(x + h), x)
 
     # -- one step -----------------------------------------------------------------------------------------------------
-    def step(self, text, text_mask, s: dict) -> dict:
-        """Scores of one step. ``s`` holds the step's tensors (see ``bsg.navigator.agent.StepInputs``); returns
+    def step(self, text: TextMemory, s: dict) -> dict:
+        """Scores of one step. ``text``: the instructions of the step's episodes (:meth:`text_memory`, or a
+        :class:`TextMemory` without keys and values: the layers then project them). ``s`` holds the step's tensors
+        (see ``bsg.navigator.agent.StepInputs``); returns
         ``logits`` (B, 1 + N) in map space (stop first; visited and padded nodes masked), ``pano`` / ``bsg`` (the
         branches' own map-space logits, when present) and ``objects`` (B, M) when objects are given."""
         out = {}
@@ -221,11 +264,11 @@ class Navigator(nn.Module):
             if has_obj:
                 parts.append(objs + self.token_type.weight[3])
                 masks.append(s["obj_mask"])
-            x = self.local(torch.cat(parts, 1), torch.cat(masks, 1), text, text_mask)
+            x = self.local(torch.cat(parts, 1), torch.cat(masks, 1), text)
             local = self.local_head(x[:, : 1 + k]).squeeze(-1)
             local = local.masked_fill(~torch.cat([masks[0], s["cand_mask"]], 1), 0.0)
             glob, g_stop = self.pano_global(s["pano_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"],
-                                            text, text_mask, extra)
+                                            text, extra)
             w = torch.sigmoid(self.fuse(torch.cat([g_stop, x[:, 0]], dim=-1)))  # (B, 1)
             pano = w * glob + backtrack((1 - w) * local, s["cand_node"], s["cand_mask"], s["cand_visited"], n)
             out["pano"] = pano.masked_fill(~valid, NEG)
@@ -235,13 +278,13 @@ class Navigator(nn.Module):
             p = self.cfg.policy
             b, q = s["bev"].shape[:2]
             graph, graph_stop = self.graph(s["bsg_nodes"], s["node_pos"], visited, node_mask, s["pair_dist"], text,
-                                  text_mask, extra)
+                                           extra)
             parts = [self.grid_stop.expand(b, 1, -1) + stop_add, s["bev"]]
             masks = [node_mask.new_ones(b, 1 + q)]
             if has_obj:
                 parts.append(objs + self.grid_obj_type)
                 masks.append(s["obj_mask"])
-            x = self.grid(torch.cat(parts, 1), torch.cat(masks, 1), text, text_mask)
+            x = self.grid(torch.cat(parts, 1), torch.cat(masks, 1), text)
             cells = self.grid_head(x[:, : 1 + q]).squeeze(-1)  # (B, 1 + Q): stop, s^l
             out["grid"] = cells[:, 1:]
             pooled = (cells[:, 1:][torch.arange(b)[:, None, None], s["pool_idx"]] * s["pool_w"]).sum(-1)  # (B, K)

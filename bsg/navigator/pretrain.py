@@ -70,7 +70,7 @@ from bsg.navigator.engine import (
     store_dims,
     warn_long_instructions,
 )
-from bsg.navigator.model import Navigator
+from bsg.navigator.model import Navigator, TextMemory
 from bsg.navigator.pretrain_config import PretrainConfig
 from bsg.navigator.pretrain_heads import EncoderTap, PretrainHeads, branch_tokens
 from bsg.navigator.pretrain_targets import IGNORE, NUM_CLASSES, mask_words, progress_target, sample_steps, view_labels
@@ -187,7 +187,7 @@ class PretrainObjective(nn.Module):
             with ctx, EncoderTap(self.nav) as tap:
                 text_mask = torch.as_tensor(mask[g.rows], device=dev)
                 text = self.nav.encode_text(torch.as_tensor(ids[g.rows], device=dev), text_mask)
-                out = self.nav.step(text, text_mask, s)
+                out = self.nav.step(TextMemory(text, text_mask, {}), s)
                 if task == "mlm":
                     losses, counts = self._mlm(tap, text, text_mask, torch.as_tensor(labels[g.rows], device=dev))
                 elif task == "mrc":
