@@ -27,13 +27,19 @@ class TaskSpec:
     file_prefix: str
     reader: Callable[..., list[R2RItem]]
     object_goal: bool
-    max_actions: int
+    path_factor: int = 1  # its paths' length against R2R's: the action budgets scale by it (R4R joins two paths)
+    follows_path: bool = False  # success is the path, not its end: the demonstrator leads along the reference path
+
+    @property
+    def max_actions(self) -> int:
+        """The baselines' action budget: R2R's 15 (the paper's and DUET's) times ``path_factor``."""
+        return 15 * self.path_factor
 
 
 DATASETS = {
-    "r2r": TaskSpec("r2r", "R2R", read_r2r, object_goal=False, max_actions=15),
-    "reverie": TaskSpec("reverie", "REVERIE", read_reverie, object_goal=True, max_actions=15),
-    "r4r": TaskSpec("r4r", "R4R", read_r2r, object_goal=False, max_actions=30),
+    "r2r": TaskSpec("r2r", "R2R", read_r2r, object_goal=False),
+    "reverie": TaskSpec("reverie", "REVERIE", read_reverie, object_goal=True),
+    "r4r": TaskSpec("r4r", "R4R", read_r2r, object_goal=False, path_factor=2, follows_path=True),
 }
 
 

@@ -75,8 +75,17 @@ def select_key(cfg: NavConfig, dataset: str) -> str:
 
 
 def budget_of(cfg: NavConfig, dataset: str) -> int:
-    """Actions per episode: policy.max_actions, doubled for R4R (its paths are about twice as long)."""
-    return cfg.policy.max_actions * (2 if dataset == "r4r" else 1)
+    """Actions per episode: policy.max_actions times the dataset's path factor (R4R's paths are twice as long)."""
+    return cfg.policy.max_actions * get_spec(dataset).path_factor
+
+
+def build_agent(model: Navigator, cfg: NavConfig, world: NavWorld, dataset: str, tokenizer, stores: Stores,
+                device) -> Agent:
+    """The :class:`Agent` that runs ``model`` on ``dataset``: its action budget (:func:`budget_of`, the environment
+    allowing one more action: the return to the best stop node) and demonstrator (the dataset's ``TaskSpec``)."""
+    budget = budget_of(cfg, dataset)
+    return Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device,
+                 get_spec(dataset).follows_path, budget)
 
 
 def training_episodes(world: NavWorld, dataset: str, cfg: NavConfig) -> list[Episode]:
@@ -343,15 +352,8 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     )
     if resume:
         trainer.resume(out / "last.pt")
-    budget = budget_of(cfg, dataset)
-    agent = Agent(
-        model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
-    )
-    val_agent = (
-        Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget)
-        if info.is_main
-        else None
-    )
+    agent = build_agent(model, cfg, world, dataset, tokenizer, stores, device)
+    val_agent = build_agent(model, cfg, world, dataset, tokenizer, stores, device) if info.is_main else None
     sampler = ResumableSampler(len(episodes), t.seed, info.rank, info.world)
     net = NavObjective(model, agent, cfg, spec.object_goal)
     if info.world > 1:  # after resume: every process starts from the same weights (DDP also broadcasts rank 0's)

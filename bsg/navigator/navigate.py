@@ -17,12 +17,10 @@ import argparse
 import torch
 
 from bsg.nav.data import INSTRUCTION_MODES, add_task_arguments, get_spec, load_episodes, shuffle_instructions
-from bsg.nav.env import NavEnv
 from bsg.nav.submission import write_submission
 from bsg.nav.world import NavWorld
-from bsg.navigator.agent import Agent
 from bsg.navigator.config import NavConfig
-from bsg.navigator.engine import budget_of, check_stores, load_navigator, run_policy, warn_long_instructions
+from bsg.navigator.engine import build_agent, check_stores, load_navigator, run_policy, warn_long_instructions
 from bsg.navigator.record import record_rollouts
 from bsg.navigator.stores import add_store_arguments, match_checkpoint, open_stores
 from bsg.runtime.config import apply_overrides
@@ -117,10 +115,7 @@ def navigate(
         episodes = shuffle_instructions(episodes, shuffle_seed)
     if echo is not None:
         warn_long_instructions(tokenizer, cfg, {split: episodes}, echo)
-    budget = budget_of(cfg, dataset)
-    agent = Agent(
-        model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r", budget
-    )
+    agent = build_agent(model, cfg, world, dataset, tokenizer, stores, device)
     object_goal = get_spec(dataset).object_goal
     if object_goal and stores.objects is None and echo is not None:
         echo("REVERIE without an object store (--objects): navigation only, predObjId -1 (RGS and RGSPL 0)")

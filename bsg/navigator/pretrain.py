@@ -54,14 +54,14 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
 from bsg.nav.data import Episode, get_spec
-from bsg.nav.env import NavEnv, NavObservation
+from bsg.nav.env import NavObservation
 from bsg.nav.tokenizer import MASK, SPECIAL_TOKENS, InstructionTokenizer
 from bsg.nav.world import NavWorld
 from bsg.navigator.agent import Agent, Stores, demonstrator_target
 from bsg.navigator.engine import (
     NavTask,
     adam_with_schedule,
-    budget_of,
+    build_agent,
     build_navigator,
     check_stores,
     make_tokenizer,
@@ -451,11 +451,8 @@ def build_objective(
         bev=stores.bev, pano=stores.pano, objects=stores.objects if get_spec(dataset).object_goal else None
     )
     model = build_navigator(nav_cfg, tokenizer.vocab_size, store_dims(model_stores)).to(device)
-    budget = budget_of(nav_cfg, dataset)
-    agent = Agent(
-        model, nav_cfg, NavEnv(world, max_actions=budget + 1), tokenizer, model_stores, device, dataset == "r4r", budget
-    )
-    return PretrainObjective(model, agent, tokenizer, cfg, stores.objects, dataset == "r4r").to(device)
+    agent = build_agent(model, nav_cfg, world, dataset, tokenizer, model_stores, device)
+    return PretrainObjective(model, agent, tokenizer, cfg, stores.objects, get_spec(dataset).follows_path).to(device)
 
 
 def pretrain(

@@ -18,10 +18,8 @@ import numpy as np
 import torch
 
 from bsg.nav.data import add_task_arguments, load_episodes
-from bsg.nav.env import NavEnv
 from bsg.nav.world import NavWorld
-from bsg.navigator.agent import Agent
-from bsg.navigator.engine import budget_of, check_stores, load_navigator
+from bsg.navigator.engine import build_agent, check_stores, load_navigator
 from bsg.navigator.stores import add_store_arguments, match_checkpoint, open_stores
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_bytes_atomic
@@ -38,9 +36,7 @@ def trace_episode(ckpt: str, data, dataset: str, split: str, instr_id: str, stor
     episodes = [ep for ep in load_episodes(world, dataset, split) if ep.instr_id == instr_id]
     if not episodes:
         raise InputError(f"instruction {instr_id} is not in {dataset} {split}")
-    budget = budget_of(cfg, dataset)
-    agent = Agent(model, cfg, NavEnv(world, max_actions=budget + 1), tokenizer, stores, device, dataset == "r4r",
-                  budget)
+    agent = build_agent(model, cfg, world, dataset, tokenizer, stores, device)
     agent.trace = {}
     with torch.no_grad():
         entry = agent.rollout(episodes[:1], "argmax")["entries"][0]
