@@ -4,7 +4,7 @@
 #   eval (detector vs the no-image prior) -> BEV feature store -> R4R -> navigation baselines -> eval-nav ->
 #   panoramic / object stores -> BSG navigator (train-nav on R2R, navigate, eval-nav, show-nav).
 # Environment: DEMO (output folder), HOUSES, SEED, SIZE (WxH), VENV; DET_CONFIG (default det_demo) and DET_ARGS
-# (extra train-det arguments, e.g. "--set train.max_steps=20") for a quick run; NAV_CONFIG (default nav_demo) and
+# (extra train-det arguments, e.g. "--set train.max_steps=20") for a quick run; NAV_CONFIG (default nav_quick) and
 # NAV_ARGS alike for train-nav; AUG (default 120): extra train-only R2R paths per train house (m3d2 synth --aug-paths).
 # PRESET=benchmark runs the same steps on the benchmark world (m3d2 synth --preset benchmark: HOUSES 60, SIZE
 # 160x128, AUG 0 unless given); DET_FROM=RUN reuses the detector of an earlier run folder (RUN/best.pt) instead of
@@ -25,7 +25,7 @@ SEED=${SEED:-0}
 SIZE=${SIZE:-320x256}
 DET_CONFIG=${DET_CONFIG:-det_demo}
 DET_ARGS=${DET_ARGS:-}
-NAV_CONFIG=${NAV_CONFIG:-nav_demo}
+NAV_CONFIG=${NAV_CONFIG:-nav_quick}
 NAV_ARGS=${NAV_ARGS:-}
 AUG=${AUG:-120}
 BIN="$VENV/bin"
@@ -158,8 +158,9 @@ run_step det "4. BEV detector: train ($DET_CONFIG on the CPU, about 10 minutes)"
 run_step det_eval "   predict, evaluate against the no-image prior, BEV feature store"
 run_step nav "5. navigation: R4R, baselines (R2R, REVERIE, R4R), official metrics"
 run_step nav_stores "6. panoramic and object feature stores of the detector's backbone"
-run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: 100 steps, about 5 minutes), navigate, eval-nav, show-nav"
+run_step navigator "7. BSG navigator on R2R: train ($NAV_CONFIG: 300 steps, about 8 minutes), navigate, eval-nav, show-nav"
 
 say "done: outputs in $DEMO/, $(awk "BEGIN {printf \"%.1f\", ($(date +%s) - $START) / 60}") minutes in this run"
 [ ${#TIMES[@]} -gt 0 ] && printf '    %s\n' "${TIMES[@]}"
+"$BIN/python" tools/demo_summary.py "$DEMO"
 exit 0
