@@ -21,10 +21,12 @@ setup: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check .
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
+	$(VENV)/bin/lint-imports
 
 demo: $(STAMP)
 	VENV=$(VENV) DEMO=$(DEMO) HOUSES=$(HOUSES) SEED=$(SEED) SIZE=$(SIZE) tools/demo.sh

@@ -63,8 +63,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bsg.det.config import key_dict
-from bsg.features.store import read_meta
+from bsg.features.identity import PROVENANCE_FIELDS, store_digest, store_identity
 from bsg.nav.data import get_spec
 from bsg.navigator.config import NavConfig, apply_overrides, to_dict, to_yaml
 from bsg.navigator.engine import train as train_nav
@@ -73,6 +72,7 @@ from bsg.navigator.stores import match_checkpoint, open_stores
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
 from bsg.runtime.distributed import resolve_device
+from bsg.runtime.identity import NAV_KEY_NEUTRAL, file_fingerprint, without_neutral
 from bsg.runtime.run import provenance_path, update_json, write_json, write_table_files
 from bsg.runtime.trainer import resume_free
 from m3d2.errors import InputError
@@ -248,66 +248,6 @@ def table_rows(table: str, bev_stores: dict[str, str] | None = None) -> tuple[tu
 
 
 # -- digests and keys ------------------------------------------------------------------------------------------------
-_CHUNK = 1 << 20
-
-
-def file_fingerprint(path: str | os.PathLike) -> str:
-    """sha256 of a file's size, first and last MiB (the whole file when it is at most 2 MiB): cheap for a store of
-    gigabytes, and a changed store is caught by its size, header or last rows."""
-    path = Path(path)
-    h = hashlib.sha256()
-    size = path.stat().st_size
-    h.update(str(size).encode())
-    with open(path, "rb") as f:
-        if size <= 2 * _CHUNK:
-            h.update(f.read())
-        else:
-            h.update(f.read(_CHUNK))
-            f.seek(size - _CHUNK)
-            h.update(f.read(_CHUNK))
-    return h.hexdigest()
-
-
-# meta.json fields that say where a store came from (the code revision, the paths of the checkpoint, shards,
-# BBoxes.json or learned store (gt-bev --with) it read), not what it holds: left out of its digest, so the same
-# features extracted at another commit or in another folder layout keep the keys of the runs that read them (their
-# committed records resume a table on a fresh machine); what the features are is in the fingerprint of features.npy
-# and the rest of meta.json.
-PROVENANCE_FIELDS = ("git", "checkpoint", "shards", "bboxes", "store")
-
-
-def store_digest(path: str | os.PathLike) -> str:
-    """A store folder: sha256 of its ``meta.json`` (the detector config, grid, views, ...) without the
-    :data:`PROVENANCE_FIELDS`, and the fingerprint of ``features.npy``; a store file (a DUET ``.hdf5``): its
-    fingerprint. Changed features change the fingerprint; a store extracted again from the same checkpoint, byte for
-    byte the same features, keeps its digest wherever the checkpoint and the store lie."""
-    path = Path(path)
-    if path.is_file():
-        return file_fingerprint(path)
-    h = hashlib.sha256(_description(path))
-    h.update(file_fingerprint(path / "features.npy").encode())
-    return h.hexdigest()
-
-
-def store_identity(path: str | os.PathLike) -> str:
-    """What a store is, without its bytes: sha256 of ``meta.json`` without the :data:`PROVENANCE_FIELDS` (its kind,
-    shape and dtype, the detector config, grid, views, ...); a store file: its fingerprint. Two extractions with the
-    same identity and other feature bytes (another CPU, another regenerated checkpoint of the same config) are the same
-    experiment's input; ``--adopt`` relies on it (:func:`adopt_records`)."""
-    path = Path(path)
-    return file_fingerprint(path) if path.is_file() else hashlib.sha256(_description(path)).hexdigest()
-
-
-def _description(store: Path) -> bytes:
-    """A store folder's ``meta.json`` without the :data:`PROVENANCE_FIELDS`, as canonical JSON bytes."""
-    if not (store / "meta.json").is_file():
-        raise InputError(f"{store}: not a store folder (no meta.json)")
-    meta = read_meta(store)
-    if isinstance(meta.get("config"), dict):  # the detector's config (bsg.det.config.KEY_NEUTRAL)
-        meta["config"] = key_dict(meta["config"])
-    return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
-
-
 def _world_files(root: Path, dataset: str) -> list[Path]:
     """The dataset's task files (``tasks/<PREFIX>_*.json``, ``BBoxes.json``) and the connectivity files."""
     prefix = get_spec(dataset).file_prefix
@@ -346,9 +286,7 @@ def world_identity(data: str | os.PathLike, dataset: str) -> str:
     return h.hexdigest()
 
 
-# Config fields added after runs were recorded, with the value every earlier run had: left out of the key while
-# they hold it, so the recorded runs keep their keys (and a table rebuilt from their records trains nothing).
-KEY_NEUTRAL = {"policy": {"fusion": "fixed"}, "model": {"pos_init_std": 1.0}}
+KEY_NEUTRAL = NAV_KEY_NEUTRAL  # the navigator config fields left out of a run's key at their former value
 
 
 def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> dict:
@@ -357,9 +295,7 @@ def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str 
     from, when it does."""
     config = to_dict(cfg)
     config["train"] = {k: v for k, v in config["train"].items() if k != "threads"}
-    for section, fields in KEY_NEUTRAL.items():
-        if section in config:
-            config[section] = {k: v for k, v in config[section].items() if fields.get(k, object()) != v}
+    config = without_neutral(config, KEY_NEUTRAL)
     inputs = {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
     return inputs | ({"init": init} if init else {})
 

@@ -16,11 +16,11 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from m3d2.build.depth import PARQUET_OPTIONS
-from m3d2.build.fingerprint import file_record, sha256_bytes
 from m3d2.cli import main
 from m3d2.errors import InputError
 from m3d2.io.images import depth_image_name, read_depth
 from m3d2.shards import ShardReader
+from m3d2.shards.fingerprint import file_record, sha256_bytes
 from m3d2.shards.schema import CAMERAS, DEPTH, TABLES
 from m3d2.shards.validate import validate_build
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from bsg.runtime import config as runtime_config
 from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml, with_former  # noqa: F401
 from bsg.runtime.config import check as _check
+from bsg.runtime.identity import DET_KEY_NEUTRAL, without_neutral
 
 
 @dataclass(frozen=True)
@@ -208,21 +209,16 @@ class DetConfig:
         )
 
 
-# Fields added after runs were recorded, at the value every earlier run had: left out of what names a run
-# (bsg.det.table.run_key) and a store (bsg.ablate.store_digest) while they hold it, so those keep their keys, and
-# filled in where a saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
-KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4, "decoder_image_attention": False}}
+# Fields added after runs were recorded, at the value every earlier run had (bsg.runtime.identity): left out of what
+# names a run (bsg.det.table.run_key) and a store (bsg.features.identity) while they hold it, and filled in where a
+# saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
+KEY_NEUTRAL = DET_KEY_NEUTRAL
 
 
 def key_dict(data: dict) -> dict:
     """A detector config as a plain dict (:func:`to_dict`'s) without the :data:`KEY_NEUTRAL` fields that hold
     their neutral value (a copy; the input is not changed)."""
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
-    for section, fields in KEY_NEUTRAL.items():
-        for name, value in fields.items():
-            if isinstance(out.get(section), dict) and out[section].get(name, value) == value:
-                out[section].pop(name, None)
-    return out
+    return without_neutral(data, KEY_NEUTRAL)
 
 
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:

@@ -47,7 +47,7 @@ from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points
 from m3d2.io.house import read_house
-from m3d2.io.layout import ScanPaths
+from m3d2.io.layout import ScanPaths, WorldPaths
 from m3d2.io.tasks import BBoxEntry, read_bboxes_any
 
 CANDIDATES = ("build", "bboxes")
@@ -229,9 +229,7 @@ def bboxes_source(args: argparse.Namespace) -> Path | None:
             raise InputError("--candidates bboxes: give --data or --bboxes, not both")
         source = Path(args.bboxes)
     elif args.data is not None:
-        from bsg.nav.world import NavWorld
-
-        source = NavWorld(args.data).bboxes_source
+        source = WorldPaths(args.data).bboxes_source
     else:
         raise InputError("--candidates bboxes: needs --data WORLD or --bboxes PATH (REVERIE's BBoxes.json)")
     if not source.exists():

@@ -31,6 +31,7 @@ from tqdm import tqdm
 from bsg.det.config import DetConfig
 from bsg.det.projection import bev_cell_centres
 from bsg.features.bev import BevStore, write_bev_store
+from bsg.features.identity import store_identity
 from bsg.runtime.run import bar_interval, provenance_path
 from m3d2.annotations import SPLITS, load_classes
 from m3d2.errors import InputError
@@ -154,11 +155,9 @@ def run(args: argparse.Namespace) -> int:
                 f"{len(keys)} viewpoints (first: {missing[0][0]}/{missing[0][1]})"
             )
         centres = np.asarray(learned.cell_centres, dtype=np.float32)
-        from bsg.ablate import store_identity  # the learned store's identity, without the folder it lies in
-
         meta.update(
             store=provenance_path(args.with_store, args.out),
-            with_identity=store_identity(args.with_store),
+            with_identity=store_identity(args.with_store),  # what the learned store is, wherever it lies
             with_dim=int(learned.feature_shape[-1]),
         )
     else:

@@ -55,9 +55,7 @@ class NavWorld:
     @property
     def bboxes_source(self):
         """``tasks/BBoxes.json``, else the official ``tasks/BBox/`` folder when only it exists."""
-        if not self.paths.bboxes.exists() and self.paths.bbox_dir.is_dir():
-            return self.paths.bbox_dir
-        return self.paths.bboxes
+        return self.paths.bboxes_source
 
     def bboxes(self) -> dict[tuple[str, str], dict[int, BBoxEntry]]:
         """The object boxes of :attr:`bboxes_source` keyed by (scan, viewpoint), read once."""

@@ -17,11 +17,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from m3d2.build.fingerprint import HashingStream, sha256_bytes
 from m3d2.build.viewpoints import ScanViewpoints
 from m3d2.errors import FormatError
 from m3d2.io.atomic import atomic_write
 from m3d2.shards.depth import check_depth_png, decode_depth_png
+from m3d2.shards.fingerprint import HashingStream, sha256_bytes
 from m3d2.shards.schema import DEPTH, NUM_CAMERAS
 
 # zstd like the other tables (it still takes a third to a half off the PNGs the generator writes); no dictionary

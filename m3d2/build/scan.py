@@ -21,7 +21,6 @@ from tqdm import tqdm
 from m3d2.annotations import load_classes
 from m3d2.build.boxes import ObjectBoxes, object_boxes
 from m3d2.build.depth import DepthTable, depth_table_writer, read_depth_png
-from m3d2.build.fingerprint import HashingStream, bytes_record, file_record, images_record, sha256_bytes
 from m3d2.build.mcap_scan import ScanMcapWriter
 from m3d2.build.resume import is_up_to_date, remove_outputs
 from m3d2.build.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
@@ -36,6 +35,7 @@ from m3d2.io.house import House, read_house
 from m3d2.io.images import image_header, verify_jpeg
 from m3d2.io.layout import ScanPaths
 from m3d2.io.ply import HouseMesh, read_house_ply
+from m3d2.shards.fingerprint import HashingStream, bytes_record, file_record, images_record, sha256_bytes
 from m3d2.shards.schema import scan_outputs
 
 _INPUT_KINDS = {"house": ".house file", "ply": "house mesh .ply", "conf": "camera .conf file",

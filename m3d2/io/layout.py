@@ -102,5 +102,12 @@ class WorldPaths:
         return self.tasks_dir / "BBox"
 
     @property
+    def bboxes_source(self) -> Path:
+        """``tasks/BBoxes.json``, else the official ``tasks/BBox/`` folder when only it exists."""
+        if not self.bboxes.exists() and self.bbox_dir.is_dir():
+            return self.bbox_dir
+        return self.bboxes
+
+    @property
     def splits_dir(self) -> Path:
         return self.root / "splits"

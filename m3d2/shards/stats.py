@@ -16,6 +16,7 @@ import pyarrow.dataset as ds
 from m3d2.annotations import SPLITS, load_classes
 from m3d2.errors import FormatError, InputError
 from m3d2.shards.manifest import read_manifest
+from m3d2.task_stats import compute_task_stats, format_tables, write_stats_json
 
 # Paper: viewpoints with objects, boxes per class in class-id order (chair ... appliances), overall.
 PAPER_STATS = {
@@ -135,8 +136,6 @@ def run(args) -> int:
 
 
 def _run_tasks(args) -> int:
-    from m3d2.task_stats import compute_task_stats, format_tables, write_stats_json
-
     stats = compute_task_stats(args.tasks, levels=args.levels)
     if args.json is True:
         print(json.dumps(stats, indent=1, sort_keys=True))

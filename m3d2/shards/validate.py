@@ -23,11 +23,11 @@ import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
 from m3d2.annotations import SPLITS, load_classes
-from m3d2.build.fingerprint import file_record, record_matches, sha256_bytes
 from m3d2.errors import FormatError
 from m3d2.io.images import verify_jpeg
 from m3d2.io.text import read_bytes
 from m3d2.shards.depth import check_depth_png, decode_depth_png
+from m3d2.shards.fingerprint import file_record, record_matches, sha256_bytes
 from m3d2.shards.manifest import read_manifest, scans_folder
 from m3d2.shards.schema import (
     ALL_SCHEMAS,
