@@ -38,7 +38,6 @@ from realsize import DEFAULT_CACHE, RealSizeConfig, house_summaries, realsize_wo
 
 from m3d2.build.boxes import object_boxes, pca_box
 from m3d2.build.config import BuildConfig, RunOptions
-from m3d2.build.fingerprint import file_record, sha256_bytes
 from m3d2.build.runner import run_build
 from m3d2.build.scan import annotate, build_scan, check_mesh_objects, write_mcap
 from m3d2.build.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
@@ -52,6 +51,7 @@ from m3d2.io.house import read_house, write_house
 from m3d2.io.images import color_image_name, image_header, read_color, write_color
 from m3d2.io.layout import ScanPaths, WorldPaths
 from m3d2.io.ply import faces_by_segment, read_house_ply
+from m3d2.shards.fingerprint import file_record, sha256_bytes
 from m3d2.synth.cli import parse_size
 from m3d2.synth.world import SynthConfig, synth_world
 
