@@ -86,6 +86,30 @@ def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool)
     return j + 1 if d[j] < np.inf else 0
 
 
+@dataclass
+class _Step:
+    """One step's active episodes and their candidates, shared by the parts of the input assembly: ``act`` the
+    active rows as an array, ``tmaps`` their maps, ``here`` each one's current node, ``keys`` its (scan,
+    viewpoint), ``ks`` its candidate count, ``K`` the largest; (A, K) candidate arrays (``cand_node``: 1 + node
+    index, 0 padded)."""
+
+    active: list[int]
+    act: np.ndarray
+    tmaps: list
+    here: list[int]
+    keys: list[tuple[str, str]]
+    ks: np.ndarray
+    K: int
+    cand_mask: np.ndarray
+    cand_node: np.ndarray
+    cand_visited: np.ndarray
+    cand_angles: np.ndarray
+
+    @property
+    def unvisited(self) -> np.ndarray:
+        return self.cand_mask & ~self.cand_visited
+
+
 class Agent:
     """Runs ``model`` on batches of episodes; see the module docstring."""
 
@@ -326,9 +350,30 @@ class Agent:
     # -- inputs of one step -----------------------------------------------------------------------------------------
     def _inputs(self, obs, active, maps, banks, prev_bev, prev_pos, t, autocast):
         """The model's inputs of step ``t`` for the ``active`` episodes (and the map updates of the step), assembled
-        for the batch at once; see the module docstring."""
-        model, p, dev = self.model, self.cfg.policy, self.device
-        A = len(active)
+        for the batch at once; see the module docstring. Returns ``(s, info)``: the step's tensors and, per active
+        episode, its current node (``here``) and REVERIE's object ids and target."""
+        step = self._candidates(obs, active, maps, t)
+        s = {
+            "cand_mask": self._t(step.cand_mask, torch.bool),
+            "cand_node": self._t(step.cand_node, torch.long),
+            "cand_visited": self._t(step.cand_visited, torch.bool),
+            "cand_angles": self._t(step.cand_angles),
+            "progress": self._t(np.full((len(active), 1), (t + 1) / self.budget, dtype=np.float32)),
+        }
+        info = {"here": step.here, "obj_ids": [[] for _ in active], "obj_target": [-100] * len(active)}
+        ctx = autocast() if autocast is not None else torch.autocast(self.device.type, enabled=False)
+        if self.model.use_pano:
+            s.update(self._pano_inputs(obs, step, banks["pano"], ctx))
+        if self.model.use_bsg:
+            s.update(self._bsg_inputs(obs, step, banks["bsg"], prev_bev, prev_pos, ctx))
+        s.update(self._map_inputs(obs, step, banks, t))
+        if self.stores.objects is not None and hasattr(self.model, "obj_proj"):
+            s.update(self._object_inputs(obs, step, info))
+        return s, info
+
+    def _candidates(self, obs, active, maps, t) -> _Step:
+        """Visit each active episode's viewpoint in its map (its candidates become observed nodes) and lay the
+        candidates out as (A, K) arrays."""
         act = np.asarray(active, dtype=np.int64)
         tmaps = [maps[b] for b in active]
         here, cand_nodes = [], []
@@ -337,6 +382,7 @@ class Agent:
             i, cn = tmap.visit(obs.viewpoints[b], obs.position[b], t + 1, cands, obs.cand_position[b, : len(cands)])
             here.append(i)
             cand_nodes.append(np.asarray(cn, dtype=np.int64))
+        A = len(active)
         ks = np.array([len(c) for c in cand_nodes], dtype=np.int64)
         K = max(1, int(ks.max()))
         cand_mask = np.arange(K)[None] < ks[:, None]
@@ -347,84 +393,85 @@ class Agent:
             cand_visited[cand_mask] = np.concatenate([np.asarray(m.visited)[c] for m, c in zip(tmaps, cand_nodes)])
         heading, elevation = _columns(obs.cand_heading[act], K), _columns(obs.cand_elevation[act], K)
         cand_angles = np.where(cand_mask[..., None], angle_features(heading, elevation), 0.0).astype(np.float32)
-        s = {
-            "cand_mask": self._t(cand_mask, torch.bool),
-            "cand_node": self._t(cand_node, torch.long),
-            "cand_visited": self._t(cand_visited, torch.bool),
-            "cand_angles": self._t(cand_angles),
-            "progress": self._t(np.full((A, 1), (t + 1) / self.budget, dtype=np.float32)),
-        }
         keys = [(obs.scans[b], obs.viewpoints[b]) for b in active]
-        info = {"here": here, "obj_ids": [[] for _ in active], "obj_target": [-100] * A}
-        ctx = autocast() if autocast is not None else torch.autocast(dev.type, enabled=False)
-        unvisited = cand_mask & ~cand_visited
-        # panoramic views -> encoded views, node features of the panoramic branch
-        if model.use_pano:
-            feats = [np.asarray(self.stores.pano.get(*k)) for k in keys]
-            dirs = [self._view_directions(obs, b, k) for b, k in zip(active, ks)]
-            vs = np.array([len(f) for f in feats], dtype=np.int64)
-            V = int(vs.max())
-            vmask = np.arange(V)[None] < vs[:, None]
-            cview = np.zeros((A, K), dtype=np.int64)
-            if (vs == V).all():
-                vf, va = np.stack(feats).astype(np.float32), np.stack([d[0] for d in dirs])
-            else:
-                vf = np.zeros((A, V, feats[0].shape[1]), dtype=np.float32)
-                va = np.zeros((A, V, 4), dtype=np.float32)
-                for i in range(A):
-                    vf[i, : vs[i]], va[i, : vs[i]] = feats[i], dirs[i][0]
-            cview[cand_mask] = np.concatenate([d[1] for d in dirs])
-            with ctx:
-                views = model.encode_views(self._t(vf), self._t(va))
-            s.update(views=views, view_mask=self._t(vmask, torch.bool), cand_view=self._t(cview, torch.long))
-            if vmask.all():
-                pooled = views.mean(1)
-            else:
-                pooled = torch.stack([views[i, : vs[i]].mean(0) for i in range(A)])
-            # bank rows: the A pooled panoramas, then the A x V views; a node is observed by its pooled panorama
-            # when visited, by the view nearest it when an unvisited candidate
-            first = banks["pano"].add(torch.cat([pooled, views.reshape(A * V, -1)]))
-            rows = first + A + np.arange(A)[:, None] * V + cview
-            self._observe(tmaps, "pano", here, first + np.arange(A), cand_node - 1, rows, unvisited)
-        # BEV -> updated BEV, node embeddings of the BSG branch, pooling weights
-        if model.use_bsg:
-            bev = self._t(np.stack([np.asarray(self.stores.bev.get(*k)) for k in keys]).astype(np.float32))
-            Q = bev.shape[1]
-            has_prev = np.array([prev_bev[b] is not None for b in active])
-            prev, overlap = None, None
-            if has_prev.any() and p.bev_update:
-                d = self.model.cfg.model.hidden
-                prev = torch.stack([prev_bev[b] if prev_bev[b] is not None else bev.new_zeros(Q, d) for b in active])
-                shift = np.zeros((A, 2))
-                shift[has_prev] = obs.position[act[has_prev], :2] - np.stack([prev_pos[b][:2] for b in act[has_prev]])
-                new_in_old, old_in_new = overlap_masks(self.cells, shift, self.extent)
-                new_in_old &= has_prev[:, None]
-                overlap = self._t(new_in_old, torch.bool)[:, :, None] & self._t(old_in_new, torch.bool)[:, None, :]
-            with ctx:
-                cells = model.encode_bev(bev, prev, overlap)
-            for b, c in zip(active, cells.unbind(0)):
-                prev_bev[b], prev_pos[b] = c, obs.position[b]
-            geo = [
-                self._viewpoint_geometry(key, obs.position[b], obs.cand_position[b, :k])
-                for key, b, k in zip(keys, active, ks)
-            ]
-            n = p.node_cells
-            near = np.zeros((A, K + 1, n), dtype=np.int64)
-            pool_idx = np.zeros((A, K, n), dtype=np.int64)
-            pool_w = np.zeros((A, K, n), dtype=np.float32)
-            near[np.arange(K + 1)[None] <= ks[:, None]] = np.concatenate([g[0] for g in geo])
-            if cand_mask.any():
-                pool_idx[cand_mask] = np.concatenate([g[1] for g in geo])
-                pool_w[cand_mask] = np.concatenate([g[2] for g in geo])
-            near += np.arange(A)[:, None, None] * Q  # rows of the flattened (A * Q, D) cells
-            flat = self._t(near.ravel(), torch.long)
-            emb = cells.reshape(A * Q, -1)[flat].view(A, K + 1, n, -1).mean(dim=-2)  # Eq. 3
-            # bank rows: (A, 1 + K) embeddings; a node is observed by its own when visited or an unvisited candidate
-            first = banks["bsg"].add(emb.reshape(A * (K + 1), -1))
-            rows = first + np.arange(A)[:, None] * (K + 1)
-            self._observe(tmaps, "bsg", here, rows[:, 0], cand_node - 1, rows + 1 + np.arange(K), unvisited)
-            s.update(bev=cells, pool_idx=self._t(pool_idx, torch.long), pool_w=self._t(pool_w))
-        # the map: node features, position features, visited flags, pairwise distances
+        return _Step(active, act, tmaps, here, keys, ks, K, cand_mask, cand_node, cand_visited, cand_angles)
+
+    def _pano_inputs(self, obs, step: _Step, bank, ctx) -> dict:
+        """Panoramic views -> encoded views; the node features of the panoramic branch (into ``bank``)."""
+        A, K, ks = len(step.active), step.K, step.ks
+        feats = [np.asarray(self.stores.pano.get(*k)) for k in step.keys]
+        dirs = [self._view_directions(obs, b, k) for b, k in zip(step.active, ks)]
+        vs = np.array([len(f) for f in feats], dtype=np.int64)
+        V = int(vs.max())
+        vmask = np.arange(V)[None] < vs[:, None]
+        cview = np.zeros((A, K), dtype=np.int64)
+        if (vs == V).all():
+            vf, va = np.stack(feats).astype(np.float32), np.stack([d[0] for d in dirs])
+        else:
+            vf = np.zeros((A, V, feats[0].shape[1]), dtype=np.float32)
+            va = np.zeros((A, V, 4), dtype=np.float32)
+            for i in range(A):
+                vf[i, : vs[i]], va[i, : vs[i]] = feats[i], dirs[i][0]
+        cview[step.cand_mask] = np.concatenate([d[1] for d in dirs])
+        with ctx:
+            views = self.model.encode_views(self._t(vf), self._t(va))
+        if vmask.all():
+            pooled = views.mean(1)
+        else:
+            pooled = torch.stack([views[i, : vs[i]].mean(0) for i in range(A)])
+        # bank rows: the A pooled panoramas, then the A x V views; a node is observed by its pooled panorama
+        # when visited, by the view nearest it when an unvisited candidate
+        first = bank.add(torch.cat([pooled, views.reshape(A * V, -1)]))
+        rows = first + A + np.arange(A)[:, None] * V + cview
+        self._observe(step.tmaps, "pano", step.here, first + np.arange(A), step.cand_node - 1, rows, step.unvisited)
+        return {"views": views, "view_mask": self._t(vmask, torch.bool), "cand_view": self._t(cview, torch.long)}
+
+    def _bsg_inputs(self, obs, step: _Step, bank, prev_bev, prev_pos, ctx) -> dict:
+        """BEV -> the updated BEV (Eq. 2, from the previous step's), the node embeddings of the BSG branch (Eq. 3,
+        into ``bank``) and the candidates' pooling weights; ``prev_bev`` / ``prev_pos`` are updated in place."""
+        p, active, act, ks, K = self.cfg.policy, step.active, step.act, step.ks, step.K
+        A = len(active)
+        bev = self._t(np.stack([np.asarray(self.stores.bev.get(*k)) for k in step.keys]).astype(np.float32))
+        Q = bev.shape[1]
+        has_prev = np.array([prev_bev[b] is not None for b in active])
+        prev, overlap = None, None
+        if has_prev.any() and p.bev_update:
+            d = self.model.cfg.model.hidden
+            prev = torch.stack([prev_bev[b] if prev_bev[b] is not None else bev.new_zeros(Q, d) for b in active])
+            shift = np.zeros((A, 2))
+            shift[has_prev] = obs.position[act[has_prev], :2] - np.stack([prev_pos[b][:2] for b in act[has_prev]])
+            new_in_old, old_in_new = overlap_masks(self.cells, shift, self.extent)
+            new_in_old &= has_prev[:, None]
+            overlap = self._t(new_in_old, torch.bool)[:, :, None] & self._t(old_in_new, torch.bool)[:, None, :]
+        with ctx:
+            cells = self.model.encode_bev(bev, prev, overlap)
+        for b, c in zip(active, cells.unbind(0)):
+            prev_bev[b], prev_pos[b] = c, obs.position[b]
+        geo = [
+            self._viewpoint_geometry(key, obs.position[b], obs.cand_position[b, :k])
+            for key, b, k in zip(step.keys, active, ks)
+        ]
+        n = p.node_cells
+        near = np.zeros((A, K + 1, n), dtype=np.int64)
+        pool_idx = np.zeros((A, K, n), dtype=np.int64)
+        pool_w = np.zeros((A, K, n), dtype=np.float32)
+        near[np.arange(K + 1)[None] <= ks[:, None]] = np.concatenate([g[0] for g in geo])
+        if step.cand_mask.any():
+            pool_idx[step.cand_mask] = np.concatenate([g[1] for g in geo])
+            pool_w[step.cand_mask] = np.concatenate([g[2] for g in geo])
+        near += np.arange(A)[:, None, None] * Q  # rows of the flattened (A * Q, D) cells
+        flat = self._t(near.ravel(), torch.long)
+        emb = cells.reshape(A * Q, -1)[flat].view(A, K + 1, n, -1).mean(dim=-2)  # Eq. 3
+        # bank rows: (A, 1 + K) embeddings; a node is observed by its own when visited or an unvisited candidate
+        first = bank.add(emb.reshape(A * (K + 1), -1))
+        rows = first + np.arange(A)[:, None] * (K + 1)
+        self._observe(step.tmaps, "bsg", step.here, rows[:, 0], step.cand_node - 1, rows + 1 + np.arange(K),
+                      step.unvisited)
+        return {"bev": cells, "pool_idx": self._t(pool_idx, torch.long), "pool_w": self._t(pool_w)}
+
+    def _map_inputs(self, obs, step: _Step, banks, t) -> dict:
+        """The map: node features of each branch, position features, visited flags, pairwise graph distances."""
+        tmaps, act, here, A = step.tmaps, step.act, step.here, len(step.active)
         sizes = np.array([len(m) for m in tmaps], dtype=np.int64)
         N = int(sizes.max())
         node_mask = np.arange(N)[None] < sizes[:, None]
@@ -437,7 +484,7 @@ class Agent:
         dist = np.where(np.isfinite(dist), dist, 3 * DIST_SCALE) / DIST_SCALE
         pair = np.zeros((A, N + 1, N + 1), dtype=np.float32)
         pair[:, 1:, 1:] = np.where(node_mask[:, :, None] & node_mask[:, None, :], dist, 0.0)
-        if p.stop_at_current:  # the stop token's row and column: the current node's graph distances
+        if self.cfg.policy.stop_at_current:  # the stop token's row and column: the current node's graph distances
             pair[:, 0, 1:] = pair[:, 1:, 0] = np.where(node_mask, dist[np.arange(A), here], 0.0)
         delta = positions - obs.position[act][:, None]
         h, e = heading_elevation(delta)
@@ -447,39 +494,44 @@ class Agent:
         node_pos[..., 5] = dist[np.arange(A), here]
         node_pos[..., 6] = np.where(visited, (t + 1 - last) / DIST_SCALE, 0.0)
         node_pos[~node_mask] = 0.0
-        s.update(
-            node_mask=self._t(node_mask, torch.bool),
-            node_visited=self._t(visited, torch.bool),
-            node_pos=self._t(node_pos),
-            pair_dist=self._t(pair),
-        )
-        for branch, key in (("pano", "pano_nodes"), ("bsg", "bsg_nodes")):
-            if (branch == "pano" and model.use_pano) or (branch == "bsg" and model.use_bsg):
+        s = {
+            "node_mask": self._t(node_mask, torch.bool),
+            "node_visited": self._t(visited, torch.bool),
+            "node_pos": self._t(node_pos),
+            "pair_dist": self._t(pair),
+        }
+        model = self.model
+        for branch, key, used in (("pano", "pano_nodes", model.use_pano), ("bsg", "bsg_nodes", model.use_bsg)):
+            if used:
                 s[key] = node_features(tmaps, branch, banks[branch], N)
-        # objects (REVERIE)
-        if self.stores.objects is not None and hasattr(model, "obj_proj"):
-            objs = [self.stores.objects.get(*k) for k in keys]
-            meta = [self.stores.objects.objects(*k) for k in keys]
-            M = max(1, max(len(o) for o in objs))
-            of = np.zeros((A, M, objs[0].shape[1] if len(objs[0].shape) == 2 else 1), dtype=np.float32)
-            oa = np.zeros((A, M, 4), dtype=np.float32)
-            om = np.zeros((A, M), dtype=bool)
-            oc = np.zeros((A, M), dtype=np.int64)
-            for i, b in enumerate(active):
-                m = len(objs[i])
-                if m == 0:
-                    continue
-                obj_ids, ang = meta[i][0], meta[i][1]
-                of[i, :m], om[i, :m], oc[i, :m] = objs[i], True, meta[i][2]
-                oa[i, :m] = angle_features(wrap_angle(ang[:, 0] - obs.heading[b]), ang[:, 1])
-                info["obj_ids"][i] = [int(x) for x in obj_ids]
-                target = obs_episode_obj(self.env, b)
-                if target is not None and target in info["obj_ids"][i]:
-                    info["obj_target"][i] = info["obj_ids"][i].index(target)
-            s.update(obj_feats=self._t(of), obj_angles=self._t(oa), obj_mask=self._t(om, torch.bool))
-            if hasattr(model, "obj_class"):  # the store's -1 (none of the 17 classes) -> the embedding's last row
-                s["obj_classes"] = self._t(np.where(oc < 0, model.obj_class.num_embeddings - 1, oc), torch.long)
-        return s, info
+        return s
+
+    def _object_inputs(self, obs, step: _Step, info) -> dict:
+        """REVERIE's candidate objects at each active episode's viewpoint; their ids and the target's index go into
+        ``info``."""
+        model, A = self.model, len(step.active)
+        objs = [self.stores.objects.get(*k) for k in step.keys]
+        meta = [self.stores.objects.objects(*k) for k in step.keys]
+        M = max(1, max(len(o) for o in objs))
+        of = np.zeros((A, M, objs[0].shape[1] if len(objs[0].shape) == 2 else 1), dtype=np.float32)
+        oa = np.zeros((A, M, 4), dtype=np.float32)
+        om = np.zeros((A, M), dtype=bool)
+        oc = np.zeros((A, M), dtype=np.int64)
+        for i, b in enumerate(step.active):
+            m = len(objs[i])
+            if m == 0:
+                continue
+            obj_ids, ang = meta[i][0], meta[i][1]
+            of[i, :m], om[i, :m], oc[i, :m] = objs[i], True, meta[i][2]
+            oa[i, :m] = angle_features(wrap_angle(ang[:, 0] - obs.heading[b]), ang[:, 1])
+            info["obj_ids"][i] = [int(x) for x in obj_ids]
+            target = obs_episode_obj(self.env, b)
+            if target is not None and target in info["obj_ids"][i]:
+                info["obj_target"][i] = info["obj_ids"][i].index(target)
+        s = {"obj_feats": self._t(of), "obj_angles": self._t(oa), "obj_mask": self._t(om, torch.bool)}
+        if hasattr(model, "obj_class"):  # the store's -1 (none of the 17 classes) -> the embedding's last row
+            s["obj_classes"] = self._t(np.where(oc < 0, model.obj_class.num_embeddings - 1, oc), torch.long)
+        return s
 
     @staticmethod
     def _observe(tmaps, branch, here, here_rows, cand, cand_rows, unvisited) -> None:
