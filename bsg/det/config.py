@@ -169,28 +169,13 @@ class OptimConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Length of the run, batch, logging / validation / checkpoint periods, seed, device."""
+class TrainConfig(runtime_config.TrainConfig):
+    """The run's length, periods, seed, device, precision, budget (:class:`bsg.runtime.config.TrainConfig`) and
+    which validation metric selects ``best.pt``."""
 
     max_steps: int = 200_000
-    batch_size: int = 8  # per process
-    log_every: int = 50
     eval_every: int = 5000
-    ckpt_every: int = 1000
-    seed: int = 0
-    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps (bsg.runtime.distributed.resolve_device)
-    amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, auto (a GPU's
-    #   bfloat16, float32 on any CPU) or fastest (also a CPU's native bfloat16 when a probe shows it faster):
-    #   bsg.runtime.precision
-    max_minutes: float = 0.0  # wall-clock budget: stop at max_steps or after this many minutes of training (0: off)
     select_metric: str = "mAP@0.25"  # best.pt maximises this val metric (val loss when m3d2 eval is missing)
-
-    def __post_init__(self):
-        for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
-            _check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
-        _check(runtime_config.is_device_name(self.device), "train.device", runtime_config.DEVICE_FORMS)
-        _check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
-        _check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
 
 
 @dataclass(frozen=True)

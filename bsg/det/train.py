@@ -7,15 +7,13 @@ torchrun --nproc_per_node 2 -m bsg train-det --shards DIR --config det_demo --ou
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 from bsg.det.config import KEY_NEUTRAL, DetConfig
 from bsg.det.data import SCANS_HELP, open_reader
-from bsg.det.engine import NonFiniteLoss, train
+from bsg.det.engine import train
 from bsg.det.validation import m3d2_evaluator
+from bsg.runtime.commands import add_run_arguments, finish_training
 from bsg.runtime.config import run_config
-from bsg.runtime.curve import plot_learning_curve
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import removed_on_failure
 
@@ -23,22 +21,7 @@ from bsg.runtime.run import removed_on_failure
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
     parser.add_argument("--scans", metavar="DIR", help=SCANS_HELP)
-    parser.add_argument("--config", help="YAML config, or the name of a shipped one (det_demo, det_paper)")
-    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue the run in --out from last.pt, exactly; --set train.max_minutes=M gives it a longer budget, "
-        "--set train.max_steps=N more steps (when optim.min_lr_ratio is 1, a constant rate after warm-up)",
-    )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a config field, type-checked (repeatable), e.g. --set model.num_z=8",
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_arguments(parser, "det_demo, det_paper", "model.num_z=8")
 
 
 def resolve(args: argparse.Namespace):
@@ -52,15 +35,9 @@ def run(args: argparse.Namespace) -> int:
     resolve_device(cfg.train.device, "train.device")  # before the data is opened
     reader = open_reader(args.shards, args.scans)
     evaluator = m3d2_evaluator(args.shards, cfg.data.val_split)
-    try:
+
+    def run_training() -> dict:
         with removed_on_failure(args.out):  # no stub run folder left by a run that fails before its checkpoint
-            summary = train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator,
-                            progress=not args.no_progress)
-    except NonFiniteLoss as e:
-        print(f"bsg train-det: {e}", file=sys.stderr)
-        return 1
-    if summary["is_main"]:
-        png = Path(args.out) / "learning_curve.png"
-        plot_learning_curve(Path(args.out) / "log.jsonl", png)
-        print(f"learning curve: {png}")
-    return 0
+            return train(cfg, reader, args.out, resume=args.resume, evaluator=evaluator, progress=not args.no_progress)
+
+    return finish_training("train-det", args.out, run_training)

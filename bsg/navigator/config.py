@@ -124,27 +124,16 @@ class OptimConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Length of the run (paper: batch 8 for 25k iterations), periods, seed, device, precision, time budget."""
+class TrainConfig(runtime_config.TrainConfig):
+    """The run's length (paper: batch 8 for 25k iterations), periods, seed, device, precision, budget
+    (:class:`bsg.runtime.config.TrainConfig`), torch's thread count and the metric that selects ``best.pt``."""
 
     max_steps: int = 25_000
-    batch_size: int = 8
-    log_every: int = 50
-    eval_every: int = 1000
-    ckpt_every: int = 1000
-    seed: int = 0
-    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps (bsg.runtime.distributed.resolve_device)
-    amp: bool | str = False
-    max_minutes: float = 0.0
     threads: int = 0  # torch intra-op threads (0: torch's default, one per core)
     select_metric: str = "auto"  # auto: SR + SPL (R2R, R4R) or SPL (REVERIE), as the paper selects
 
     def __post_init__(self):
-        for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
-            check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
-        check(runtime_config.is_device_name(self.device), "train.device", runtime_config.DEVICE_FORMS)
-        check(self.amp in runtime_config.AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
-        check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
+        super().__post_init__()
         check(self.threads >= 0, "train.threads", ">= 0 (0: torch's default)")
 
 

@@ -508,7 +508,7 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
 
     seed_all(t.seed)
     objective = build_objective(cfg, world, dataset, stores, tokenizer, device)
-    model, dims = objective.nav, store_dims(objective.agent.stores)
+    dims = store_dims(objective.agent.stores)
     o = cfg.optim
     optimizer, scheduler = adam_with_schedule(objective.parameters(), o, t.max_steps)
     torch.manual_seed(t.seed + info.rank)
@@ -550,38 +550,49 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
         trainer.resume(out / "last.pt")
         task.accum.update(load_checkpoint(out / "last.pt", kind="pretrain").get("pretrain_log", {}))
     if info.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "config.yaml", to_yaml(cfg))
-        tokenizer.save(out)
-        n_nav = sum(p.numel() for p in model.parameters())
-        n_heads = sum(p.numel() for p in objective.heads.parameters())
-        write_json(
-            out / "run.json",
-            {
-                "git": revision,
-                "world_size": info.world,
-                "device": str(device),
-                "torch": torch.__version__,
-                "dataset": dataset,
-                "tasks": tasks,
-                "ratios": ratios or [1.0] * len(tasks),
-                "precision": "bfloat16 autocast" if amp else "float32",
-                "precision_reason": amp_reason,
-                "max_steps": t.max_steps,
-                "max_minutes": t.max_minutes,
-                "train_instructions": len(episodes),
-                "val_instructions": len(val_episodes),
-                "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
-                "parameters": n_nav,
-                "head_parameters": n_heads,
-            },
-        )
-        echo(
-            f"git {revision}  world {info.world}  device {device}  {dataset}: train {len(episodes)}  val "
-            f"{len(val_episodes)} instructions  tasks {' '.join(LABELS[x] for x in tasks)}  parameters "
-            f"{n_nav:,} + heads {n_heads:,}"
-        )
-        echo(f"precision: {'bfloat16 autocast' if amp else 'float32'} ({amp_reason}); config: {out / 'config.yaml'}")
+        _write_run_record(out, cfg, dataset, objective, tokenizer, tasks, ratios, (amp, amp_reason), revision, info,
+                          device, (len(episodes), len(val_episodes)), store_paths, echo)
     summary = trainer.fit(stop_after)
     shutdown(info)
     return summary
+
+
+def _write_run_record(out: Path, cfg: PretrainConfig, dataset: str, objective: PretrainObjective, tokenizer,
+                      tasks: list[str], ratios: list[float], precision: tuple[bool, str], revision: str, info, device,
+                      sizes: tuple[int, int], store_paths: dict | None, echo) -> None:
+    """The main process's record of a run that starts or resumes: ``config.yaml``, the vocabulary, ``run.json``
+    and the two lines that say what runs."""
+    (amp, amp_reason), (n_train, n_val) = precision, sizes
+    model, t = objective.nav, cfg.train
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "config.yaml", to_yaml(cfg))
+    tokenizer.save(out)
+    n_nav = sum(p.numel() for p in model.parameters())
+    n_heads = sum(p.numel() for p in objective.heads.parameters())
+    write_json(
+        out / "run.json",
+        {
+            "git": revision,
+            "world_size": info.world,
+            "device": str(device),
+            "torch": torch.__version__,
+            "dataset": dataset,
+            "tasks": tasks,
+            "ratios": ratios or [1.0] * len(tasks),
+            "precision": "bfloat16 autocast" if amp else "float32",
+            "precision_reason": amp_reason,
+            "max_steps": t.max_steps,
+            "max_minutes": t.max_minutes,
+            "train_instructions": n_train,
+            "val_instructions": n_val,
+            "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
+            "parameters": n_nav,
+            "head_parameters": n_heads,
+        },
+    )
+    echo(
+        f"git {revision}  world {info.world}  device {device}  {dataset}: train {n_train}  val "
+        f"{n_val} instructions  tasks {' '.join(LABELS[x] for x in tasks)}  parameters "
+        f"{n_nav:,} + heads {n_heads:,}"
+    )
+    echo(f"precision: {'bfloat16 autocast' if amp else 'float32'} ({amp_reason}); config: {out / 'config.yaml'}")

@@ -16,40 +16,23 @@ cores: ``train.threads`` (nav_demo: 1) x processes <= cores.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 from bsg.nav.data import DATASETS
 from bsg.navigator.config import NavConfig
 from bsg.navigator.engine import train
 from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
+from bsg.runtime.commands import add_run_arguments, finish_training
 from bsg.runtime.config import run_config
-from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
+from bsg.runtime.curve import NAV_CURVES
 from bsg.runtime.distributed import resolve_device
-from bsg.runtime.trainer import NonFiniteLoss
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", required=True, choices=sorted(DATASETS), help="the instructions to finetune on")
     parser.add_argument("--data", required=True, help="folder holding connectivity/ and tasks/ (m3d2 synth --out)")
     add_store_arguments(parser)
-    parser.add_argument("--config", help="YAML config, or the name of a shipped one (nav_demo, nav_paper)")
-    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue the run in --out from last.pt, exactly; --set train.max_minutes=M gives it a longer budget, "
-        "--set train.max_steps=N more steps (when optim.min_lr_ratio is 1, a constant rate after warm-up)",
-    )
+    add_run_arguments(parser, "nav_demo, nav_quick, nav_paper", "policy.branch=pano")
     parser.add_argument("--init", help="start from the weights of this checkpoint (e.g. 'bsg pretrain')")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a config field, type-checked (repeatable), e.g. --set policy.branch=pano",
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def resolve(args: argparse.Namespace):
@@ -64,23 +47,10 @@ def run(args: argparse.Namespace) -> int:
     resolve_device(cfg.train.device, "train.device")  # before the stores are opened
     stores = open_stores(args.bev, args.pano, args.objects)
     paths = store_paths(args)
-    try:
-        summary = train(
-            cfg,
-            args.data,
-            args.dataset,
-            stores,
-            args.out,
-            resume=args.resume,
-            init=args.init,
-            progress=not args.no_progress,
-            store_paths=paths,
-        )
-    except NonFiniteLoss as e:
-        print(f"bsg train-nav: {e}", file=sys.stderr)
-        return 1
-    if summary["is_main"]:
-        png = Path(args.out) / "learning_curve.png"
-        plot_learning_curve(Path(args.out) / "log.jsonl", png, curves=NAV_CURVES)
-        print(f"learning curve: {png}")
-    return 0
+    return finish_training(
+        "train-nav",
+        args.out,
+        lambda: train(cfg, args.data, args.dataset, stores, args.out, resume=args.resume, init=args.init,
+                      progress=not args.no_progress, store_paths=paths),
+        curves=NAV_CURVES,
+    )

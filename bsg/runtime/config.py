@@ -36,6 +36,33 @@ def check(ok: bool, where: str, expected: str) -> None:
         raise InputError(f"config field '{where}': expected {expected}")
 
 
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """The ``train`` section every training run has: length, batch (per process), log / validation / checkpoint
+    periods, seed, device, precision and a wall-clock budget. The detector's and the navigator's sections derive
+    from it with their own defaults and fields (:class:`bsg.det.config.TrainConfig`,
+    :class:`bsg.navigator.config.TrainConfig`)."""
+
+    max_steps: int = 1000
+    batch_size: int = 8  # per process
+    log_every: int = 50
+    eval_every: int = 1000
+    ckpt_every: int = 1000
+    seed: int = 0
+    device: str = "auto"  # auto | cpu | cuda | cuda:N | mps (bsg.runtime.distributed.resolve_device)
+    amp: bool | str = False  # bfloat16 autocast of the forward (losses stay float32): true, false, auto (a GPU's
+    #   bfloat16, float32 on any CPU) or fastest (also a CPU's native bfloat16 when a probe shows it faster):
+    #   bsg.runtime.precision
+    max_minutes: float = 0.0  # wall-clock budget: stop at max_steps or after this many minutes of training (0: off)
+
+    def __post_init__(self):
+        for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
+            check(getattr(self, name) >= 1, f"train.{name}", ">= 1")
+        check(is_device_name(self.device), "train.device", DEVICE_FORMS)
+        check(self.amp in AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
+        check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
+
+
 def to_dict(cfg) -> dict:
     """A plain nested dict (lists instead of tuples): what checkpoints and ``config.yaml`` store."""
 
