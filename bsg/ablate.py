@@ -234,7 +234,7 @@ def table_rows(table: str, bev_stores: dict[str, str] | None = None) -> tuple[tu
         return NAV_TABLES[table]["rows"], NAV_TABLES[table]["source"]
     if table not in DET_TABLES:
         raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
-    from bsg.det.table import TABLES as DET_VARIANTS
+    from bsg.experiments.det_table import TABLES as DET_VARIANTS
 
     rows = []
     for v in DET_VARIANTS[DET_TABLES[table]]:
@@ -715,7 +715,7 @@ def run_pending(
 # -- the BEV stores of the detector rows -----------------------------------------------------------------------------
 def untrained_folder(det_cfg, shards: str, out: Path) -> Path:
     """``out/det/untrained/<key>``: where :func:`untrained_bev_store` puts the store of ``det_cfg`` over ``shards``."""
-    from bsg.det.table import run_key, shards_digest
+    from bsg.experiments.det_table import run_key, shards_digest
 
     return out / "det" / "untrained" / run_key(det_cfg, shards_digest(shards))
 
@@ -725,8 +725,8 @@ def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False)
     every viewpoint of ``shards``, under ``out/det/untrained/<key>``; (store path, whether it was written now)."""
     from bsg.det.config import to_dict as det_dict
     from bsg.det.data import open_reader
-    from bsg.det.extract import extract
     from bsg.det.model import build_model
+    from bsg.writers.bev import extract
 
     folder = untrained_folder(det_cfg, shards, out)
     store = folder / "bev_store"
@@ -781,7 +781,7 @@ def store_checkpoint(store: Path) -> Path:
 def score_store_detector(store: Path, digest: str, shards: str, split: str, out: Path, steps, progress: bool) -> dict:
     """The detection scores of the detector behind ``store`` on ``split`` of ``shards`` (``m3d2 eval``), in
     ``out/det/stores/<digest[:16]>/`` (predictions, eval); once evaluated, the checkpoint is not needed again."""
-    from bsg.det.table import score_checkpoint
+    from bsg.experiments.det_table import score_checkpoint
 
     folder = out / "det" / "stores" / digest[:16]
     summary = score_checkpoint(lambda: store_checkpoint(store), shards, split, folder, steps, progress)
@@ -959,7 +959,7 @@ def run_ablation(
     # the BEV store(s) of each row, per navigator seed (a dry run: where they are or will be, and the detectors' state)
     det_info: dict[str, list[dict]] = {}  # row name -> per detector seed: store, run, metrics
     if det_rows:
-        from bsg.det.table import (
+        from bsg.experiments.det_table import (
             Steps,
             complete_run,
             extract_over,
@@ -1008,7 +1008,7 @@ def run_ablation(
         info = {"store": bev_stores[r.name]}
         if shards is not None and not dry_run:
             if steps.det is None:
-                from bsg.det.table import Steps
+                from bsg.experiments.det_table import Steps
 
                 steps.det = Steps()
             echo(f"detector of {r.name}: scoring {bev_stores[r.name]} on {split} of {shards}")

@@ -24,7 +24,7 @@ from __future__ import annotations
 import argparse
 
 from bsg.ablate import BUDGETS, DATASETS, TABLES, export_records, run_ablation, write_table
-from bsg.det.table_cli import parse_seeds_for
+from bsg.experiments.det_table_cli import parse_seeds_for
 from bsg.nav.data import INSTRUCTION_MODES
 from bsg.navigator.config import NavConfig
 from bsg.runtime.config import load_config

@@ -33,7 +33,7 @@ from bsg.ablate import (
 )
 from bsg.cli import main as bsg_main
 from bsg.det.config import load_config as load_det_config
-from bsg.det.table import TABLES as DET_VARIANTS
+from bsg.experiments.det_table import TABLES as DET_VARIANTS
 from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
 from bsg.nav.world import NavWorld
 from bsg.navigator.config import load_config, to_dict
@@ -258,7 +258,7 @@ def test_every_navigator_table_end_to_end_shared_runs_and_no_recompute(tiny_worl
     curve.unlink()  # a finished run without its curve (an older ablate) gets it on the rerun
     monkeypatch.setattr(ablate, "train_nav", boom)
     monkeypatch.setattr(ablate, "navigate", boom)
-    monkeypatch.setattr("bsg.det.extract.extract", boom)
+    monkeypatch.setattr("bsg.writers.bev.extract", boom)
     assert bsg_main(args) == 0
     assert "ran: 0 navigator trainings, 0 navigations, 0 evaluations" in capsys.readouterr().out
     assert curve.read_bytes()[:4] == b"\x89PNG"
@@ -656,7 +656,7 @@ def test_det_shards_trains_the_detectors_on_another_build_and_the_navigator_read
     """--det-shards: the detector of a row trains on another build (here the tiny world built again with depth, so
     its manifest differs and its images are the same), keyed as ``bsg det-table`` keys it there; the navigator reads
     its BEV store over --shards, and the row holds its scores on both builds."""
-    from bsg.det.table import over_folder, run_key, shards_digest, variant_configs
+    from bsg.experiments.det_table import over_folder, run_key, shards_digest, variant_configs
 
     torch.set_num_threads(1)
     from build_fixtures import build
@@ -718,7 +718,7 @@ def test_det_shards_trains_the_detectors_on_another_build_and_the_navigator_read
 def test_bev_stores_table_runs_the_full_model_on_given_stores_and_scores_their_detectors(
     tiny_world, built, stores, tmp_path, capsys
 ):
-    from bsg.det.table import Steps, complete_run
+    from bsg.experiments.det_table import Steps, complete_run
 
     torch.set_num_threads(1)
     det_run = tmp_path / "detector" / "run"  # a detector trained elsewhere, its BEV store beside it

@@ -15,13 +15,13 @@ from bsg.det.checkpoint import load_model
 from bsg.det.config import load_config, to_dict
 from bsg.det.data import DetectionDataset, collate
 from bsg.det.engine import train
-from bsg.det.extract import extract
 from bsg.det.model import build_model
 from bsg.det.postprocess import Detections, postprocess
 from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.toy import ToyReader
 from bsg.features import BevStore
 from bsg.runtime.checkpoint import save_checkpoint
+from bsg.writers.bev import extract
 from m3d2.annotations import class_names
 from m3d2.errors import InputError
 from m3d2.eval import predictions as m3d2_predictions

@@ -12,7 +12,7 @@ from bsg.cli import main as bsg_main
 from bsg.det.config import apply_overrides, load_config
 from bsg.det.data import open_reader
 from bsg.det.engine import train
-from bsg.det.table import (
+from bsg.experiments.det_table import (
     METRICS,
     TABLES,
     aabb_ground_truth,
@@ -22,7 +22,7 @@ from bsg.det.table import (
     shards_digest,
     variant_configs,
 )
-from bsg.det.table_cli import parse_seeds_for
+from bsg.experiments.det_table_cli import parse_seeds_for
 from m3d2.errors import InputError
 from m3d2.eval.ground_truth import GroundTruth
 

@@ -44,7 +44,6 @@ from torch.utils.data import DataLoader
 from bsg.det import engine as det_engine
 from bsg.det.config import load_config as det_config
 from bsg.det.data import build_dataset, collate
-from bsg.det.extract import extract
 from bsg.det.model import build_model
 from bsg.det.predict import predict
 from bsg.det.toy import ToyReader
@@ -55,6 +54,7 @@ from bsg.navigator import pretrain as pretrain_engine
 from bsg.navigator.agent import Agent, Stores
 from bsg.navigator.config import load_config as nav_config
 from bsg.navigator.pretrain_config import load_config as pretrain_config
+from bsg.writers.bev import extract
 from m3d2.synth.world import SynthConfig, synth_world
 
 aten = torch.ops.aten

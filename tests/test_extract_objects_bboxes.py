@@ -10,10 +10,10 @@ from build_fixtures import build
 
 from bsg.cli import main
 from bsg.det.config import load_config, to_dict
-from bsg.det.extract_objects import ObjectViews, bboxes_candidates
 from bsg.det.model import build_model
 from bsg.features import ObjectStore
 from bsg.runtime.checkpoint import save_checkpoint
+from bsg.writers.objects import ObjectViews, bboxes_candidates
 from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.io.house import read_house

@@ -9,11 +9,11 @@ import torch
 
 from bsg.cli import main
 from bsg.det.config import load_config, to_dict
-from bsg.det.extract_objects import choose_camera, extract_objects, pool_rect, projected_rect
-from bsg.det.extract_pano import build_image_encoder
 from bsg.det.model import build_model
 from bsg.features import ObjectStore, PanoStore, ViewpointObjects, write_object_store, write_pano_store
 from bsg.runtime.checkpoint import save_checkpoint
+from bsg.writers.objects import choose_camera, extract_objects, pool_rect, projected_rect
+from bsg.writers.pano import build_image_encoder
 from m3d2.errors import InputError
 from m3d2.io.house import read_house
 from m3d2.io.layout import ScanPaths

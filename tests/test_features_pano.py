@@ -10,11 +10,11 @@ import torch
 
 from bsg.cli import main
 from bsg.det.config import load_config, to_dict
-from bsg.det.extract_pano import build_image_encoder, extract_pano, resize_image
 from bsg.det.model import build_model
 from bsg.features import BevStore, DuetPanoStore, PanoStore, nearest_view, open_pano_store, write_pano_store
 from bsg.features.pano import duet_angles
 from bsg.runtime.checkpoint import save_checkpoint
+from bsg.writers.pano import build_image_encoder, extract_pano, resize_image
 from m3d2.errors import InputError
 from m3d2.io.conf import read_conf
 from m3d2.io.images import color_image_name, read_color

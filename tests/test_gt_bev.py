@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from bsg.cli import main as bsg_main
-from bsg.det.gt_bev import grid_of, rasterise
 from bsg.det.projection import bev_cell_centres
 from bsg.features.bev import BevStore, write_bev_store
+from bsg.writers.gt_bev import grid_of, rasterise
 from m3d2.shards.reader import ShardReader
 
 CENTRES = bev_cell_centres(11, 11, (-5.0, 5.0), (-5.0, 5.0)).numpy().astype(np.float64)

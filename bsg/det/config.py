@@ -195,8 +195,8 @@ class DetConfig:
 
 
 # Fields added after runs were recorded, at the value every earlier run had (bsg.runtime.identity): left out of what
-# names a run (bsg.det.table.run_key) and a store (bsg.features.identity) while they hold it, and filled in where a
-# saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
+# names a run (bsg.experiments.det_table.run_key) and a store (bsg.features.identity) while they hold it, and filled
+# in where a saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
 KEY_NEUTRAL = DET_KEY_NEUTRAL
 
 

@@ -1,7 +1,7 @@
 """Per-viewpoint feature stores the navigator reads: the protocol, the memory-mapped store and its kinds.
 
-The detector writes them (``bsg extract-bev``, ``bsg extract-pano``, ``bsg extract-objects``); the navigator only
-reads them, through these classes: it never imports the detector.
+The writers write them (:mod:`bsg.writers`: ``bsg extract-bev``, ``extract-pano``, ``extract-objects``, ``gt-bev``);
+the navigator only reads them, through these classes: it never imports the detector or the writers.
 """
 
 from bsg.features.base import FeatureStore, InMemoryFeatureStore, gather, gather_padded

@@ -14,7 +14,7 @@ concatenated in the order of the index, and ``offsets`` delimits each viewpoint'
     meta.json        kind "objects", shape [M, D], dtype, objects, bytes_per_object, and what wrote it (written last;
                      ``bsg extract-objects`` records ``candidates``: "build" or "bboxes", with ``bboxes`` the file)
 
-``bsg extract-objects`` writes it (:mod:`bsg.det.extract_pano`). Size: (D * itemsize + 28) bytes per object
+``bsg extract-objects`` writes it (:mod:`bsg.writers.objects`). Size: (D * itemsize + 28) bytes per object
 plus 8 per viewpoint.
 """
 

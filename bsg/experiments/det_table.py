@@ -36,13 +36,13 @@ from bsg.det.checkpoint import load_model
 from bsg.det.config import DetConfig, key_dict, to_dict
 from bsg.det.data import build_dataset, collate, open_reader
 from bsg.det.engine import train
-from bsg.det.extract import extract
 from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.tta import TestTimeAugment
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, write_table_files
+from bsg.writers.bev import extract
 from m3d2.errors import InputError
 from m3d2.eval import evaluate, evaluate_loaded, write_results
 from m3d2.eval import load_config as load_eval_config

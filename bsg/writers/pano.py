@@ -8,7 +8,7 @@ up / horizontal / down, yaw 0..5; view ``v = camera * 6 + yaw``) with their pose
 to the detector's ``data.image_size``, through the trained detector's image backbone (or a ``timm`` model by
 name), global-average-pooled to (18, D). Each view's angles are its optical axis (OpenCV camera +z) in the world.
 The raw scans folder is the build's (its manifest), or ``--scans``. The layout and the reader are documented in
-:mod:`bsg.features.pano`; :mod:`bsg.det.extract_objects` shares the backbone part (:func:`build_image_encoder`).
+:mod:`bsg.features.pano`; :mod:`bsg.writers.objects` shares the backbone part (:func:`build_image_encoder`).
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD
+from bsg.det.checkpoint import load_model
+from bsg.det.data import open_reader
 from bsg.features.pano import camera_angles, write_pano_store
 from bsg.runtime.distributed import add_device_argument, resolve_device
 from bsg.runtime.run import bar_interval, git_revision, provenance_path
@@ -65,8 +67,6 @@ def build_image_encoder(ckpt: str | None, timm_name: str | None, timm_pretrained
     image_size = None
     backbone = None
     if ckpt is not None:
-        from bsg.det.checkpoint import load_model
-
         model, cfg = load_model(ckpt)
         image_size = tuple(cfg.data.image_size)
         backbone = cfg.model.backbone
@@ -179,8 +179,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def prepare(args: argparse.Namespace):
     """(encoder, image_size, reader, keys, device, meta) shared by extract-pano and extract-objects."""
-    from bsg.det.data import open_reader
-
     if args.batch_size < 1 or args.workers < 0:
         raise InputError(f"--batch-size {args.batch_size} / --workers {args.workers}: expected >= 1 / >= 0")
     device = resolve_device(args.device)

@@ -21,7 +21,7 @@ Candidates (``--candidates``, recorded in meta.json as ``candidates``):
 For each box the camera is the one among those that see its centre (``visible_cams``; all when none is flagged)
 whose optical axis is nearest the centre's direction; the box's 8 corners (clipped at a near plane 5 cm in front of
 the camera) are projected into it, the rectangle around them is clipped to the image, and the backbone feature map
-(:func:`bsg.det.extract_pano.build_image_encoder`) is averaged over the feature cells that rectangle touches (the
+(:func:`bsg.writers.pano.build_image_encoder`) is averaged over the feature cells that rectangle touches (the
 whole map when nothing of the box is in the image). Angles: the box centre's [heading, elevation] from the
 panorama centre, world frame. Layout and reader: :mod:`bsg.features.objects`. Other options as ``bsg extract-pano``.
 """
@@ -37,12 +37,12 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from bsg.det.data import resize_views
-from bsg.det.extract_pano import add_arguments as _add_arguments
-from bsg.det.extract_pano import prepare
 from bsg.features.objects import ViewpointObjects, write_object_store
 from bsg.features.pano import axis_angles
 from bsg.runtime.run import bar_interval, provenance_path
 from bsg.runtime.worker_errors import loader_batches, one_line_errors
+from bsg.writers.pano import add_arguments as _add_arguments
+from bsg.writers.pano import prepare
 from m3d2.annotations import class_by_mpcat40
 from m3d2.errors import InputError
 from m3d2.geometry import box_corners, ego_from_world, invert_rigid, transform_points

@@ -5,7 +5,7 @@
         [--seeds-for BEVFormer=2 --seeds-for LSS=2]
     bsg det-table ... --tta-turns 8     # the same runs scored with test-time augmentation: DIR/<table>-tta8.*
 
-Runs are content-addressed under DIR/runs/ and every step is resumable (:mod:`bsg.det.table`); the table is
+Runs are content-addressed under DIR/runs/ and every step is resumable (:mod:`bsg.experiments.det_table`); the table is
 DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
 """
 
@@ -15,7 +15,7 @@ import argparse
 
 from bsg.det import tta as test_time
 from bsg.det.config import DetConfig
-from bsg.det.table import TABLES, run_table, write_table
+from bsg.experiments.det_table import TABLES, run_table, write_table
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
