@@ -21,7 +21,7 @@ COMMANDS = {
     "pretrain": ("bsg.navigator.pretrain_cli", "pretrain the BSG navigator (MLM, MRC, SAP-PM, OG) on expert paths"),
     "train-nav": ("bsg.navigator.train", "finetune the BSG navigator (teacher + student forcing) from feature stores"),
     "navigate": ("bsg.navigator.navigate", "run a trained navigator on a split and write the official submission"),
-    "ablate": ("bsg.ablate_cli", "the paper's navigation ablations (Tables 4-10): seeds, spread, paper rows"),
+    "ablate": ("bsg.experiments.cli", "the paper's navigation ablations (Tables 4-10): seeds, spread, paper rows"),
     "show-nav": ("bsg.navigator.render", "draw the navigator's decisions step by step: map, grid scores, choice (PNG)"),
 }
 

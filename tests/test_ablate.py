@@ -14,26 +14,14 @@ import yaml
 from nav_fixtures import TINY_NAVIGATOR, FakeBev, FakePano
 from pretrain_fixtures import FakeObjects
 
-from bsg import ablate
-from bsg.ablate import (
-    DET_METRICS,
-    NAV_TABLES,
-    TABLES,
-    export_records,
-    markdown,
-    nav_key,
-    needed_stores,
-    row_configs,
-    run_ablation,
-    store_digest,
-    table_rows,
-    world_digest,
-    world_identity,
-    write_table,
-)
 from bsg.cli import main as bsg_main
 from bsg.det.config import load_config as load_det_config
+from bsg.experiments import runs as ablate
+from bsg.experiments.ablation import run_ablation
 from bsg.experiments.det_table import TABLES as DET_VARIANTS
+from bsg.experiments.identity import nav_key, store_digest, world_digest, world_identity
+from bsg.experiments.plan import DET_METRICS, NAV_TABLES, TABLES, needed_stores, row_configs, table_rows
+from bsg.experiments.report import export_records, markdown, write_table
 from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
 from bsg.nav.world import NavWorld
 from bsg.navigator.config import load_config, to_dict

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from bsg.ablate import store_digest
 from bsg.det.config import DetConfig, apply_overrides, from_dict, key_dict, load_config, to_dict
 from bsg.experiments.det_table import run_key
+from bsg.experiments.identity import store_digest
 from m3d2.errors import FormatError, InputError
 
 

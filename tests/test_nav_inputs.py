@@ -226,7 +226,7 @@ def test_train_nav_resume_and_init_refuse_a_store_of_another_width(setup, tiny_w
 
 
 def test_ablate_checks_restored_runs_against_the_stores_before_any_work(setup, tmp_path):
-    from bsg.ablate import NavRun, check_restored_runs
+    from bsg.experiments.runs import NavRun, check_restored_runs
     from bsg.navigator.config import load_config
 
     _, stores, run = setup

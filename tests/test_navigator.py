@@ -257,7 +257,7 @@ def test_learned_fusion_starts_as_the_fixed_fusion_and_trains_its_gates(nav):
     sigmoid is the constants at initialisation, so the untrained model walks and scores as the fixed one does; the
     gates get gradients (they learn), a constant of 0 or 1 is refused, and the run key of the fixed fusion is the
     one it had before the switch existed."""
-    from bsg.ablate import key_inputs, nav_key
+    from bsg.experiments.identity import key_inputs, nav_key
 
     world, stores = nav
     episodes = load_episodes(world, "r2r", "val_unseen")[:4]

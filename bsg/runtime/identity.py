@@ -13,8 +13,8 @@ import hashlib
 import os
 from pathlib import Path
 
-# the detector's (bsg.det.config: bsg.experiments.det_table.run_key, a store's identity, from_saved) and the
-# navigator's (bsg.ablate.key_inputs) fields added after runs were recorded, at their former value
+# the detector's (bsg.det.config: bsg.experiments.det_table.run_key, a store's identity, from_saved) and the navigator's
+# (bsg.experiments.identity.key_inputs) fields added after runs were recorded, at their former value
 DET_KEY_NEUTRAL = {"model": {"decoder_attention": "global", "decoder_points": 4, "decoder_image_attention": False}}
 NAV_KEY_NEUTRAL = {"policy": {"fusion": "fixed"}, "model": {"pos_init_std": 1.0}}
 

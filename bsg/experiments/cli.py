@@ -16,23 +16,36 @@
 ``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows, ``pretrain_demo`` for the pretrained one);
 ``--budget paper``: ``nav_paper`` / ``det_paper`` / ``pretrain_paper``, the same code. Runs are content-addressed
 under DIR/runs/ (DIR/det/ for detectors, DIR/pretrain/ for pretraining) and every step is resumable
-(:mod:`bsg.ablate`); the table is DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
+(:mod:`bsg.experiments`); the table is DIR/<table>.md, DIR/<table>.json and DIR/<table>.png.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from bsg.ablate import BUDGETS, DATASETS, TABLES, export_records, run_ablation, write_table
+from bsg.det.config import DetConfig
+from bsg.experiments.ablation import run_ablation
 from bsg.experiments.det_table_cli import parse_seeds_for
+from bsg.experiments.plan import BUDGETS, DATASETS, TABLES
+from bsg.experiments.report import export_records, write_table
 from bsg.nav.data import INSTRUCTION_MODES
 from bsg.navigator.config import NavConfig
+from bsg.navigator.pretrain_config import PretrainConfig
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``bsg ablate``, in the order ``--help`` lists them."""
+    _add_table_arguments(parser)
+    _add_input_arguments(parser)
+    _add_run_arguments(parser)
+    _add_output_arguments(parser)
+
+
+def _add_table_arguments(parser: argparse.ArgumentParser) -> None:
+    """Which table, how many navigator runs per row, at which budget."""
     parser.add_argument("--table", required=True, help=f"which ablation: {', '.join(TABLES)}")
     parser.add_argument("--seeds", type=int, default=3, help="navigator runs per row: train.seed, +1, ... (default 3)")
     parser.add_argument(
@@ -48,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=tuple(BUDGETS),
         help="small: nav_demo / det_demo (CPU); paper: nav_paper / det_paper (default small)",
     )
+
+
+def _add_input_arguments(parser: argparse.ArgumentParser) -> None:
+    """The world and the stores and builds the rows read."""
     parser.add_argument("--dataset", required=True, help=f"{' or '.join(DATASETS)}")
     parser.add_argument("--data", required=True, help="world folder holding connectivity/ and tasks/ (m3d2 synth)")
     parser.add_argument("--bev", help="BEV store ('bsg extract-bev'): the navigator tables' BSG branch")
@@ -71,6 +88,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="detector tables: train the detectors on this build (a larger world) instead of --shards; each is "
         "then scored on --split of --shards and its BEV store extracted over --shards, which the navigator reads",
     )
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The base configs and their overrides, the table folder, how many runs side by side."""
     parser.add_argument("--config", help="navigator base config instead of the budget's (a YAML file or a name)")
     parser.add_argument("--det-config", help="detector base config instead of the budget's (det_demo, det_paper)")
     parser.add_argument("--out", required=True, help="table folder (runs/, det/ and the table files)")
@@ -112,6 +133,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override a detector config field for every detector (repeatable)",
     )
+
+
+def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """Which rows, which split and instructions to score, and what to do besides running (plan, adopt, export)."""
     parser.add_argument(
         "--rows",
         nargs="+",
@@ -170,13 +195,9 @@ def run(args: argparse.Namespace) -> int:
     base = load_config(NavConfig, args.config or nav_name, args.set)
     det_base = None
     if args.shards or args.det_config or args.det_set:
-        from bsg.det.config import DetConfig
-
         det_base = load_config(DetConfig, args.det_config or det_name, args.det_set)
     pre_base = None
     if args.table == "pretraining" or args.pretrain_config or args.pretrain_set:
-        from bsg.navigator.pretrain_config import PretrainConfig
-
         pre_base = load_config(PretrainConfig, args.pretrain_config or pre_name, args.pretrain_set)
     result, steps = run_ablation(
         args.table,

@@ -1,0 +1,436 @@
+"""The runs of a table, each resumable: navigator and pretraining runs, the detector rows' stores, the job pool.
+
+    DIR/runs/<key>/                   train-nav run folder (config.yaml, run.json, last.pt, best.pt, log.jsonl, ...)
+    DIR/runs/<key>/ablate.json        what the key hashes: config, dataset, world and store digests, store paths
+    DIR/runs/<key>/submission/<split>.json   ``bsg navigate`` with best.pt (last.pt when no validation improved)
+    DIR/runs/<key>/eval/<split>.json  ``bsg eval-nav``'s mean metrics (fractions, metres)
+    (``<split>-shuffled.json`` for both when the instructions are shuffled, the vision-only probe)
+    DIR/det/untrained/<key>/bev_store the ``w/o detection`` store: an untrained detector's BEV encoder
+    DIR/det/stores/<digest>/          ``bev-stores``: a given store's detector scored (predictions/, eval/)
+    DIR/pretrain/<key>/               the pretraining table: a ``bsg pretrain`` run its pretrained row starts from
+
+Every step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
+``last.pt`` when it is there and not finished), navigation when the submission exists, the evaluation when its JSON
+exists (each written atomically, in this order). A run that differs from a finished one of the same folder only by
+a larger ``train.max_steps``, under a constant rate after warm-up, grows from it (:func:`shorter_run`): a copy of
+that run resumed to the new step count, which gives exactly the log and weights of training it from the start;
+its ``ablate.json`` names the run it grew from (``grown_from``). Records trained on another machine are taken over
+by :mod:`bsg.experiments.adopt`.
+
+The navigator runs in this process (``train``, ``navigate``, ``evaluate`` directly), or, with ``jobs > 1``, in a
+pool of ``jobs`` processes, each run with ``train.threads=1`` (:func:`run_pending`).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import shutil
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import torch
+
+from bsg.det.config import to_dict as det_dict
+from bsg.det.data import open_reader
+from bsg.det.model import build_model
+from bsg.experiments.det_table import run_key, score_checkpoint, shards_digest
+from bsg.experiments.identity import RECORD_EXTRA, run_record
+from bsg.experiments.plan import DET_METRICS
+from bsg.nav.data import get_spec
+from bsg.nav.evaluate import evaluate, load_submission, walk_agreement
+from bsg.nav.submission import write_submission
+from bsg.navigator.config import NavConfig
+from bsg.navigator.engine import train as train_nav
+from bsg.navigator.navigate import navigate
+from bsg.navigator.pretrain import pretrain
+from bsg.navigator.stores import match_checkpoint, open_stores
+from bsg.runtime.checkpoint import load_checkpoint
+from bsg.runtime.curve import NAV_CURVES, plot_learning_curve
+from bsg.runtime.distributed import resolve_device
+from bsg.runtime.run import provenance_path, update_json, write_json
+from bsg.runtime.trainer import resume_free
+from bsg.writers.bev import extract
+from m3d2.errors import InputError
+from m3d2.io.atomic import write_text_atomic
+
+
+@dataclass
+class NavSteps:
+    """How many times each step ran (not skipped): navigator trainings, navigations, evaluations; detector steps
+    (``bsg.experiments.det_table.Steps``) and untrained BEV stores."""
+
+    trained: int = 0
+    navigated: int = 0
+    evaluated: int = 0
+    det: object = None
+    untrained: int = 0
+    pretrained: int = 0
+
+    def add(self, other: NavSteps) -> None:
+        self.trained += other.trained
+        self.navigated += other.navigated
+        self.evaluated += other.evaluated
+
+
+@dataclass(frozen=True)
+class NavRun:
+    """A planned navigator run: its key, config and the stores it reads (name -> path)."""
+
+    key: str
+    cfg: NavConfig
+    stores: dict
+    inputs: dict
+    init: str | None = None  # the pretraining checkpoint it starts from (train-nav --init)
+    world: str = ""  # the world's identity (world_identity), recorded in its ablate.json; set before it trains
+
+
+def rel(path: Path, out: Path) -> str:
+    """``path`` relative to the table folder ``out``, as the table and the messages name it."""
+    return path.relative_to(out).as_posix()
+
+
+def run_state(run: Path) -> str:
+    """``finished`` | ``partial`` (a last.pt to resume) | ``missing``."""
+    path = run / "run.json"
+    if path.exists() and json.loads(path.read_text()).get("finished"):
+        return "finished"
+    return "partial" if (run / "last.pt").exists() else "missing"
+
+
+def checkpoint_of(run: Path) -> Path:
+    """best.pt (selected on the validation split), else last.pt."""
+    return run / "best.pt" if (run / "best.pt").exists() else run / "last.pt"
+
+
+def scored_name(split: str, instructions: str = "given") -> str:
+    """The name of a run's submission and scores (and the suffix of a table's files) on ``split``: the split, with
+    ``-shuffled`` when the episodes read shuffled instructions (:func:`bsg.nav.data.shuffle_instructions`)."""
+    return split if instructions == "given" else f"{split}-{instructions}"
+
+
+# -- shorter runs grow -----------------------------------------------------------------------------------------------
+def _without_steps(inputs: dict) -> dict:
+    config = {**inputs["config"], "train": {k: v for k, v in inputs["config"]["train"].items() if k != "max_steps"}}
+    return {**inputs, "config": config}
+
+
+def shorter_run(inputs: dict, runs: Path) -> Path | None:
+    """The finished run under ``runs`` that the run of ``inputs`` continues, or None: the longest one whose inputs
+    differ only by a smaller ``train.max_steps`` (a multiple of ``eval_every`` and ``log_every``, so that its last
+    validation and log line are ones the longer run makes too), stopped by its step count, with a ``last.pt``, under a
+    constant rate after warm-up (``optim.min_lr_ratio`` 1). Its steps are then the first steps of the longer run,
+    exactly: the trainer resumes a run with a larger ``max_steps`` only under such a rate
+    (:func:`bsg.runtime.trainer.resume_free`)."""
+    config = inputs["config"]
+    if "train.max_steps" not in resume_free(config) or not runs.is_dir():
+        return None
+    target, same, best = config["train"]["max_steps"], _without_steps(inputs), None
+    for record in sorted(runs.glob("*/ablate.json")):
+        folder = record.parent
+        info = json.loads(record.read_text())
+        theirs = {k: v for k, v in info.items() if k not in RECORD_EXTRA}
+        steps = theirs.get("config", {}).get("train", {}).get("max_steps")
+        if not isinstance(steps, int) or steps >= target or set(theirs) != set(inputs):
+            continue
+        if steps % config["train"]["eval_every"] or steps % config["train"]["log_every"]:
+            continue  # its end validation or log line is one the longer run would not make
+        if _without_steps(theirs) != same or not (folder / "last.pt").exists():
+            continue
+        run = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
+        if run.get("finished") and run.get("stopped_by") == "max_steps" and (best is None or steps > best[0]):
+            best = (steps, folder)
+    return best[1] if best else None
+
+
+def grow_run(source: Path, run: Path) -> None:
+    """Start ``run`` as a copy of the finished shorter run ``source`` (checkpoints, log, vocabulary; not its
+    navigation or scores), marked unfinished so that it resumes from ``source``'s last step. What ``run`` held is
+    replaced: it has no checkpoint (a run stopped before its first), so nothing of it could be resumed."""
+    tmp = run.with_name(run.name + ".growing")
+    for folder in (tmp, run):
+        if folder.exists():
+            shutil.rmtree(folder)
+    shutil.copytree(source, tmp, ignore=shutil.ignore_patterns("eval", "submission", "ablate.json"))
+    update_json(tmp / "run.json", finished=False)
+    tmp.rename(run)
+
+
+# -- one navigator run -----------------------------------------------------------------------------------------------
+def _learning_curve(run: Path) -> None:
+    """The run's learning_curve.png, as train-nav writes it (drawn once, from log.jsonl)."""
+    if (run / "log.jsonl").exists() and not (run / "learning_curve.png").exists():
+        plot_learning_curve(run / "log.jsonl", run / "learning_curve.png", curves=NAV_CURVES)
+
+
+def _unscorable(run: Path, split: str) -> InputError:
+    """The error of a finished run that must navigate ``split`` but holds no checkpoint."""
+    return InputError(
+        f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), so {split} "
+        "cannot be scored; remove the folder to retrain it"
+    )
+
+
+def _open(paths: dict[str, str]):
+    return open_stores(paths.get("bev"), paths.get("pano"), paths.get("objects"))
+
+
+def _train(spec: NavRun, data: str, dataset: str, run: Path, progress: bool) -> bool:
+    """Train ``spec`` into ``run`` unless it is finished (resumed, or grown from a shorter finished run); whether it
+    trained now."""
+    state, grown = run_state(run), None
+    if state == "missing":
+        source = shorter_run(spec.inputs, run.parent)
+        if source is not None:
+            grow_run(source, run)
+            state, grown = "partial", source.name
+    if state == "finished":
+        return False
+    if grown is None and (run / "ablate.json").exists():  # a grown run interrupted: it still grew from there
+        grown = json.loads((run / "ablate.json").read_text()).get("grown_from")
+    run.mkdir(parents=True, exist_ok=True)
+    record = run_record(spec.inputs, spec.stores, run, spec.world)
+    write_json(run / "ablate.json", record | ({"grown_from": grown} if grown else {}))
+    summary = train_nav(
+        spec.cfg,
+        data,
+        dataset,
+        _open(spec.stores),
+        run,
+        resume=state == "partial",
+        init=spec.init,
+        store_paths=spec.stores,
+        progress=progress,
+        echo=print if progress else lambda s: None,
+    )
+    if not summary.get("finished"):
+        raise InputError(f"{run}: training stopped by {summary.get('stopped_by')}, not finished")
+    return True
+
+
+def _navigate(spec: NavRun, ckpt: Path, data: str, dataset: str, split: str, instructions: str, sub: Path) -> None:
+    """Navigate ``split`` with the checkpoint ``ckpt`` into the submission ``sub``."""
+    if not ckpt.exists():
+        raise _unscorable(ckpt.parent, split)
+    stores = _open(spec.stores)
+    threads = torch.get_num_threads()
+    try:
+        device = resolve_device(spec.cfg.train.device, "train.device")
+        entries = navigate(str(ckpt), data, dataset, split, stores, 16, device, instructions=instructions)
+    finally:
+        torch.set_num_threads(threads)
+    write_submission(sub, entries)
+
+
+def _score(sub: Path, ckpt: Path, data: str, dataset: str, split: str, instructions: str, scores: Path) -> dict:
+    """Score the submission ``sub`` (``bsg eval-nav``) into ``scores``; its mean metrics."""
+    world, episodes, predictions = load_submission(data, dataset, split, sub)
+    task = get_spec(dataset)
+    summary, rows = evaluate(
+        world,
+        episodes,
+        predictions,
+        objects=task.object_goal,
+        source=sub,
+        split_name=world.paths.task(task.file_prefix, split).name,
+    )
+    record = {
+        "summary": summary,
+        "agreement": walk_agreement(episodes, predictions),
+        "instructions": len(rows),
+        "checkpoint": ckpt.name,
+        "split": split,
+        "instruction_mode": instructions,
+        "dataset": dataset,
+    }
+    write_text_atomic(scores, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    return summary
+
+
+def complete_nav_run(
+    spec: NavRun,
+    data: str,
+    dataset: str,
+    out: str | os.PathLike,
+    split: str = "val_unseen",
+    progress: bool = False,
+    instructions: str = "given",
+) -> tuple[dict, NavSteps]:
+    """Train (or resume), navigate ``split`` and score it in ``out/runs/<key>``, skipping complete steps; returns
+    eval-nav's mean metrics and the step counts. ``instructions="shuffled"``: the navigation reads another path's
+    instructions (the vision-only probe), scored under ``<split>-shuffled``."""
+    run = Path(out) / "runs" / spec.key
+    steps = NavSteps()
+    name = scored_name(split, instructions)
+    sub = run / "submission" / f"{name}.json"
+    scores = run / "eval" / f"{name}.json"
+    if scores.exists():
+        _learning_curve(run)
+        return json.loads(scores.read_text())["summary"], steps
+    steps.trained += _train(spec, data, dataset, run, progress)
+    _learning_curve(run)
+    ckpt = checkpoint_of(run)
+    if not sub.exists():
+        _navigate(spec, ckpt, data, dataset, split, instructions, sub)
+        steps.navigated += 1
+    summary = _score(sub, ckpt, data, dataset, split, instructions, scores)
+    steps.evaluated += 1
+    return summary, steps
+
+
+def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, str], folder: Path, inputs: dict,
+                          world: str, progress: bool = False) -> bool:  # fmt: skip
+    """Pretrain (or resume) ``pre_cfg`` into ``folder`` unless it is finished; whether it trained now. ``world``: the
+    world's identity, for its ``ablate.json``."""
+    state = run_state(folder)
+    if state == "finished":
+        return False
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(folder / "ablate.json", run_record(inputs, stores, folder, world))
+    summary = pretrain(
+        pre_cfg,
+        data,
+        dataset,
+        _open(stores),
+        folder,
+        resume=state == "partial",
+        store_paths=stores,
+        progress=progress,
+        echo=print if progress else lambda s: None,
+    )
+    if not summary.get("finished"):
+        raise InputError(f"{folder}: pretraining stopped by {summary.get('stopped_by')}, not finished")
+    return True
+
+
+# -- every run of a table --------------------------------------------------------------------------------------------
+def _pool_run(args: tuple) -> tuple[str, dict, NavSteps]:
+    spec, data, dataset, out, split, instructions = args
+    torch.set_num_threads(1)
+    summary, steps = complete_nav_run(spec, data, dataset, out, split, instructions=instructions)
+    return spec.key, summary, steps
+
+
+def run_pending(
+    specs: list[NavRun],
+    data: str,
+    dataset: str,
+    out: Path,
+    split: str,
+    jobs: int,
+    progress: bool,
+    echo: Callable[[str], None],
+    instructions: str = "given",
+) -> tuple[dict[str, dict], NavSteps]:
+    """Complete every run of ``specs`` (distinct keys): in this process, or in ``jobs`` processes side by side."""
+    results, steps = {}, NavSteps()
+    name = scored_name(split, instructions)
+    todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{name}.json").exists()]
+    for s in todo:  # before anything is scored: one unscorable record would stop the table half done
+        run = out / "runs" / s.key
+        scored = (run / "submission" / f"{name}.json").exists()
+        if run_state(run) == "finished" and not scored and not checkpoint_of(run).exists():
+            raise _unscorable(run, split)
+    for s in specs:
+        if s not in todo:
+            results[s.key], _ = complete_nav_run(s, data, dataset, out, split, instructions=instructions)
+    if jobs > 1 and len(todo) > 1:
+        one = [replace(s, cfg=replace(s.cfg, train=replace(s.cfg.train, threads=1))) for s in todo]
+        with ProcessPoolExecutor(min(jobs, len(one)), mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_pool_run, (s, data, dataset, str(out), split, instructions)) for s in one]
+            for n, fut in enumerate(as_completed(futures), 1):
+                key, summary, st = fut.result()
+                results[key] = summary
+                steps.add(st)
+                echo(f"  run {n}/{len(one)} done: runs/{key}")
+        return results, steps
+    for n, s in enumerate(todo, 1):
+        echo(f"  run {n}/{len(todo)}: runs/{s.key} ({run_state(out / 'runs' / s.key)})")
+        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress, instructions)
+        steps.add(st)
+    return results, steps
+
+
+def check_restored_runs(specs: dict[str, NavRun], pretrains: dict[str, tuple], out: Path) -> None:
+    """Before any work: every store of the table opens (its meta against its arrays), and every run or pretraining
+    that holds a checkpoint matches the stores it continues or is scored with (:func:`match_checkpoint`)."""
+    opened: dict[tuple, object] = {}
+    folders = [(out / "runs" / key, spec.stores, "nav") for key, spec in specs.items()]
+    folders += [(folder, paths, "pretrain") for _, paths, folder, _ in pretrains.values()]
+    for folder, paths, kind in folders:
+        key = tuple(sorted(paths.items()))
+        if key not in opened:
+            opened[key] = _open(paths)
+        last = folder / "last.pt"
+        if last.is_file():
+            match_checkpoint(opened[key], load_checkpoint(last, kind=kind), f"the run {rel(folder, out)}", last)
+
+
+# -- the BEV stores of the detector rows -----------------------------------------------------------------------------
+def untrained_folder(det_cfg, shards: str, out: Path) -> Path:
+    """``out/det/untrained/<key>``: where :func:`untrained_bev_store` puts the store of ``det_cfg`` over ``shards``."""
+    return out / "det" / "untrained" / run_key(det_cfg, shards_digest(shards))
+
+
+def untrained_bev_store(det_cfg, shards: str, out: Path, progress: bool = False) -> tuple[Path, bool]:
+    """The BEV store of ``det_cfg``'s detector at its random initialisation (``torch.manual_seed(train.seed)``) over
+    every viewpoint of ``shards``, under ``out/det/untrained/<key>``; (store path, whether it was written now)."""
+    folder = untrained_folder(det_cfg, shards, out)
+    store = folder / "bev_store"
+    if (store / "meta.json").exists():
+        return store, False
+    folder.mkdir(parents=True, exist_ok=True)
+    write_json(
+        folder / "untrained.json",
+        {
+            "config": det_dict(det_cfg),
+            "shards": provenance_path(shards, folder),
+            "seed": det_cfg.train.seed,
+            "init": "random (torch.manual_seed(seed))",
+        },
+    )
+    torch.manual_seed(det_cfg.train.seed)
+    device = resolve_device(det_cfg.train.device, "detector train.device")
+    model = build_model(det_cfg).to(device).eval()
+    reader = open_reader(shards)
+    extract(
+        model,
+        det_cfg,
+        reader,
+        reader.keys(),
+        store,
+        float16=False,
+        batch_size=det_cfg.train.batch_size,
+        workers=0,
+        device=device,
+        ckpt=f"untrained (random initialisation, seed {det_cfg.train.seed})",
+        progress=progress,
+    )
+    return store, True
+
+
+def store_checkpoint(store: Path) -> Path:
+    """The detector checkpoint that extracted the BEV store ``store``: ``meta.json``'s ``checkpoint``, relative to
+    the store folder (as ``bsg extract-bev`` and ``bsg det-table`` write it)."""
+    meta = json.loads((store / "meta.json").read_text())
+    ckpt = meta.get("checkpoint")
+    path = store / ckpt if ckpt else None
+    if path is not None and not path.is_file() and (store.parent / ckpt).is_file():
+        path = store.parent / ckpt  # a bsg det-table store written before 2026-12-24 names it from the run folder
+    if path is None or not path.is_file():
+        raise InputError(
+            f"{store / 'meta.json'}: checkpoint {ckpt!r} -> {path}: no such file (expected the detector checkpoint "
+            "that extracted this store, to score it on --shards; leave --shards out to skip detection scores)"
+        )
+    return path
+
+
+def score_store_detector(store: Path, digest: str, shards: str, split: str, out: Path, steps, progress: bool) -> dict:
+    """The detection scores of the detector behind ``store`` on ``split`` of ``shards`` (``m3d2 eval``), in
+    ``out/det/stores/<digest[:16]>/`` (predictions, eval); once evaluated, the checkpoint is not needed again."""
+    folder = out / "det" / "stores" / digest[:16]
+    summary = score_checkpoint(lambda: store_checkpoint(store), shards, split, folder, steps, progress)
+    return {"det_run": rel(folder, out), "det": {k: float(summary[k]) for k in DET_METRICS}}
