@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -786,3 +787,52 @@ def test_jobs_run_side_by_side_in_processes(tiny_world, stores, tmp_path):
     assert "threads: 1" in (out / result["rows"][0]["configs"][0]).read_text()
     single, steps = run_ablation("neighbourhood", base, "r2r", str(tiny_world), out, seeds=2, **stores, **QUIET)
     assert steps.trained == 0 and single == result
+
+
+class _FakeRay:
+    """Ray's calls that ``--executor ray`` makes, run in this process: the tasks it was given and its init."""
+
+    def __init__(self):
+        self.inits, self.tasks = [], []
+
+    def is_initialized(self):
+        return bool(self.inits)
+
+    def init(self, **kwargs):
+        self.inits.append(kwargs)
+
+    def remote(self, num_cpus):
+        assert num_cpus == 1
+
+        def wrap(fn):
+            return type("Remote", (), {"remote": staticmethod(lambda args: self.tasks.append(args) or (fn, args))})
+
+        return wrap
+
+    def wait(self, refs, num_returns):
+        return refs[:num_returns], refs[num_returns:]
+
+    def get(self, ref):
+        fn, args = ref
+        return fn(args)
+
+
+def test_executor_ray_spreads_the_pending_runs_as_tasks_and_needs_ray(tiny_world, stores, tmp_path, monkeypatch):
+    base = load_config("nav_demo", NAV)
+    threads = torch.get_num_threads()
+    monkeypatch.setitem(sys.modules, "ray", None)  # not installed: a one-line error before any work
+    with pytest.raises(InputError, match="--executor ray needs Ray, which is not installed"):
+        run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", seeds=1, executor="ray", **stores,
+                     **QUIET)  # fmt: skip
+    assert not (tmp_path / "a").exists()
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    try:
+        result, steps = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", seeds=1, jobs=2,
+                                     executor="ray", **stores, **QUIET)  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    assert steps.trained == 2 and len(fake.tasks) == 2 and fake.inits[0]["num_cpus"] == 2
+    assert all(spec.cfg.train.threads == 1 for spec, *_ in fake.tasks)
+    local, steps = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", seeds=1, **stores, **QUIET)
+    assert steps.trained == 0 and local == result

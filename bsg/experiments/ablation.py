@@ -64,11 +64,13 @@ from bsg.experiments.plan import (
 )
 from bsg.experiments.result import score_rows, table_result
 from bsg.experiments.runs import (
+    EXECUTORS,
     NavRun,
     NavSteps,
     check_restored_runs,
     checkpoint_of,
     complete_pretrain_run,
+    import_ray,
     rel,
     run_pending,
     run_state,
@@ -337,6 +339,7 @@ def run_ablation(
     seeds: int = 3,
     det_seeds: int = 1,
     jobs: int = 1,
+    executor: str = "local",
     only: tuple[str, ...] = (),
     seeds_for: dict[str, int] | None = None,
     pre_base=None,
@@ -360,13 +363,18 @@ def run_ablation(
     ``det_shards``: the build the detector variants train on, when it is not ``shards`` (``depth_shards`` is then its
     ``--with-depth`` build); see the module docstring. ``dry_run``:
     print the plan, write ``out/configs/<key>.yaml``, run nothing. ``adopt``: :func:`adopt_records` before anything
-    runs."""
+    runs. ``executor``: ``local`` (this process, or ``jobs`` processes) or ``ray`` (the pending navigator runs as Ray
+    tasks, see :func:`bsg.experiments.runs.run_pending`)."""
     seeds_for = dict(seeds_for or {})
     counts = {"--seeds": seeds, "--det-seeds": det_seeds, "--pretrain-seeds": pre_seeds, "--jobs": jobs}
     rows, source = select_rows(table, dataset, only, counts, seeds_for, bev_stores)
     inp = TableInputs(data, dataset, pano, bev, objects, shards, depth_shards, det_shards, dict(bev_stores or {}))
     configs = {"train.device": base, "detector train.device": det_base, "pretraining train.device": pre_base}
     check_inputs(table, rows, inp, configs, dry_run)
+    if executor not in EXECUTORS:
+        raise InputError(f"--executor {executor}: expected one of {', '.join(EXECUTORS)}")
+    if executor == "ray" and not dry_run:
+        import_ray()  # before any work: a missing Ray is a one-line error, not a half-run table
     out, steps, digests = Path(out), NavSteps(), TableDigests(data, dataset)
     det_info = detector_stores(rows, inp, det_base, det_seeds, split, out, steps, digests, dry_run, progress, echo)
     plan = plan_runs(rows, base, inp, det_info, seeds, seeds_for, pre_base, pre_seeds, digests, out)
@@ -384,7 +392,7 @@ def run_ablation(
     check_restored_runs(plan.specs, plan.pretrains, out)
     specs = complete_pretrains(plan, inp, digests, out, steps, progress, echo)
     pending = list(specs.values())
-    results, nav_steps = run_pending(pending, data, dataset, out, split, jobs, progress, echo, instructions)
+    results, nav_steps = run_pending(pending, data, dataset, out, split, jobs, progress, echo, instructions, executor)
     steps.add(nav_steps)
     rows_out = score_rows(plan.rows, results, det_info, table, dataset, out, scored_name(split, instructions), echo)
     used = {

@@ -28,6 +28,7 @@ from bsg.experiments.ablation import run_ablation
 from bsg.experiments.det_table_cli import parse_seeds_for
 from bsg.experiments.plan import BUDGETS, DATASETS, TABLES
 from bsg.experiments.report import export_records, write_table
+from bsg.experiments.runs import EXECUTORS
 from bsg.nav.data import INSTRUCTION_MODES
 from bsg.navigator.config import NavConfig
 from bsg.navigator.pretrain_config import PretrainConfig
@@ -96,6 +97,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--det-config", help="detector base config instead of the budget's (det_demo, det_paper)")
     parser.add_argument("--out", required=True, help="table folder (runs/, det/ and the table files)")
     parser.add_argument("--jobs", type=int, default=1, help="navigator runs side by side, one thread each (default 1)")
+    parser.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="local",
+        help="local: this machine's processes (--jobs); ray: each pending navigator run a Ray task of one CPU, on the "
+        "cluster at RAY_ADDRESS if set, else a local Ray of --jobs CPUs (default local)",
+    )
     parser.add_argument(
         "--det-seeds",
         type=int,
@@ -215,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         det_seeds=args.det_seeds,
         jobs=args.jobs,
+        executor=args.executor,
         only=tuple(args.rows),
         seeds_for=parse_seeds_for(args.seeds_for, "row"),
         pre_base=pre_base,

@@ -18,7 +18,9 @@ its ``ablate.json`` names the run it grew from (``grown_from``). Records trained
 by :mod:`bsg.experiments.adopt`.
 
 The navigator runs in this process (``train``, ``navigate``, ``evaluate`` directly), or, with ``jobs > 1``, in a
-pool of ``jobs`` processes, each run with ``train.threads=1`` (:func:`run_pending`).
+pool of ``jobs`` processes, each run with ``train.threads=1``, or with ``executor="ray"`` as Ray tasks of one CPU each
+(a cluster when ``RAY_ADDRESS`` is set, else a local Ray of ``jobs`` CPUs; Ray is imported only then)
+(:func:`run_pending`).
 """
 
 from __future__ import annotations
@@ -56,6 +58,9 @@ from bsg.runtime.trainer import resume_free
 from bsg.writers.bev import extract
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_text_atomic
+
+EXECUTORS = ("local", "ray")  # where the pending navigator runs go: this machine's processes, or Ray tasks
+RAY_HINT = "--executor ray needs Ray, which is not installed: pip install ray (or pip install 'bsg-m3d2[ray]')"
 
 
 @dataclass
@@ -314,6 +319,37 @@ def _pool_run(args: tuple) -> tuple[str, dict, NavSteps]:
     return spec.key, summary, steps
 
 
+def import_ray():
+    """Ray, imported only when ``--executor ray`` is chosen (an optional dependency)."""
+    try:
+        import ray
+    except ImportError as e:
+        raise InputError(RAY_HINT) from e
+    return ray
+
+
+def _process_runs(runs: list[NavRun], args: tuple, jobs: int):
+    """(key, metrics, steps) of each run, completed in ``jobs`` spawned processes, in completion order."""
+    with ProcessPoolExecutor(min(jobs, len(runs)), mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(_pool_run, (s, *args)) for s in runs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _ray_runs(runs: list[NavRun], args: tuple, jobs: int):
+    """(key, metrics, steps) of each run, completed as Ray tasks of one CPU each, in completion order: on the
+    cluster at ``RAY_ADDRESS`` when it is set, else on a local Ray of ``jobs`` CPUs."""
+    ray = import_ray()
+    if not ray.is_initialized():
+        kwargs = {} if os.environ.get("RAY_ADDRESS") else {"num_cpus": jobs, "include_dashboard": False}
+        ray.init(log_to_driver=False, **kwargs)
+    remote = ray.remote(num_cpus=1)(_pool_run)
+    pending = [remote.remote((s, *args)) for s in runs]
+    while pending:
+        (ref,), pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ref)
+
+
 def run_pending(
     specs: list[NavRun],
     data: str,
@@ -324,8 +360,10 @@ def run_pending(
     progress: bool,
     echo: Callable[[str], None],
     instructions: str = "given",
+    executor: str = "local",
 ) -> tuple[dict[str, dict], NavSteps]:
-    """Complete every run of ``specs`` (distinct keys): in this process, or in ``jobs`` processes side by side."""
+    """Complete every run of ``specs`` (distinct keys): in this process, in ``jobs`` processes side by side, or
+    (``executor="ray"``) as Ray tasks; a run outside this process has ``train.threads=1``."""
     results, steps = {}, NavSteps()
     name = scored_name(split, instructions)
     todo = [s for s in specs if not (out / "runs" / s.key / "eval" / f"{name}.json").exists()]
@@ -337,15 +375,14 @@ def run_pending(
     for s in specs:
         if s not in todo:
             results[s.key], _ = complete_nav_run(s, data, dataset, out, split, instructions=instructions)
-    if jobs > 1 and len(todo) > 1:
+    if todo and (executor == "ray" or (jobs > 1 and len(todo) > 1)):
         one = [replace(s, cfg=replace(s.cfg, train=replace(s.cfg.train, threads=1))) for s in todo]
-        with ProcessPoolExecutor(min(jobs, len(one)), mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_pool_run, (s, data, dataset, str(out), split, instructions)) for s in one]
-            for n, fut in enumerate(as_completed(futures), 1):
-                key, summary, st = fut.result()
-                results[key] = summary
-                steps.add(st)
-                echo(f"  run {n}/{len(one)} done: runs/{key}")
+        args = (data, dataset, str(out), split, instructions)
+        done = _ray_runs(one, args, jobs) if executor == "ray" else _process_runs(one, args, jobs)
+        for n, (key, summary, st) in enumerate(done, 1):
+            results[key] = summary
+            steps.add(st)
+            echo(f"  run {n}/{len(one)} done: runs/{key}")
         return results, steps
     for n, s in enumerate(todo, 1):
         echo(f"  run {n}/{len(todo)}: runs/{s.key} ({run_state(out / 'runs' / s.key)})")
