@@ -10,8 +10,13 @@ import pytest
 
 from m3d2.io.layout import WorldPaths
 from m3d2.io.tasks import read_r2r, read_reverie
-from m3d2.synth.grammar import COLOUR_WORDS, RULES, Referrer, Route, Writer, turn_class
-from m3d2.synth.instructions import HouseTasks, sample_r2r, sample_reverie
+from m3d2.synth.grammar.appearance import COLOUR_WORDS
+from m3d2.synth.grammar.referrer import Referrer
+from m3d2.synth.grammar.route import Route, turn_class
+from m3d2.synth.grammar.rules import RULES
+from m3d2.synth.grammar.writer import Writer
+from m3d2.synth.instructions import HouseTasks
+from m3d2.synth.sampling import sample_r2r, sample_reverie
 from m3d2.synth.world import SynthConfig, synth_world
 
 RED, BLUE, WHITE = (0.65, 0.15, 0.15), (0.2, 0.32, 0.62), (0.9, 0.9, 0.88)

@@ -15,6 +15,7 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry import box as shapely_box
 from shapely.ops import unary_union
 
+from m3d2.annotations import class_by_mpcat40
 from m3d2.geometry import canonical_boxes, rotation_z
 from m3d2.synth.catalog import KINDS, ON_TOP, ROOM_CODES, ROOM_CONTENTS, door_frame
 from m3d2.synth.parts import Part, box, local_extent, place_parts
@@ -499,8 +500,6 @@ def _viewpoints(
 
 def generate_layout(rng: np.random.Generator, viewpoint_spacing: float = 1.7) -> Layout:
     """Lay out one house. All 17 Matterport3D^2 classes are present (the layout is redrawn until they are)."""
-    from m3d2.annotations import class_by_mpcat40
-
     needed = set(class_by_mpcat40())
     for _ in range(50):
         rooms, xs, ys = _room_grid(rng)

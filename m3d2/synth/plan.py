@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import box as shapely_box
 
+from m3d2.annotations import class_by_mpcat40
 from m3d2.synth.catalog import KINDS, WOODS, _jitter, railing, stairs
 from m3d2.synth.layout import (
     DOOR_WIDTH,
@@ -194,8 +195,6 @@ def generate_large_layout(
 ) -> Layout:
     """Lay out one large house (a corridor plan, one or two storeys). All 17 classes are present. ``refill``: the
     second viewpoint fill of :func:`m3d2.synth.layout._viewpoints`."""
-    from m3d2.annotations import class_by_mpcat40
-
     needed = set(class_by_mpcat40())
     for _ in range(50):
         n_storeys = 2 if rng.random() < two_storeys else 1

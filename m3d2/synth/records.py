@@ -62,16 +62,11 @@ def _obb_axes(rng, obj: SceneObject) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return b[:3], a0, a1, half[order]
 
 
-def house_records(
-    rng, scan: str, layout: Layout, mesh: SceneMesh, panoramas: list[Panorama], width: int, height: int
-) -> House:
-    cats = category_table({o.name for o in layout.objects})
-    cat_index = {name: i for i, (name, _) in enumerate(cats)}
-    categories = [HouseCategory(i, i + 1, name, mp, MPCAT40_NAMES[mp]) for i, (name, mp) in enumerate(cats)]
+def _regions(layout: Layout) -> tuple[list, list, list, list, np.ndarray, np.ndarray]:
+    """The rooms in the world frame: (regions, floor surfaces, floor corner vertices, levels, house box lo, hi)."""
     T = layout.transform
     R, shift = T[:3, :3], T[:3, 3]
     floor_z = shift[2]
-
     regions, surfaces, vertices = [], [], []
     by_level: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
     for r in layout.rooms:
@@ -95,7 +90,13 @@ def house_records(
         levels.append(HouseLevel(level, len(by_level[level]), None, (l_lo + l_hi) / 2, l_lo, l_hi))
     lo = np.min([lv.bbox_lo for lv in levels], axis=0)
     hi = np.max([lv.bbox_hi for lv in levels], axis=0)
+    return regions, surfaces, vertices, levels, lo, hi
 
+
+def _portals(layout: Layout) -> list[HousePortal]:
+    """One portal per door: its opening's box in the world frame, raised to its room's storey."""
+    T = layout.transform
+    R, shift = T[:3, :3], T[:3, 3]
     portals = []
     for d in layout.doors:
         a = (
@@ -112,7 +113,11 @@ def house_records(
         if layout.rooms[d.rooms[0]].base:
             ends = ends + [0.0, 0.0, layout.rooms[d.rooms[0]].base]
         portals.append(HousePortal(len(portals), d.rooms[0], d.rooms[1], "door", ends.min(0), ends.max(0)))
+    return portals
 
+
+def _panoramas(panoramas: list[Panorama], width: int, height: int) -> tuple[list[HousePanorama], list[HouseImage]]:
+    """The P-lines and, per panorama in order, the I-lines of its cameras (extrinsics as world-to-camera)."""
     pano_records, images = [], []
     for pi, p in enumerate(panoramas):
         pano_records.append(HousePanorama(p.name, pi, p.region, p.position))
@@ -132,7 +137,12 @@ def house_records(
                     cam.cam_to_world[:3, 3],
                 )
             )
+    return pano_records, images
 
+
+def _objects(rng, layout: Layout, cat_index: dict[str, int]) -> tuple[list[HouseObject], list[HouseSegment]]:
+    """The O-lines (one box per object, axes signed from ``rng``) and the E-lines (one segment per part with
+    faces, numbered within its region)."""
     objects, segments = [], []
     region_seg_count: dict[int, int] = {}
     for oi, o in enumerate(layout.objects):
@@ -156,6 +166,20 @@ def house_records(
                         p.vertices.max(0),
                     )
                 )
+    return objects, segments
+
+
+def house_records(
+    rng, scan: str, layout: Layout, mesh: SceneMesh, panoramas: list[Panorama], width: int, height: int
+) -> House:
+    """The .house records of a laid-out house and its panoramas (``rng`` signs the object box axes)."""
+    cats = category_table({o.name for o in layout.objects})
+    cat_index = {name: i for i, (name, _) in enumerate(cats)}
+    categories = [HouseCategory(i, i + 1, name, mp, MPCAT40_NAMES[mp]) for i, (name, mp) in enumerate(cats)]
+    regions, surfaces, vertices, levels, lo, hi = _regions(layout)
+    portals = _portals(layout)
+    pano_records, images = _panoramas(panoramas, width, height)
+    objects, segments = _objects(rng, layout, cat_index)
     return House(
         scan,
         None,

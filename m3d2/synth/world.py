@@ -24,17 +24,18 @@ from m3d2.io.conf import write_conf
 from m3d2.io.connectivity import write_connectivity, write_scans_txt
 from m3d2.io.house import write_house
 from m3d2.io.images import ImageWriter, color_image_name, depth_image_name
-from m3d2.io.layout import WorldPaths
+from m3d2.io.layout import ScanPaths, WorldPaths
 from m3d2.io.ply import write_house_ply
 from m3d2.io.tasks import BBoxEntry, hide_goal, write_bboxes, write_r2r, write_reverie
 from m3d2.synth.catalog import LEVEL_STRUCTURE, STRUCTURE
-from m3d2.synth.instructions import LANGUAGES, HouseTasks, sample_r2r, sample_reverie, view_boxes
-from m3d2.synth.layout import generate_layout
+from m3d2.synth.instructions import HouseTasks, view_boxes
+from m3d2.synth.layout import Layout, generate_layout
 from m3d2.synth.navgraph import connectivity_nodes, navigation_graph
 from m3d2.synth.plan import generate_large_layout
 from m3d2.synth.records import Panorama, conf_records, house_records, mesh_records
 from m3d2.synth.render import Renderer, assemble, cast_threads, pixels_by_object
 from m3d2.synth.rig import panorama_rig, sample_intrinsics
+from m3d2.synth.sampling import LANGUAGES, sample_r2r, sample_reverie
 
 TASK_SPLITS = ("train", "val_seen", "val_unseen", "test")
 HIDDEN_SPLITS = ("test",)  # written as the official test files are: each path's start only
@@ -142,32 +143,40 @@ def _check(cfg: SynthConfig) -> None:
         raise ValueError(f"language: expected one of {', '.join(LANGUAGES)}, got {cfg.language!r}")
 
 
-def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthConfig, progress: bool = False) -> dict:
-    """Generate and write one house. Returns its tasks, BBoxes entries and a summary."""
-    rng_layout, rng_rig, rng_records, rng_tasks, rng_names = _streams(cfg.seed, house_index)
-    paths = WorldPaths(root)
-    sp = paths.scan(scan)
-    W, H = cfg.width, cfg.height
-
+def _connected_layout(rng: np.random.Generator, cfg: SynthConfig, house_index: int) -> tuple:
+    """A layout whose navigation graph includes an acceptable number of viewpoints (up to 20 draws): (layout,
+    mesh, renderer, visible, unobstructed, included), the last three as :func:`navigation_graph` returns them."""
     min_included, max_included = (
         (MIN_INCLUDED, 10**9) if cfg.plan == "small" else (MIN_INCLUDED_LARGE, MAX_INCLUDED_LARGE)
     )
     for _ in range(20):
         if cfg.plan == "small":
-            layout = generate_layout(rng_layout, cfg.viewpoint_spacing)
+            layout = generate_layout(rng, cfg.viewpoint_spacing)
         else:
-            layout = generate_large_layout(rng_layout, cfg.viewpoint_spacing, cfg.two_storeys, cfg.viewpoint_refill)
+            layout = generate_large_layout(rng, cfg.viewpoint_spacing, cfg.two_storeys, cfg.viewpoint_refill)
         mesh = assemble(layout.objects)
         renderer = Renderer(mesh)
         visible, unobstructed, included = navigation_graph(
             renderer, layout.viewpoints, layout.camera_heights, cfg.max_edge, cfg.edge_prune
         )
         if min_included <= included.sum() <= max_included:
-            break
-    else:
-        raise RuntimeError(f"house {house_index}: no layout with {min_included}-{max_included} connected viewpoints")
+            return layout, mesh, renderer, visible, unobstructed, included
+    raise RuntimeError(f"house {house_index}: no layout with {min_included}-{max_included} connected viewpoints")
 
-    names = [rng_names.bytes(16).hex() for _ in range(len(layout.viewpoints))]
+
+def _render_panoramas(
+    renderer: Renderer,
+    layout: Layout,
+    names: list[str],
+    rng_rig: np.random.Generator,
+    sp: ScanPaths,
+    cfg: SynthConfig,
+    scan: str,
+    progress: bool,
+) -> tuple[list[Panorama], dict[int, dict[int, BBoxEntry]]]:
+    """Render and write the images of every viewpoint: (its panoramas, {viewpoint: {object: BBoxEntry}} of the
+    objects each panorama sees)."""
+    W, H = cfg.width, cfg.height
     intrinsics = sample_intrinsics(rng_rig, W, H)
     structure = {k for k, o in enumerate(layout.objects) if o.name in STRUCTURE or o.name in LEVEL_STRUCTURE}
     min_pixels = cfg.visible_fraction * W * H
@@ -202,17 +211,19 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
                 if pos:
                     entries[int(k)] = BBoxEntry(layout.objects[k].name, pos, boxes)
             seen[v] = entries
+    return panoramas, seen
 
-    house = house_records(rng_records, scan, layout, mesh, panoramas, W, H)
-    write_house(sp.house, house)
-    write_house_ply(sp.ply, mesh_records(layout, mesh, house))
-    write_conf(sp.conf, conf_records(panoramas))
-    offsets = np.array([p.heading_offset for p in panoramas])
-    nodes = connectivity_nodes(
-        names, layout.viewpoints, offsets, layout.camera_heights, visible, unobstructed, included
-    )
-    write_connectivity(paths.connectivity(scan), nodes)
 
+def _house_tasks(
+    scan: str,
+    names: list[str],
+    layout: Layout,
+    included: np.ndarray,
+    unobstructed: np.ndarray,
+    seen: dict[int, dict[int, BBoxEntry]],
+) -> HouseTasks:
+    """What the task samplers read of the house: its included viewpoints joined by unobstructed edges (weighted
+    by length), rooms, and objects with their colours and sizes."""
     graph = nx.Graph()
     idx = np.nonzero(included)[0]
     graph.add_nodes_from(int(i) for i in idx)
@@ -222,7 +233,7 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
                 graph.add_edge(
                     int(i), int(j), weight=float(np.linalg.norm(layout.viewpoints[i] - layout.viewpoints[j]))
                 )
-    tasks = HouseTasks(
+    return HouseTasks(
         scan,
         names,
         layout.viewpoints,
@@ -238,6 +249,13 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         object_sizes=np.array([o.local_hi - o.local_lo for o in layout.objects]),
         room_levels=[r.level for r in layout.rooms],
     )
+
+
+def _house_task_items(
+    tasks: HouseTasks, rng_tasks: np.random.Generator, house_index: int, split: str, cfg: SynthConfig
+) -> dict:
+    """The house's R2R and REVERIE items by split ("r2r", "reverie"), the hidden split's full entries ("answers")
+    and the train houses' augmentation ("aug": (R2R, REVERIE), from a stream of its own)."""
     base = (house_index + 1) * 10000
     r2r_kw = {"hops": tuple(cfg.r2r_hops), "distance": tuple(cfg.r2r_distance), "language": cfg.language}
     rev_kw = {"hops": tuple(cfg.reverie_hops), "language": cfg.language}
@@ -260,7 +278,30 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         aug_base = 1_000_000 + house_index * 10000
         aug_r2r = sample_r2r(tasks, rng_aug, cfg.aug_paths_per_house, aug_base, **r2r_kw)
         aug_rev = sample_reverie(tasks, rng_aug, max(1, cfg.aug_paths_per_house // 2), aug_base + 5000, **rev_kw)
-    bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
+    return {"r2r": r2r_by, "reverie": rev_by, "answers": answers, "aug": (aug_r2r, aug_rev)}
+
+
+def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthConfig, progress: bool = False) -> dict:
+    """Generate and write one house. Returns its tasks, BBoxes entries and a summary."""
+    rng_layout, rng_rig, rng_records, rng_tasks, rng_names = _streams(cfg.seed, house_index)
+    paths = WorldPaths(root)
+    sp = paths.scan(scan)
+    layout, mesh, renderer, visible, unobstructed, included = _connected_layout(rng_layout, cfg, house_index)
+    names = [rng_names.bytes(16).hex() for _ in range(len(layout.viewpoints))]
+    panoramas, seen = _render_panoramas(renderer, layout, names, rng_rig, sp, cfg, scan, progress)
+
+    house = house_records(rng_records, scan, layout, mesh, panoramas, cfg.width, cfg.height)
+    write_house(sp.house, house)
+    write_house_ply(sp.ply, mesh_records(layout, mesh, house))
+    write_conf(sp.conf, conf_records(panoramas))
+    offsets = np.array([p.heading_offset for p in panoramas])
+    nodes = connectivity_nodes(
+        names, layout.viewpoints, offsets, layout.camera_heights, visible, unobstructed, included
+    )
+    write_connectivity(paths.connectivity(scan), nodes)
+
+    tasks = _house_tasks(scan, names, layout, included, unobstructed, seen)
+    items = _house_task_items(tasks, rng_tasks, house_index, split, cfg)
     summary = {
         "scan": scan,
         "split": split,
@@ -271,14 +312,8 @@ def synth_house(root: str, scan: str, house_index: int, split: str, cfg: SynthCo
         "rooms": [r.type for r in layout.rooms],
         "levels": len({r.level for r in layout.rooms}),
     }
-    return {
-        "r2r": r2r_by,
-        "reverie": rev_by,
-        "answers": answers,
-        "bboxes": bboxes,
-        "summary": summary,
-        "aug": (aug_r2r, aug_rev),
-    }
+    bboxes = {(scan, names[v]): entries for v, entries in seen.items() if entries}
+    return {**items, "bboxes": bboxes, "summary": summary}
 
 
 def synth_world(root: str | os.PathLike, cfg: SynthConfig, workers: int = 1, progress: bool = True) -> dict:
