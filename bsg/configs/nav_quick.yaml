@@ -1,9 +1,9 @@
 # The navigator `make demo` trains: nav_demo (see it for every deviation from the paper and its reason) with one
 # layer fewer in the text and grid / graph encoders and a higher learning rate, so that it learns to stop and to
 # beat the forward baseline within the demo's minutes. On the demo world of seed 0 (R2R val_unseen, forward baseline
-# 30.0 % SR; one thread, AMD EPYC family 26, beside another run) nav_demo reached 36.7 % SR in 12 minutes (233
-# steps); this config with lr 5e-4 26.7 % at step 200 and 35.0 % at 300, with lr 1e-3 42.9 % at step 200 (then
-# 33-40 % up to step 400). The demo's figures for three seeds are in the README.
+# 30.0 % SR; one thread beside another run) nav_demo reached 36.7 % SR in 12 minutes (233 steps, AMD EPYC family 26
+# model 2); this config with lr 5e-4 26.7 % at step 200 and 35.0 % at 300, with lr 1e-3 42.9 % at step 200, then
+# 33-40 % up to step 400 (AMD EPYC family 25 model 1, AVX2). The demo's figures for three seeds are in the README.
 model:
   hidden: 128
   num_heads: 4
