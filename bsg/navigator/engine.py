@@ -270,6 +270,32 @@ def warn_long_instructions(tokenizer: InstructionTokenizer, cfg: NavConfig, grou
             echo(note)
 
 
+def write_run_files(out: Path, cfg, tokenizer: InstructionTokenizer, *, revision: str, info, device, dataset: str,
+                    precision: tuple[bool, str], sizes: tuple[int, int], store_paths: dict | None, **extra) -> None:
+    """The main process's record of a navigator or pretraining run that starts or resumes: ``config.yaml``, the
+    vocabulary and ``run.json`` (what ran where, the precision and why, the budget, the instruction counts, the
+    stores relative to ``out``, and the run's ``extra`` fields)."""
+    (amp, amp_reason), (n_train, n_val) = precision, sizes
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "config.yaml", to_yaml(cfg))
+    tokenizer.save(out)
+    record = {
+        "git": revision,
+        "world_size": info.world,
+        "device": str(device),
+        "torch": torch.__version__,
+        "dataset": dataset,
+        "precision": "bfloat16 autocast" if amp else "float32",
+        "precision_reason": amp_reason,
+        "max_steps": cfg.train.max_steps,
+        "max_minutes": cfg.train.max_minutes,
+        "train_instructions": n_train,
+        "val_instructions": n_val,
+        "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
+    }
+    write_json(out / "run.json", record | extra)
+
+
 def train(
     cfg: NavConfig,
     data: str | os.PathLike,
@@ -361,28 +387,10 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
     trainer.net = net
     trainer.task = NavTask(cfg, dataset, agent, val_agent, episodes, val_episodes, sampler, world, net)
     if info.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "config.yaml", to_yaml(cfg))
-        tokenizer.save(out)
-        write_json(
-            out / "run.json",
-            {
-                "git": revision,
-                "world_size": info.world,
-                "device": str(device),
-                "torch": torch.__version__,
-                "dataset": dataset,
-                "precision": "bfloat16 autocast" if amp else "float32",
-                "precision_reason": amp_reason,
-                "max_steps": t.max_steps,
-                "max_minutes": t.max_minutes,
-                "train_instructions": len(episodes),
-                "val_instructions": len(val_episodes),
-                "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
-                "init": provenance_path(init, out) if init else None,
-                "parameters": sum(p.numel() for p in model.parameters()),
-            },
-        )
+        write_run_files(out, cfg, tokenizer, revision=revision, info=info, device=device, dataset=dataset,
+                        precision=(amp, amp_reason), sizes=(len(episodes), len(val_episodes)), store_paths=store_paths,
+                        init=provenance_path(init, out) if init else None,
+                        parameters=sum(p.numel() for p in model.parameters()))
         echo(
             f"git {revision}  world {info.world}  device {device}  {dataset}: train {len(episodes)}  "
             f"val {len(val_episodes)} instructions  parameters {sum(p.numel() for p in model.parameters()):,}"

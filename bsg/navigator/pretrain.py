@@ -69,6 +69,7 @@ from bsg.navigator.engine import (
     seed_all,
     store_dims,
     warn_long_instructions,
+    write_run_files,
 )
 from bsg.navigator.model import Navigator, TextMemory
 from bsg.navigator.pretrain_config import PretrainConfig
@@ -77,14 +78,13 @@ from bsg.navigator.pretrain_targets import IGNORE, NUM_CLASSES, mask_words, prog
 from bsg.navigator.stores import match_checkpoint, store_signature
 from bsg.navigator.topomap import FeatureBank, TopoMap
 from bsg.runtime.checkpoint import load_checkpoint
-from bsg.runtime.config import to_dict, to_yaml
+from bsg.runtime.config import to_dict
 from bsg.runtime.distributed import init_distributed, mean_over_ranks, resolve_device, shutdown
 from bsg.runtime.precision import run_amp
-from bsg.runtime.run import git_revision, provenance_path, removed_on_failure, write_json
+from bsg.runtime.run import git_revision, removed_on_failure
 from bsg.runtime.sampler import ResumableSampler
 from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
-from m3d2.io.atomic import write_text_atomic
 
 LABELS = {"mlm": "MLM", "mrc": "MRC", "sap": "SAP-PM", "og": "OG"}
 VAL_SEED = 7_919  # the validation draws (steps, masks) are fixed: every validation scores the same samples
@@ -563,33 +563,11 @@ def _write_run_record(out: Path, cfg: PretrainConfig, dataset: str, objective: P
     """The main process's record of a run that starts or resumes: ``config.yaml``, the vocabulary, ``run.json``
     and the two lines that say what runs."""
     (amp, amp_reason), (n_train, n_val) = precision, sizes
-    model, t = objective.nav, cfg.train
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "config.yaml", to_yaml(cfg))
-    tokenizer.save(out)
-    n_nav = sum(p.numel() for p in model.parameters())
+    n_nav = sum(p.numel() for p in objective.nav.parameters())
     n_heads = sum(p.numel() for p in objective.heads.parameters())
-    write_json(
-        out / "run.json",
-        {
-            "git": revision,
-            "world_size": info.world,
-            "device": str(device),
-            "torch": torch.__version__,
-            "dataset": dataset,
-            "tasks": tasks,
-            "ratios": ratios or [1.0] * len(tasks),
-            "precision": "bfloat16 autocast" if amp else "float32",
-            "precision_reason": amp_reason,
-            "max_steps": t.max_steps,
-            "max_minutes": t.max_minutes,
-            "train_instructions": n_train,
-            "val_instructions": n_val,
-            "stores": {k: provenance_path(v, out) for k, v in (store_paths or {}).items()},
-            "parameters": n_nav,
-            "head_parameters": n_heads,
-        },
-    )
+    write_run_files(out, cfg, tokenizer, revision=revision, info=info, device=device, dataset=dataset,
+                    precision=precision, sizes=sizes, store_paths=store_paths, tasks=tasks,
+                    ratios=ratios or [1.0] * len(tasks), parameters=n_nav, head_parameters=n_heads)
     echo(
         f"git {revision}  world {info.world}  device {device}  {dataset}: train {n_train}  val "
         f"{n_val} instructions  tasks {' '.join(LABELS[x] for x in tasks)}  parameters "
