@@ -19,10 +19,10 @@ from bsg.det.config import to_dict
 from bsg.det.data import SCANS_HELP, build_dataset, collate, open_reader
 from bsg.det.predict import to_device
 from bsg.features.bev import write_bev_store
-from bsg.runtime.distributed import add_device_argument, resolve_device
+from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import bar_interval, git_revision, provenance_path
 from bsg.runtime.worker_errors import loader_batches
-from m3d2.annotations import SPLITS
+from bsg.writers.arguments import add_writer_arguments
 from m3d2.errors import InputError
 
 
@@ -69,13 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ckpt", required=True, help="checkpoint written by 'bsg train-det'")
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
     parser.add_argument("--scans", metavar="DIR", help=SCANS_HELP)
-    parser.add_argument("-o", "--out", required=True, help="output store folder")
-    parser.add_argument("--split", choices=SPLITS, default=None, help="only this split (default: every viewpoint)")
-    parser.add_argument("--float16", action="store_true", help="store float16 (half the size)")
-    parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per forward pass (default 4)")
-    parser.add_argument("--workers", type=int, default=2, help="data-loading worker processes")
-    add_device_argument(parser)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_writer_arguments(parser, "viewpoints per forward pass (default 4)", "data-loading worker processes")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,10 +28,10 @@ from bsg.det.backbone import PIXEL_MEAN, PIXEL_STD
 from bsg.det.checkpoint import load_model
 from bsg.det.data import open_reader
 from bsg.features.pano import camera_angles, write_pano_store
-from bsg.runtime.distributed import add_device_argument, resolve_device
+from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import bar_interval, git_revision, provenance_path
 from bsg.runtime.worker_errors import loader_batches, one_line_errors
-from m3d2.annotations import SPLITS
+from bsg.writers.arguments import add_writer_arguments
 from m3d2.errors import FormatError, InputError
 from m3d2.geometry import opengl_to_opencv
 from m3d2.io.conf import read_conf
@@ -163,13 +163,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards", required=True, help="build folder written by 'm3d2 build'")
     parser.add_argument("--scans", default=None, help="raw v1/scans folder (default: the one the build's manifest "
                         "names)")
-    parser.add_argument("-o", "--out", required=True, help="output store folder")
-    parser.add_argument("--split", choices=SPLITS, default=None, help="only this split (default: every viewpoint)")
-    parser.add_argument("--float16", action="store_true", help="store float16 (half the size)")
-    parser.add_argument("--batch-size", type=int, default=4, help="viewpoints per backbone batch")
-    parser.add_argument("--workers", type=int, default=2, help="image-decoding worker processes")
-    add_device_argument(parser)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_writer_arguments(parser, "viewpoints per backbone batch", "image-decoding worker processes")
     parser.add_argument("--timm", default=None, metavar="NAME", help="a timm model by name instead of the "
                         "detector's backbone (needs pip install '.[timm]')")
     parser.add_argument("--timm-pretrained", action="store_true", help="timm's pretrained weights (fetched by timm)")
