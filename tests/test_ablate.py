@@ -22,6 +22,7 @@ from bsg.experiments.ablation import run_ablation
 from bsg.experiments.det_table import TABLES as DET_VARIANTS
 from bsg.experiments.identity import nav_key, store_digest, world_digest, world_identity
 from bsg.experiments.plan import DET_METRICS, NAV_TABLES, TABLES, needed_stores, row_configs, table_rows
+from bsg.experiments.records import RECORDS, read_archive, unpack
 from bsg.experiments.report import export_records, markdown, write_table
 from bsg.features import ViewpointObjects, write_bev_store, write_object_store, write_pano_store
 from bsg.nav.world import NavWorld
@@ -334,10 +335,8 @@ def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stor
 
 
 def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, stores, tmp_path, monkeypatch):
-    """What ``--export`` copies (the table; per run config, log, run.json, eval; no checkpoints) is, copied back into a
-    new table folder, a finished run there."""
-    import shutil
-
+    """What ``--export`` records (the table; per run config, log, run.json, eval, no checkpoints, in one archive) is,
+    restored into a new table folder, a finished run there."""
     torch.set_num_threads(1)
     base = load_config("nav_demo", [*NAV, "train.max_steps=2"])
     run = dict(seeds=1, only=("w/ BEV updating",), **stores, **QUIET)
@@ -347,10 +346,12 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
     assert (entry["steps"], entry["best_step"]) == (2, 2)  # max_steps 2, validated at the end
     docs = tmp_path / "docs"
     assert export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", docs) == [name]
-    assert (docs / "bev-update.md").is_file() and (docs / name / "eval" / "val_unseen.json").is_file()
-    assert {"config.yaml", "log.jsonl", "run.json"} <= {p.name for p in (docs / name).iterdir()}
-    assert not list(docs.rglob("*.pt")) and (tmp_path / "a" / name / "best.pt").is_file()
-    shutil.copytree(docs / "runs", tmp_path / "b" / "runs")
+    assert sorted(p.name for p in docs.iterdir()) == ["bev-update.json", "bev-update.md", "bev-update.png", RECORDS]
+    members = read_archive(docs / RECORDS)
+    assert {f"{name}/{f}" for f in ("config.yaml", "log.jsonl", "run.json", "eval/val_unseen.json")} <= set(members)
+    assert not [m for m in members if m.endswith(".pt")] and (tmp_path / "a" / name / "best.pt").is_file()
+    assert members[f"{name}/run.json"] == (tmp_path / "a" / name / "run.json").read_bytes()
+    assert unpack(docs / RECORDS, tmp_path / "b") == (len(members), 0)
 
     def boom(*a, **k):
         raise AssertionError("a restored record was recomputed")
@@ -375,7 +376,7 @@ def test_an_unscorable_record_stops_the_table_before_any_run_is_scored(tiny_worl
     first, _ = run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "a", **run)
     scorable, bare = first["rows"][0]["runs"]  # in the order the runs are completed
     export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", tmp_path / "docs")
-    shutil.copytree(tmp_path / "docs" / "runs", tmp_path / "b" / "runs")
+    unpack(tmp_path / "docs" / RECORDS, tmp_path / "b")
     shutil.copy(tmp_path / "a" / scorable / "best.pt", tmp_path / "b" / scorable / "best.pt")
     with pytest.raises(InputError, match=f"{bare.split('/')[-1]}: finished but has no best.pt or last.pt"):
         run_ablation("bev-update", base, "r2r", str(tiny_world), tmp_path / "b", split="test", **run)
@@ -449,8 +450,8 @@ def test_adopt_moves_committed_records_to_the_keys_of_regenerated_stores(tiny_wo
     new = _regenerated(stores, tmp_path / "new")
     assert all(store_digest(new[k]) != store_digest(stores[k]) for k in stores)
     out = tmp_path / "b"
-    shutil.copytree(docs / "runs", out / "runs")
-    shutil.copytree(docs / "pretrain", out / "pretrain")
+    unpack(docs / RECORDS, out)
+    assert (out / "runs").is_dir() and (out / "pretrain").is_dir()
     lines = []
     echo = {"echo": lines.append}
     run_ablation("pretraining", base, "r2r", str(tiny_world), out, **new, **run, dry_run=True, **echo)
@@ -757,7 +758,8 @@ def test_bev_stores_table_runs_the_full_model_on_given_stores_and_scores_their_d
     assert (steps.trained, steps.det.predicted, steps.det.evaluated) == (0, 0, 0)
     assert again["rows"][0]["det_mean"] == row["det_mean"]
     copied = export_records(result, paths, out, tmp_path / "docs")
-    assert seed["det_run"] in copied and (tmp_path / "docs" / seed["det_run"] / "eval" / "val_unseen").is_dir()
+    recorded = read_archive(tmp_path / "docs" / RECORDS)
+    assert seed["det_run"] in copied and any(m.startswith(f"{seed['det_run']}/eval/val_unseen/") for m in recorded)
 
     # a store whose detector cannot be found, with --shards: one line naming the file and what was expected
     with pytest.raises(InputError, match=r"meta.json: checkpoint .*no such file \(expected the detector checkpoint"):

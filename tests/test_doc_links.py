@@ -17,7 +17,8 @@ from urllib.parse import unquote
 
 ROOT = Path(__file__).resolve().parents[1]
 README_MAX_LINES = 250
-DOCS_MAX_BYTES = 5_000_000  # the apparent size of the files under docs/ (5 MB)
+DOCS_MAX_BYTES = 5_000_000  # docs/ at most 5 MB, both as the files' sizes and as the disk they take (du)
+DOCS_MAX_FILES = 400  # run records go into one records.tar.gz per table, not a file each
 
 TOP_LEVEL_OUTPUTS = re.compile(r"^(demo|demo_.*|out|build|dist)$")
 FENCE = re.compile(r"^\s*(```|~~~)")
@@ -96,3 +97,7 @@ def test_docs_stay_small():
     assert total <= DOCS_MAX_BYTES, f"docs/ holds {total} bytes; largest: " + ", ".join(
         f"{p.relative_to(ROOT)} ({sizes[p]})" for p in largest
     )
+    assert len(sizes) <= DOCS_MAX_FILES, f"docs/ holds {len(sizes)} files; pack run records (bsg ablate --export)"
+    entries = [ROOT / "docs", *(ROOT / "docs").rglob("*")]
+    used = sum(p.lstat().st_blocks * 512 for p in entries)  # what du counts: whole blocks, folders included
+    assert used <= DOCS_MAX_BYTES, f"docs/ takes {used} bytes of disk in {len(entries)} files and folders"

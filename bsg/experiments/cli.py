@@ -12,6 +12,8 @@
     bsg ablate --table pretraining ... --objects OBJ --out ablate/     # from scratch vs finetuned from bsg pretrain
     bsg ablate --table bev-stores --bev-store "global=BEV1" --bev-store "deformable=BEV2" --shards BUILD ...
                                                                        # the full model on given stores
+    bsg ablate --table components ... --out ablate/ --export docs/t/  # + the table and its runs' records.tar.gz
+    bsg ablate --table components ... --out fresh/ --restore docs/t/records.tar.gz --adopt   # rebuilt, not retrained
 
 ``--budget small``: ``nav_demo`` (and ``det_demo`` for the detector rows, ``pretrain_demo`` for the pretrained one);
 ``--budget paper``: ``nav_paper`` / ``det_paper`` / ``pretrain_paper``, the same code. Runs are content-addressed
@@ -27,6 +29,7 @@ from bsg.det.config import DetConfig
 from bsg.experiments.ablation import run_ablation
 from bsg.experiments.det_table_cli import parse_seeds_for
 from bsg.experiments.plan import BUDGETS, DATASETS, TABLES
+from bsg.experiments.records import unpack
 from bsg.experiments.report import export_records, write_table
 from bsg.experiments.runs import EXECUTORS
 from bsg.nav.data import INSTRUCTION_MODES
@@ -144,7 +147,7 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
-    """Which rows, which split and instructions to score, and what to do besides running (plan, adopt, export)."""
+    """Which rows, split and instructions to score, and what to do besides running (plan, restore, adopt, export)."""
     parser.add_argument(
         "--rows",
         nargs="+",
@@ -176,8 +179,14 @@ def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--export",
         metavar="DIR",
-        help="also copy the table and every run's record (no checkpoints) into DIR, e.g. docs/; copied back into a "
-        "table folder, those runs count as finished",
+        help="also copy the table into DIR, e.g. docs/, and add every run's record (no checkpoints) to "
+        "DIR/records.tar.gz; restored into a table folder (--restore), those runs count as finished",
+    )
+    parser.add_argument(
+        "--restore",
+        metavar="ARCHIVE",
+        help="first write the run records of ARCHIVE (a records.tar.gz of --export) into --out, keeping every file "
+        "already there (also with --dry-run); with --adopt, records of stores regenerated elsewhere are taken over",
     )
     parser.add_argument("--progress", action="store_true", help="show the training progress")
 
@@ -207,6 +216,9 @@ def run(args: argparse.Namespace) -> int:
     pre_base = None
     if args.table == "pretraining" or args.pretrain_config or args.pretrain_set:
         pre_base = load_config(PretrainConfig, args.pretrain_config or pre_name, args.pretrain_set)
+    if args.restore:
+        written, kept = unpack(args.restore, args.out)
+        print(f"--restore: wrote {written} record files into {args.out} (kept {kept} already there)")
     result, steps = run_ablation(
         args.table,
         base,

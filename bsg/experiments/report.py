@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from bsg.experiments.plan import BEV_STORES, LABELS, NAV_DET_METRICS
+from bsg.experiments.records import pack
 from bsg.runtime.run import write_table_files
 
 
@@ -186,17 +187,15 @@ def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
     return write_table_files(result, out, markdown, plot)
 
 
-RECORD_DIRS = ("eval",)  # the run folder's sub-folders a record keeps (not tb/, submission/ or a BEV store)
-
-
 def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest: str | os.PathLike) -> list[str]:
-    """Copy a written table (``paths``) and the record of every run it names into ``dest``, in the table folder's
-    layout: each navigator and pretraining run's top-level files but its checkpoints (``*.pt``), and its ``eval/``.
-    Small enough to commit, and copied back into a table folder the runs count as finished (their keys are
+    """Copy a written table (``paths``) into ``dest`` and add the record of every run it names to
+    ``dest/records.tar.gz`` (:mod:`bsg.experiments.records`): each navigator and pretraining run's top-level files but
+    its checkpoints (``*.pt``), and its ``eval/``, under the table folder's paths. Small enough to commit, and
+    restored into a table folder (``bsg ablate --restore``) the runs count as finished (their keys are
     content-addressed), so the same ``ablate`` command on another machine trains only what is missing. Detector runs
     are left out: the BEV store a navigator row reads is made from the detector's checkpoint, so a fresh machine
-    trains them again either way; a given store's detection scores (``bev-stores``) are copied, so the table is
-    rebuilt without its checkpoint. Returns the run folders copied, relative to ``dest``."""
+    trains them again either way; a given store's detection scores (``bev-stores``) are kept, so the table is
+    rebuilt without its checkpoint. Returns the run folders recorded, relative to ``dest``."""
     out, dest = Path(out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     for p in paths:
@@ -207,12 +206,5 @@ def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest
             folders.update(e[k] for k in ("run", "pretrain_run") if e.get(k))
             if row["bev"] == "store" and e.get("det_run"):  # a given store's detection scores (its eval/)
                 folders.add(e["det_run"])
-    for rel in sorted(folders):
-        src, dst = out / rel, dest / rel
-        dst.mkdir(parents=True, exist_ok=True)
-        for f in src.iterdir():
-            if f.is_file() and f.suffix != ".pt":
-                shutil.copy2(f, dst / f.name)
-            elif f.is_dir() and f.name in RECORD_DIRS:
-                shutil.copytree(f, dst / f.name, dirs_exist_ok=True)
+    pack(dest, out, sorted(folders))
     return sorted(folders)
