@@ -111,7 +111,7 @@ def test_tables_hold_the_papers_rows():
 
 def test_the_shipped_configs_keep_the_run_keys_of_the_recorded_tables():
     """The committed tables' runs (docs/bench_nav) are found again by key: a field added to the navigator's config
-    must leave these keys as they were at the field's former value (bsg.experiments.identity.KEY_NEUTRAL), or every
+    must leave these keys as they were at the field's former value (bsg.runtime.migrations.NAVIGATOR), or every
     table would retrain from scratch. The tables recorded before ``model.pos_init_std`` had 1.0; the default (0.02)
     is new."""
     stores = {"bev": "b", "pano": "p"}

@@ -85,7 +85,7 @@ def test_validation_of_values():
 def test_a_field_added_later_leaves_the_run_and_store_keys_as_they_were(tmp_path):
     """Detector runs (``bsg det-table``) and the stores extracted from them
     (``bsg.experiments.identity.store_digest``) are found by keys over the config: a field added later
-    (bsg.det.config.KEY_NEUTRAL) is left out while it holds the value every earlier run had, so the recorded runs
+    (bsg.runtime.migrations.DETECTOR) is left out while it holds the value every earlier run had, so the recorded runs
     keep their keys (pinned: the keys before the field existed, when every run had the global decoder; the default
     is now BEVFormer's deformable one)."""
     former = ["model.decoder_attention=global"]

@@ -218,3 +218,32 @@ def test_view_transformers_table_trains_bevdepth_on_the_depth_build(tiny_world, 
     assert [v["shards"] for v in result["variants"]] == ["shards", "depth", "shards", "depth"]
     assert [v["paper"].get("mAP@0.50") for v in result["variants"]] == [0.188, 0.252, 0.299, None]
     assert result["depth_shards"]["manifest_sha256"] == shards_digest(depth) != shards_digest(built)
+
+
+def test_exported_records_rebuild_the_table_in_a_fresh_folder_without_training(built, tmp_path, capsys):
+    """``--export`` packs each run's record (no checkpoints, predictions or BEV store) beside the table; restored into
+    a fresh folder with ``--restore`` the table comes back equal with nothing trained or scored, and another split,
+    which needs the checkpoint, is one error naming the run."""
+    from bsg.experiments.records import RECORDS, read_archive
+
+    torch.set_num_threads(1)
+    out, docs, fresh = tmp_path / "table", tmp_path / "docs", tmp_path / "fresh"
+    args = ["det-table", "--table", "z", "--shards", str(built), "--config", "det_tiny", "--variants", "Z=2"]
+    for s in TINY:
+        args += ["--set", s]
+    assert bsg_main([*args, "--out", str(out), "--export", str(docs)]) == 0
+    assert "exported the table and 1 run records" in capsys.readouterr().out
+    result = json.loads((docs / "z.json").read_text())
+    (run,) = result["variants"][0]["runs"]
+    members = read_archive(docs / RECORDS)
+    assert {f"{run}/config.yaml", f"{run}/run.json", f"{run}/log.jsonl"} <= set(members)
+    assert f"{run}/eval/val_unseen/metrics_summary.json" in members
+    assert not [m for m in members if m.endswith(".pt") or "/predictions/" in m or "/bev_store/" in m]
+
+    assert bsg_main([*args, "--out", str(fresh), "--restore", str(docs / RECORDS)]) == 0
+    lines = capsys.readouterr().out
+    assert f"--restore: wrote {len(members)} record files" in lines and "ran: 0 trainings, 0 predictions, 0 eval" in lines
+    assert json.loads((fresh / "z.json").read_text())["variants"] == result["variants"]
+    assert bsg_main([*args, "--out", str(fresh), "--split", "test"]) == 2
+    err = capsys.readouterr().err
+    assert f"{run.split('/')[-1]}: finished but has no best.pt or last.pt" in err and "test cannot be scored" in err

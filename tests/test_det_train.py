@@ -98,8 +98,8 @@ def test_a_run_saved_before_a_field_existed_rebuilds_and_resumes_as_trained(tmp_
     """A checkpoint written before model.decoder_attention existed (every such run had the global decoder, today's
     default is deformable) loads with the global decoder and resumes under it; resuming it as deformable is an
     error naming the field."""
-    from bsg.det.config import KEY_NEUTRAL
     from bsg.det.train import add_arguments, resolve
+    from bsg.runtime.migrations import DETECTOR
 
     torch.set_num_threads(1)
     reader = ToyReader({"train": 4, "val_unseen": 2}, image_size=(48, 64))
@@ -107,8 +107,8 @@ def test_a_run_saved_before_a_field_existed_rebuilds_and_resumes_as_trained(tmp_
     train(old, reader, tmp_path / "a", **QUIET)
     train(old, reader, tmp_path / "b", stop_after=6, **QUIET)
     ckpt = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
-    for name in KEY_NEUTRAL["model"]:
-        del ckpt["config"]["model"][name]  # as written before the fields existed
+    for added in DETECTOR.steps:
+        del ckpt["config"][added.section][added.name]  # as written before the fields existed
     torch.save(ckpt, tmp_path / "b" / "last.pt")
 
     model, cfg = load_model(tmp_path / "b" / "last.pt")

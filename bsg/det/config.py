@@ -14,9 +14,9 @@ import typing
 from dataclasses import dataclass, field
 
 from bsg.runtime import config as runtime_config
-from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml, with_former  # noqa: F401
+from bsg.runtime.config import CONFIG_DIR, apply_overrides, resolve_config_path, to_dict, to_yaml  # noqa: F401
 from bsg.runtime.config import check as _check
-from bsg.runtime.identity import DET_KEY_NEUTRAL, without_neutral
+from bsg.runtime.migrations import DETECTOR
 
 
 @dataclass(frozen=True)
@@ -194,16 +194,11 @@ class DetConfig:
         )
 
 
-# Fields added after runs were recorded, at the value every earlier run had (bsg.runtime.identity): left out of what
-# names a run (bsg.experiments.det_table.run_key) and a store (bsg.features.identity) while they hold it, and filled
-# in where a saved config lacks them (from_saved: checkpoints, --resume), so older runs rebuild as trained.
-KEY_NEUTRAL = DET_KEY_NEUTRAL
-
-
 def key_dict(data: dict) -> dict:
-    """A detector config as a plain dict (:func:`to_dict`'s) without the :data:`KEY_NEUTRAL` fields that hold
-    their neutral value (a copy; the input is not changed)."""
-    return without_neutral(data, KEY_NEUTRAL)
+    """What names a detector run (bsg.experiments.det_table.run_key) and a store (bsg.features.identity): a config
+    as a plain dict (:func:`to_dict`'s) without the fields added later that hold their former value
+    (:data:`bsg.runtime.migrations.DETECTOR`; a copy, the input is not changed)."""
+    return DETECTOR.key_view(data)
 
 
 def from_dict(data: dict, source: str = "<dict>") -> DetConfig:
@@ -212,9 +207,9 @@ def from_dict(data: dict, source: str = "<dict>") -> DetConfig:
 
 
 def from_saved(data: dict, source: str = "<dict>") -> DetConfig:
-    """The config of a saved run (a checkpoint's, a run's ``config.yaml``): :func:`from_dict` with every
-    :data:`KEY_NEUTRAL` field it lacks at that value (it was saved before the field existed)."""
-    return from_dict(with_former(data, KEY_NEUTRAL), source)
+    """The config of a saved run (a checkpoint's, a run's ``config.yaml``): :func:`from_dict` of it upgraded to the
+    current schema (:data:`bsg.runtime.migrations.DETECTOR`: each field it lacks at its former value)."""
+    return from_dict(DETECTOR.upgrade(data), source)
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: typing.Sequence[str] = ()) -> DetConfig:

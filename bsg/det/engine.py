@@ -17,13 +17,14 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from bsg.det.config import KEY_NEUTRAL, DetConfig, to_dict, to_yaml
+from bsg.det.config import DetConfig, to_dict, to_yaml
 from bsg.det.data import build_dataset, collate
 from bsg.det.losses import build_criterion, weighted_total
 from bsg.det.model import build_model
 from bsg.det.postprocess import postprocess
 from bsg.det.predict import predictions_table, to_device
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
+from bsg.runtime.migrations import DETECTOR
 from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, write_json
 from bsg.runtime.sampler import ResumableSampler
@@ -163,7 +164,7 @@ def train(
     trainer = Trainer(kind="det", model=model, net=model, optimizer=optimizer, scheduler=scheduler, task=None,
                       schedule=schedule, out=out, info=info, config=to_dict(cfg), revision=revision,
                       grad_clip=cfg.optim.grad_clip, amp=t.amp, device=device, desc="train-det", progress=progress,
-                      echo=echo, former=KEY_NEUTRAL)
+                      echo=echo, schema=DETECTOR)
     if resume:
         trainer.resume(out / "last.pt")
     net = model
@@ -197,7 +198,7 @@ def train(
         write_json(out / "run.json", {
             "git": revision, "world_size": info.world, "device": str(device), "torch": torch.__version__,
             "precision": "bfloat16 autocast" if amp else "float32", "precision_reason": amp_reason,
-            "max_steps": t.max_steps, "max_minutes": t.max_minutes,
+            "config_version": DETECTOR.version, "max_steps": t.max_steps, "max_minutes": t.max_minutes,
             "train_viewpoints": len(train_keys), "val_viewpoints": len(val_keys),
         })
         echo(f"git {revision}  world {info.world}  device {device}  train {len(train_keys)}  val {len(val_keys)}")

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import argparse
 
-from bsg.det.config import KEY_NEUTRAL, DetConfig
+from bsg.det.config import DetConfig
 from bsg.det.data import SCANS_HELP, open_reader
 from bsg.det.engine import train
 from bsg.det.validation import m3d2_evaluator
 from bsg.runtime.commands import add_run_arguments, finish_training
 from bsg.runtime.config import run_config
 from bsg.runtime.distributed import resolve_device
+from bsg.runtime.migrations import DETECTOR
 from bsg.runtime.run import removed_on_failure
 
 
@@ -27,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def resolve(args: argparse.Namespace):
     """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
     return run_config(DetConfig, args.config, args.set, args.out, args.resume, "det", "det_demo / det_paper",
-                      former=KEY_NEUTRAL)
+                      schema=DETECTOR)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -39,6 +39,7 @@ from bsg.det.engine import train
 from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.tta import TestTimeAugment
 from bsg.det.validation import m3d2_evaluator
+from bsg.experiments.records import export
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, write_table_files
@@ -183,7 +184,9 @@ def complete_run(
     """Train, predict ``split``, evaluate and extract the BEV store into ``run``, skipping complete steps; returns
     the evaluation's ``metrics_summary.json``. With an active ``tta`` the predictions and evaluations are
     ``<split>-<tta.tag>`` (the plain ones stay). ``store=False`` leaves the BEV store out (a detector whose store
-    is extracted over another build, :func:`extract_over`)."""
+    is extracted over another build, :func:`extract_over`). A finished run without checkpoints (a record restored
+    with ``--restore``) that holds the evaluation is taken from it: its predictions and BEV store need the
+    checkpoint, so they stay missing; one that must score another split is an error naming the folder."""
     quiet = {"progress": progress, "echo": (print if progress else lambda s: None)}
     if not _finished(run):
         reader = open_reader(shards)
@@ -199,7 +202,11 @@ def complete_run(
     bev_store = run / "bev_store"
     stored = not store or (bev_store / "meta.json").exists()
     evaluated = _evaluated(eval_dir) and (cfg.model.box_mode != "aabb" or _evaluated(aabb_dir))
-    if not (preds.exists() and evaluated and stored):
+    if not _checkpoint(run).exists():  # a restored record: its scores or nothing
+        if not evaluated:
+            raise InputError(f"{run}: finished but has no best.pt or last.pt (a record restored without checkpoints?), "
+                             f"so {name} cannot be scored; remove the folder to retrain it")  # fmt: skip
+    elif not (preds.exists() and evaluated and stored):
         device = resolve_device(cfg.train.device, "train.device")
         model, ckpt_cfg = load_model(_checkpoint(run), device)
         reader = open_reader(shards)
@@ -490,6 +497,14 @@ def write_table(result: dict, out: str | os.PathLike) -> list[Path]:
     return write_table_files(result, out, markdown, plot)
 
 
+def export_table(result: dict, paths: list[Path], out: str | os.PathLike, dest: str | os.PathLike) -> list[str]:
+    """Copy a written table (``paths``) into ``dest`` and add the record of every run it names to
+    ``dest/records.tar.gz`` (:mod:`bsg.experiments.records`: config, ``run.json``, ``log.jsonl``, ``eval/``; no
+    checkpoints, predictions or BEV store), as ``bsg ablate --export`` does; restored into a table folder, the table
+    is rebuilt from them without training (:func:`complete_run`). Returns the run folders recorded."""
+    return export(paths, out, dest, [run for v in result["variants"] for run in v["runs"]])
+
+
 __all__ = [
     "METRICS",
     "TABLES",
@@ -505,4 +520,5 @@ __all__ = [
     "markdown",
     "plot",
     "write_table",
+    "export_table",
 ]

@@ -15,7 +15,8 @@ import argparse
 
 from bsg.det import tta as test_time
 from bsg.det.config import DetConfig
-from bsg.experiments.det_table import TABLES, run_table, write_table
+from bsg.experiments.det_table import TABLES, export_table, run_table, write_table
+from bsg.experiments.records import unpack
 from bsg.runtime.config import load_config
 from m3d2.annotations import SPLITS
 from m3d2.errors import InputError
@@ -47,6 +48,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--variants", nargs="+", default=(), metavar="NAME", help="only these variants (e.g. Z=2 Z=4; default all)"
     )
     test_time.add_arguments(parser)
+    parser.add_argument(
+        "--export",
+        metavar="DIR",
+        help="also copy the table into DIR, e.g. docs/, and add every run's record (config, run.json, log, eval; no "
+        "checkpoints, predictions or stores) to DIR/records.tar.gz",
+    )
+    parser.add_argument(
+        "--restore",
+        metavar="ARCHIVE",
+        help="first write the run records of ARCHIVE (a records.tar.gz of --export) into --out, keeping every file "
+        "already there: the table is rebuilt from them without training",
+    )
     parser.add_argument("--progress", action="store_true", help="show the training / prediction progress")
 
 
@@ -64,6 +77,9 @@ def parse_seeds_for(items: list[str], what: str = "variant") -> dict[str, int]:
 
 def run(args: argparse.Namespace) -> int:
     base = load_config(DetConfig, args.config, args.set)
+    if args.restore:
+        written, kept = unpack(args.restore, args.out)
+        print(f"--restore: wrote {written} record files into {args.out} (kept {kept} already there)")
     result, steps = run_table(
         args.table,
         base,
@@ -78,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
         progress=args.progress,
     )
     paths = write_table(result, args.out)
+    if args.export:
+        recorded = export_table(result, paths, args.out, args.export)
+        print(f"exported the table and {len(recorded)} run records to {args.export}")
     print(
         f"ran: {steps.trained} trainings, {steps.predicted} predictions, {steps.evaluated} evaluations, "
         f"{steps.extracted} BEV stores; wrote {', '.join(map(str, paths))}"

@@ -2,12 +2,12 @@
 
 A navigator (or pretraining) run is ``DIR/runs/<key>`` (``DIR/pretrain/<key>``), ``key`` (:func:`nav_key`) the hash
 of :func:`key_inputs`: the resolved config (``train.threads`` left out: it does not change what is computed; the
-fields of :data:`KEY_NEUTRAL` left out at their former value), the dataset, the world's digest
-(:func:`world_digest`), the digest of every store it reads (:func:`store_digest`) and the key of the pretraining run
-it starts from. Its ``ablate.json`` (:func:`run_record`) holds those inputs and what ``--adopt`` compares besides:
-the identities of the world (:func:`world_identity`) and of the stores (:func:`store_identity`), equal across CPUs
-whose floating point differs in the last bits. The store identities and the neutral fields live below this package
-(:mod:`bsg.features.identity`, :mod:`bsg.runtime.identity`), where the detector finds them too.
+fields added later left out at their former value, :data:`bsg.runtime.migrations.NAVIGATOR`), the dataset, the
+world's digest (:func:`world_digest`), the digest of every store it reads (:func:`store_digest`) and the key of the
+pretraining run it starts from. Its ``ablate.json`` (:func:`run_record`) holds those inputs and what ``--adopt``
+compares besides: the identities of the world (:func:`world_identity`) and of the stores (:func:`store_identity`),
+equal across CPUs whose floating point differs in the last bits. The store identities and the config schemas live
+below this package (:mod:`bsg.features.identity`, :mod:`bsg.runtime.migrations`), where the detector finds them too.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from pathlib import Path
 from bsg.features.identity import PROVENANCE_FIELDS, store_digest, store_identity
 from bsg.nav.data import get_spec
 from bsg.navigator.config import to_dict
-from bsg.runtime.identity import NAV_KEY_NEUTRAL, file_fingerprint, without_neutral
+from bsg.runtime.identity import file_fingerprint
+from bsg.runtime.migrations import NAVIGATOR
 from bsg.runtime.run import provenance_path
 
-KEY_NEUTRAL = NAV_KEY_NEUTRAL  # the navigator config fields left out of a run's key at their former value
 WORLD_DIGITS = 9  # significant digits of every number in world_identity
 RECORD_EXTRA = ("store_paths", "store_identities", "world_identity", "grown_from")  # ablate.json beyond the inputs
 
@@ -65,11 +65,11 @@ def world_identity(data: str | os.PathLike, dataset: str) -> str:
 
 def key_inputs(cfg, dataset: str, world: str, stores: dict[str, str], init: str | None = None) -> dict:
     """What a navigator (or pretraining) run's key hashes (``train.threads`` left out: an execution setting; the
-    fields of :data:`KEY_NEUTRAL` left out at their old value); ``init`` the key of the pretraining run it starts
+    fields added later left out at their old value); ``init`` the key of the pretraining run it starts
     from, when it does."""
     config = to_dict(cfg)
     config["train"] = {k: v for k, v in config["train"].items() if k != "threads"}
-    config = without_neutral(config, KEY_NEUTRAL)
+    config = NAVIGATOR.key_view(config)
     inputs = {"config": config, "dataset": dataset, "world": world, "stores": dict(sorted(stores.items()))}
     return inputs | ({"init": init} if init else {})
 
@@ -126,7 +126,6 @@ class TableDigests:
 
 
 __all__ = [
-    "KEY_NEUTRAL",
     "PROVENANCE_FIELDS",
     "RECORD_EXTRA",
     "WORLD_DIGITS",

@@ -14,13 +14,14 @@ from __future__ import annotations
 import gzip
 import io
 import os
+import shutil
 import tarfile
 from pathlib import Path
 
 from m3d2.errors import InputError
 
 RECORDS = "records.tar.gz"
-RECORD_DIRS = ("eval",)  # the run folder's sub-folders a record keeps (not tb/, submission/ or a BEV store)
+RECORD_DIRS = ("eval", "eval_aabb")  # the run folder's sub-folders a record keeps (not tb/, predictions/, a store)
 
 
 def record_files(root: Path, folder: str) -> list[str]:
@@ -71,6 +72,17 @@ def pack(dest: str | os.PathLike, root: str | os.PathLike, folders: list[str]) -
         members |= {rel: (root / rel).read_bytes() for rel in record_files(root, folder)}
     write_archive(archive, members)
     return archive
+
+
+def export(paths: list[Path], out: str | os.PathLike, dest: str | os.PathLike, folders: list[str]) -> list[str]:
+    """Copy a written table's files (``paths``) into ``dest`` and :func:`pack` the records of its run ``folders``
+    (relative to the table folder ``out``) into ``dest/records.tar.gz``; returns the folders, sorted."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    for p in paths:
+        shutil.copy2(p, dest / p.name)
+    pack(dest, out, sorted(folders))
+    return sorted(folders)
 
 
 def unpack(archive: str | os.PathLike, out: str | os.PathLike) -> tuple[int, int]:

@@ -4,13 +4,12 @@ itself, :func:`write_table`), and the records of its runs small enough to commit
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from bsg.experiments.plan import BEV_STORES, LABELS, NAV_DET_METRICS
-from bsg.experiments.records import pack
+from bsg.experiments.records import export
 from bsg.runtime.run import write_table_files
 
 
@@ -196,15 +195,10 @@ def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest
     are left out: the BEV store a navigator row reads is made from the detector's checkpoint, so a fresh machine
     trains them again either way; a given store's detection scores (``bev-stores``) are kept, so the table is
     rebuilt without its checkpoint. Returns the run folders recorded, relative to ``dest``."""
-    out, dest = Path(out), Path(dest)
-    dest.mkdir(parents=True, exist_ok=True)
-    for p in paths:
-        shutil.copy2(p, dest / p.name)
     folders = set()
     for row in result["rows"]:
         for e in row["per_seed"]:
             folders.update(e[k] for k in ("run", "pretrain_run") if e.get(k))
             if row["bev"] == "store" and e.get("det_run"):  # a given store's detection scores (its eval/)
                 folders.add(e["det_run"])
-    pack(dest, out, sorted(folders))
-    return sorted(folders)
+    return export(paths, out, dest, sorted(folders))

@@ -8,7 +8,8 @@ import os
 from pathlib import Path
 
 from bsg.features.store import read_meta
-from bsg.runtime.identity import DET_KEY_NEUTRAL, file_fingerprint, without_neutral
+from bsg.runtime.identity import file_fingerprint
+from bsg.runtime.migrations import DETECTOR
 from m3d2.errors import InputError
 
 # meta.json fields that say where a store came from (the code revision, the paths of the checkpoint, shards,
@@ -27,7 +28,7 @@ def store_description(store: str | os.PathLike) -> bytes:
         raise InputError(f"{store}: not a store folder (no meta.json)")
     meta = read_meta(store)
     if isinstance(meta.get("config"), dict):  # the detector's config
-        meta["config"] = without_neutral(meta["config"], DET_KEY_NEUTRAL)
+        meta["config"] = DETECTOR.key_view(meta["config"])
     return json.dumps({k: v for k, v in meta.items() if k not in PROVENANCE_FIELDS}, sort_keys=True).encode()
 
 

@@ -46,6 +46,7 @@ from bsg.navigator.stores import match_checkpoint, store_signature
 from bsg.navigator.warm_start import read_warm_start
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.distributed import init_distributed, resolve_device, shutdown
+from bsg.runtime.migrations import NAVIGATOR
 from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, provenance_path, removed_on_failure, write_json
 from bsg.runtime.sampler import ResumableSampler
@@ -274,7 +275,7 @@ def write_run_files(out: Path, cfg, tokenizer: InstructionTokenizer, *, revision
                     precision: tuple[bool, str], sizes: tuple[int, int], store_paths: dict | None, **extra) -> None:
     """The main process's record of a navigator or pretraining run that starts or resumes: ``config.yaml``, the
     vocabulary and ``run.json`` (what ran where, the precision and why, the budget, the instruction counts, the
-    stores relative to ``out``, and the run's ``extra`` fields)."""
+    stores relative to ``out``, the config's schema version, and the run's ``extra`` fields)."""
     (amp, amp_reason), (n_train, n_val) = precision, sizes
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "config.yaml", to_yaml(cfg))
@@ -287,6 +288,7 @@ def write_run_files(out: Path, cfg, tokenizer: InstructionTokenizer, *, revision
         "dataset": dataset,
         "precision": "bfloat16 autocast" if amp else "float32",
         "precision_reason": amp_reason,
+        "config_version": NAVIGATOR.version,
         "max_steps": cfg.train.max_steps,
         "max_minutes": cfg.train.max_minutes,
         "train_instructions": n_train,
@@ -375,6 +377,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
         progress=progress,
         echo=echo,
         extra=extra,
+        schema=NAVIGATOR,
     )
     if resume:
         trainer.resume(out / "last.pt")
@@ -404,7 +407,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
 def load_navigator(path: str | os.PathLike, device="cpu") -> tuple[Navigator, NavConfig, InstructionTokenizer, dict]:
     """(model in eval mode, config, tokenizer, checkpoint) of a ``bsg train-nav`` checkpoint."""
     ckpt = load_checkpoint(path, kind="nav")
-    cfg = from_dict(ckpt["config"], f"{path}:config")
+    cfg = from_dict(NAVIGATOR.upgrade(ckpt["config"]), f"{path}:config")
     tokenizer = InstructionTokenizer.from_tokens(ckpt["vocab"])
     model = build_navigator(cfg, tokenizer.vocab_size, ckpt["dims"])
     model.load_state_dict(ckpt["model"])

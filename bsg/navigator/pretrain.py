@@ -80,6 +80,7 @@ from bsg.navigator.topomap import FeatureBank, TopoMap
 from bsg.runtime.checkpoint import load_checkpoint
 from bsg.runtime.config import to_dict
 from bsg.runtime.distributed import init_distributed, mean_over_ranks, resolve_device, shutdown
+from bsg.runtime.migrations import NAVIGATOR
 from bsg.runtime.precision import run_amp
 from bsg.runtime.run import git_revision, removed_on_failure
 from bsg.runtime.sampler import ResumableSampler
@@ -545,6 +546,7 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
         progress=progress,
         echo=echo,
         extra=extra,
+        schema=NAVIGATOR,
     )
     if resume:
         trainer.resume(out / "last.pt")

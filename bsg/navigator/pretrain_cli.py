@@ -22,6 +22,7 @@ from bsg.navigator.stores import add_store_arguments, open_stores, store_paths
 from bsg.runtime.commands import add_run_arguments, finish_training
 from bsg.runtime.config import run_config
 from bsg.runtime.distributed import resolve_device
+from bsg.runtime.migrations import NAVIGATOR
 
 CURVES = (
     ("acc_mlm", "-", "tab:blue"),
@@ -42,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     from bsg.navigator.pretrain import pretrain
 
     cfg = run_config(
-        PretrainConfig, args.config, args.set, args.out, args.resume, "pretrain", "pretrain_demo / pretrain_paper"
+        PretrainConfig, args.config, args.set, args.out, args.resume, "pretrain", "pretrain_demo / pretrain_paper",
+        schema=NAVIGATOR,
     )
     resolve_device(cfg.train.device, "train.device")  # before the stores are opened
     stores = open_stores(args.bev, args.pano, args.objects)

@@ -25,6 +25,7 @@ from bsg.runtime.commands import add_run_arguments, finish_training
 from bsg.runtime.config import run_config
 from bsg.runtime.curve import NAV_CURVES
 from bsg.runtime.distributed import resolve_device
+from bsg.runtime.migrations import NAVIGATOR
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def resolve(args: argparse.Namespace):
     """The run's config: --config with --set, or, with --resume and no --config, the one in last.pt."""
-    return run_config(NavConfig, args.config, args.set, args.out, args.resume, "nav", "nav_demo / nav_paper")
+    return run_config(NavConfig, args.config, args.set, args.out, args.resume, "nav", "nav_demo / nav_paper",
+                      schema=NAVIGATOR)
 
 
 def run(args: argparse.Namespace) -> int:

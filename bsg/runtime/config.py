@@ -16,6 +16,7 @@ from pathlib import Path
 
 import yaml
 
+from bsg.runtime.migrations import Schema
 from m3d2.errors import FormatError, InputError
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -74,17 +75,6 @@ def to_dict(cfg) -> dict:
         return v
 
     return plain(dataclasses.asdict(cfg))
-
-
-def with_former(data: dict, former: dict | None) -> dict:
-    """A config dict read back from a checkpoint or ``config.yaml`` with every field of ``former`` that it lacks
-    filled in (``{section: {name: value}}``: fields added after runs were saved, at the value those runs had), so
-    an older run rebuilds as it was trained whatever today's defaults are. A copy; ``None`` changes nothing."""
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
-    for section, fields in (former or {}).items():
-        if isinstance(out.get(section), dict):
-            out[section] = {**fields, **out[section]}
-    return out
 
 
 def to_yaml(cfg) -> str:
@@ -211,16 +201,18 @@ def apply_overrides(cfg, overrides: typing.Sequence[str]):
 
 
 def run_config(cls: type, config: str | None, overrides: typing.Sequence[str], out: str | os.PathLike, resume: bool,
-               kind: str, shipped: str, former: dict | None = None):
+               kind: str, shipped: str, schema: Schema | None = None):
     """The config of a training command: ``--config`` with ``--set``, or, with ``--resume`` and no ``--config``,
-    the one stored in ``out/last.pt`` (checkpoint ``kind``; fields it lacks take their ``former`` value, see
-    :func:`with_former`) with ``--set`` applied; ``shipped`` names the configs the error message suggests."""
+    the one stored in ``out/last.pt`` (checkpoint ``kind``; upgraded by ``schema``, see
+    :mod:`bsg.runtime.migrations`) with ``--set`` applied; ``shipped`` names the configs the error message
+    suggests."""
     if config:
         return load_config(cls, config, overrides)
     if resume:
         from bsg.runtime.checkpoint import load_checkpoint
 
         ckpt = Path(out) / "last.pt"
-        saved = with_former(load_checkpoint(ckpt, kind=kind)["config"], former)
+        saved = load_checkpoint(ckpt, kind=kind)["config"]
+        saved = schema.upgrade(saved) if schema else saved
         return apply_overrides(from_dict(cls, saved, str(ckpt)), overrides)
     raise InputError(f"--config is required (a YAML file or {shipped}) unless --resume is given")

@@ -32,8 +32,8 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from bsg.runtime.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
-from bsg.runtime.config import with_former
 from bsg.runtime.distributed import DistInfo, barrier, mean_over_ranks
+from bsg.runtime.migrations import Schema
 from bsg.runtime.run import RunLog, bar_interval, update_json
 from m3d2.errors import InputError
 
@@ -109,14 +109,14 @@ class Trainer:
     def __init__(self, *, kind: str, model, net, optimizer, scheduler, task: Task, schedule: Schedule,
                  out: Path, info: DistInfo, config: dict, revision: str, grad_clip: float = 0.0, amp: bool = False,
                  device: torch.device, desc: str = "train", progress: bool = True,
-                 echo: Callable[[str], None] = print, extra: dict | None = None, former: dict | None = None):
+                 echo: Callable[[str], None] = print, extra: dict | None = None, schema: Schema | None = None):
         self.kind, self.model, self.net, self.task = kind, model, net, task
         self.optimizer, self.scheduler, self.schedule = optimizer, scheduler, schedule
         self.out, self.info, self.config, self.revision = Path(out), info, config, revision
         self.grad_clip, self.amp, self.device, self.desc = grad_clip, amp, device, desc
         self.progress, self.echo = progress, echo
         self.extra = extra or {}  # stored in every checkpoint (e.g. the navigator's vocabulary and input sizes)
-        self.former = former  # fields a checkpoint saved before they existed had, at that value (config.with_former)
+        self.schema = schema  # upgrades a checkpoint's config saved before fields were added (bsg.runtime.migrations)
         self.step, self.best, self.accum, self.seconds = 0, None, {}, 0.0
         self.resumed = False
 
@@ -124,7 +124,7 @@ class Trainer:
     def resume(self, path: Path) -> None:
         """Restore model, optimiser, scheduler, step, best, log accumulator, training time and RNG streams."""
         ckpt = load_checkpoint(path, map_location=self.device, kind=self.kind)
-        stored = with_former(ckpt["config"], self.former)
+        stored = self.schema.upgrade(ckpt["config"]) if self.schema else ckpt["config"]
         free = resume_free(stored)
         saved, now = _without_budget(stored, free), _without_budget(self.config, free)
         if saved != now:
