@@ -242,7 +242,8 @@ def test_exported_records_rebuild_the_table_in_a_fresh_folder_without_training(b
 
     assert bsg_main([*args, "--out", str(fresh), "--restore", str(docs / RECORDS)]) == 0
     lines = capsys.readouterr().out
-    assert f"--restore: wrote {len(members)} record files" in lines and "ran: 0 trainings, 0 predictions, 0 eval" in lines
+    assert f"--restore: wrote {len(members)} record files" in lines
+    assert "ran: 0 trainings, 0 predictions, 0 evaluations, 0 BEV stores" in lines
     assert json.loads((fresh / "z.json").read_text())["variants"] == result["variants"]
     assert bsg_main([*args, "--out", str(fresh), "--split", "test"]) == 2
     err = capsys.readouterr().err

@@ -1,5 +1,10 @@
 """Experiments: the tables of runs behind the paper's claims, each row a set of content-addressed runs.
 
+Both kinds of table follow one protocol (select rows and seeds, plan keyed runs, complete them, the result, the
+records), described in :mod:`bsg.experiments.table`:
+table     the protocol and what both tables share: the selection's checks, mean and sample std
+records   a table's run records as one ``records.tar.gz``: ``--export`` packs, ``--restore`` unpacks
+
 The navigator's tables (``bsg ablate``):
 identity  what names a run: world and store digests, the run key, its ablate.json
 plan      the tables' rows and the paper's numbers -> each seed's config and stores (pure)

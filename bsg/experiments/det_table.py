@@ -40,6 +40,7 @@ from bsg.det.predict import predict, predictions_table, write_predictions
 from bsg.det.tta import TestTimeAugment
 from bsg.det.validation import m3d2_evaluator
 from bsg.experiments.records import export
+from bsg.experiments.table import check_selection, mean_std
 from bsg.runtime.config import apply_overrides
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, write_table_files
@@ -311,13 +312,6 @@ def _mean_per_class(per_seed: list[dict]) -> dict[str, dict]:
             for c, first in per_seed[0]["per_class"].items()}  # fmt: skip
 
 
-def _mean_std(values: list[float]) -> tuple[float, float]:
-    """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
-    a = np.asarray(values, dtype=np.float64)
-    std = float(a.std(ddof=1)) if len(a) > 1 else 0.0
-    return float(a.mean()), std
-
-
 def run_table(
     table: str,
     base: DetConfig,
@@ -340,14 +334,8 @@ def run_table(
     if table not in TABLES:
         raise InputError(f"--table {table}: unknown (choose from {', '.join(TABLES)})")
     seeds_for = dict(seeds_for or {})
-    for name, n in [("--seeds", seeds), *((f"--seeds-for {k}={n}", n) for k, n in seeds_for.items())]:
-        if n < 1:
-            raise InputError(f"{name}: expected >= 1 seeds")
+    check_selection(table, [v.name for v in TABLES[table]], only, "--variants", {"--seeds": seeds}, seeds_for)
     variants = [v for v in TABLES[table] if not only or v.name in only]
-    names = {v.name for v in TABLES[table]}
-    for flag, unknown in (("--variants", set(only) - names), ("--seeds-for", set(seeds_for) - names)):
-        if unknown:
-            raise InputError(f"{flag} {', '.join(sorted(unknown))}: not in table {table}")
     if depth_shards is None and any(v.depth for v in variants):
         raise InputError(
             f"--table {table}: the bevdepth variant needs --depth-shards (a 'm3d2 build --with-depth' build)"
@@ -371,7 +359,7 @@ def run_table(
             entry["per_class"] = _per_class(summary)
             entry["curve"] = learning_curve(run)
             per_seed.append(entry)
-        stats = {k: _mean_std([s[k] for s in per_seed]) for k in METRICS}
+        stats = {k: mean_std([s[k] for s in per_seed]) for k in METRICS}
         row = {
             "name": v.name,
             "overrides": list(v.overrides),
@@ -387,7 +375,7 @@ def run_table(
         }
         if all("on_aabb_annotations" in e for e in per_seed):
             row["mean_on_aabb_annotations"] = {
-                k: _mean_std([e["on_aabb_annotations"][k] for e in per_seed])[0] for k in METRICS
+                k: mean_std([e["on_aabb_annotations"][k] for e in per_seed])[0] for k in METRICS
             }
         rows.append(row)
         m = row["mean"]

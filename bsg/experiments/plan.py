@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from bsg.experiments.det_table import TABLES as DET_VARIANTS
+from bsg.experiments.table import check_selection
 from bsg.nav.data import get_spec
 from bsg.navigator.config import NavConfig, apply_overrides
 from m3d2.errors import InputError
@@ -219,18 +220,7 @@ def select_rows(
     rows, source = table_rows(table, bev_stores)
     if dataset not in DATASETS:
         raise InputError(f"--dataset {dataset}: expected one of {', '.join(DATASETS)}")
-    if any(n < 1 for n in counts.values()) or any(n < 1 for n in seeds_for.values()):
-        raise InputError(
-            " / ".join(f"{flag} {n}" for flag, n in counts.items())
-            + f" / --seeds-for {' '.join(f'{k}={n}' for k, n in seeds_for.items()) or '-'}: expected >= 1"
-        )
-    for flag, names in (("--rows", set(only)), ("--seeds-for", set(seeds_for))):
-        unknown = names - {r.name for r in rows}
-        if unknown:
-            raise InputError(
-                f"{flag} {', '.join(sorted(unknown))}: not in table {table} "
-                f"(choose from {', '.join(r.name for r in rows)})"
-            )
+    check_selection(table, [r.name for r in rows], only, "--rows", counts, seeds_for)
     rows = tuple(r for r in rows if r.name in only) if only else tuple(r for r in rows if not r.probe)
     return rows, source
 

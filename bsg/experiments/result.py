@@ -6,11 +6,10 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
 from bsg.experiments.identity import TableDigests
 from bsg.experiments.plan import DET_METRICS, LABELS, NAV_METRICS, Row, TableInputs
 from bsg.experiments.runs import NavRun, checkpoint_of, rel
+from bsg.experiments.table import stats
 from bsg.runtime.run import provenance_path
 
 SEED_INFO = ("det_run", "det_seed", "det", "det_nav", "pretrain_run", "pretrain_seed")  # a seed's entry keeps these
@@ -18,18 +17,6 @@ PAPER_NOTE = (
     "the paper's rows are real Matterport3D / R2R / REVERIE val unseen after pretraining; ours are the procedural "
     "world's split at this budget"
 )
-
-
-def _mean_std(values: list[float]) -> tuple[float, float]:
-    """Mean and sample standard deviation (ddof 1; 0 for a single value)."""
-    a = np.asarray(values, dtype=np.float64)
-    return float(a.mean()), (float(a.std(ddof=1)) if len(a) > 1 else 0.0)
-
-
-def _stats(values: list[dict], metrics) -> dict:
-    """``mean`` and ``std`` (name -> metric -> value) of the metric dicts ``values``."""
-    stats = {k: _mean_std([v[k] for v in values]) for k in metrics}
-    return {"mean": {k: m for k, (m, _) in stats.items()}, "std": {k: s for k, (_, s) in stats.items()}}
 
 
 def seed_entry(spec: NavRun, info: dict, summary: dict, bev: str, out: Path, name: str, metrics) -> dict:
@@ -63,7 +50,7 @@ def seed_entry(spec: NavRun, info: dict, summary: dict, bev: str, out: Path, nam
 def row_result(r: Row, per_seed: list[dict], dataset: str, scored_det: bool, metrics) -> dict:
     """A row of ``<table>.json``: its seeds' runs, mean and std, the paper's row; with detectors (``scored_det``)
     their runs' mean and std, each distinct detector run counted once."""
-    stats = _stats([e["metrics"] for e in per_seed], metrics)
+    nav = stats([e["metrics"] for e in per_seed], metrics)
     row = {
         "name": r.name,
         "overrides": list(r.overrides),
@@ -73,14 +60,14 @@ def row_result(r: Row, per_seed: list[dict], dataset: str, scored_det: bool, met
         "runs": [e["run"] for e in per_seed],
         "configs": [e["config"] for e in per_seed],
         "checkpoints": [e["checkpoint"] for e in per_seed],
-        **stats,
+        **nav,
         "per_seed": per_seed,
         "paper": {**r.paper.get(dataset, {}), **({"det": r.paper["det"]} if "det" in r.paper else {})},
         "note": "; ".join(filter(None, [r.note, r.paper.get("note", "")])),
     }
     if r.det is not None or scored_det:
         distinct = {e["det_run"]: e["det"] for e in per_seed}  # detector runs shared by navigator seeds count once
-        det = _stats(list(distinct.values()), DET_METRICS)
+        det = stats(list(distinct.values()), DET_METRICS)
         row |= {
             "det_overrides": list(r.det.overrides) if r.det is not None else [],
             "det_runs": list(distinct),
@@ -88,7 +75,7 @@ def row_result(r: Row, per_seed: list[dict], dataset: str, scored_det: bool, met
             "det_std": det["std"],
         }
         if all("det_nav" in e for e in per_seed):  # the same detectors on the navigation world (--det-shards)
-            nav_det = _stats(list({e["det_run"]: e["det_nav"] for e in per_seed}.values()), DET_METRICS)
+            nav_det = stats(list({e["det_run"]: e["det_nav"] for e in per_seed}.values()), DET_METRICS)
             row |= {"det_nav_mean": nav_det["mean"], "det_nav_std": nav_det["std"]}
     return row
 
