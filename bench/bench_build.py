@@ -36,14 +36,14 @@ import numpy as np
 import psutil
 from realsize import DEFAULT_CACHE, RealSizeConfig, house_summaries, realsize_world
 
-from m3d2.build.boxes import object_boxes, pca_box
-from m3d2.build.config import BuildConfig, RunOptions
-from m3d2.build.runner import run_build
-from m3d2.build.scan import annotate, build_scan, check_mesh_objects, write_mcap
-from m3d2.build.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
-from m3d2.build.task import ScanTask, connectivity_path, input_files
-from m3d2.build.viewpoints import scan_viewpoints
-from m3d2.build.visibility import MeshRaycaster
+from m3d2.builder.boxes import object_boxes, pca_box
+from m3d2.builder.config import BuildConfig, RunOptions
+from m3d2.builder.runner import run_build
+from m3d2.builder.scan import annotate, build_scan, check_mesh_objects, write_mcap
+from m3d2.builder.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
+from m3d2.builder.task import ScanTask, connectivity_path, input_files
+from m3d2.builder.viewpoints import scan_viewpoints
+from m3d2.builder.visibility import MeshRaycaster
 from m3d2.eval.iou import paired_box_iou_3d
 from m3d2.io.conf import read_conf, write_conf
 from m3d2.io.connectivity import read_connectivity
@@ -119,7 +119,7 @@ def copy_all(files: list[Path], dest: Path) -> int:
 
 
 def stage_times(cfg: BuildConfig, scan: str, split: str, out: Path) -> dict[str, float]:
-    """Seconds of each step of one scan in :func:`m3d2.build.scan.build_scan`'s order (files in the page cache),
+    """Seconds of each step of one scan in :func:`m3d2.builder.scan.build_scan`'s order (files in the page cache),
     and the whole scan built by it. Keys name the stage (sizes in brackets)."""
     paths = ScanPaths(Path(cfg.scans), scan)
     t: dict[str, float] = {}

@@ -7,7 +7,7 @@ from m3d2.commands import dispatch
 COMMANDS = {
     "synth": ("m3d2.synth.cli", "write a procedural world in the raw Matterport3D formats"),
     "check": ("m3d2.io.check", "parse raw files (.house, .ply, .conf, connectivity, tasks) with the strict readers"),
-    "build": ("m3d2.build.cli", "build Matterport3D^2 shards (boxes, visibility, Parquet + MCAP) from raw scans"),
+    "build": ("m3d2.builder.cli", "build Matterport3D^2 shards (boxes, visibility, Parquet + MCAP) from raw scans"),
     "validate": ("m3d2.shards.validate", "check a build: schemas, checksums, references, finite values"),
     "stats": ("m3d2.shards.stats", "print the statistics table of a build, or (--tasks WORLD) of a navigation world"),
     "show": ("m3d2.shards.show", "draw one viewpoint: BEV boxes and frusta beside the six images"),

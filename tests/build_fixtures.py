@@ -10,9 +10,9 @@ import shutil
 import time
 from pathlib import Path
 
-from m3d2.build.config import BuildConfig, RunOptions
-from m3d2.build.runner import run_build
-from m3d2.build.scan import run_scan
+from m3d2.builder.config import BuildConfig, RunOptions
+from m3d2.builder.runner import run_build
+from m3d2.builder.scan import run_scan
 from m3d2.io.atomic import atomic_write
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from m3d2.build.boxes import object_boxes
+from m3d2.builder.boxes import object_boxes
 from m3d2.cli import main
 from m3d2.io.house import read_house
 from m3d2.io.images import image_header

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from m3d2.annotations import class_by_name
-from m3d2.build.boxes import ISOTROPY, min_area_yaw, object_boxes, pca_box, surface_covariance
+from m3d2.builder.boxes import ISOTROPY, min_area_yaw, object_boxes, pca_box, surface_covariance
 from m3d2.eval.iou import paired_box_iou_3d
 from m3d2.geometry import box_corners, canonical_boxes, wrap_half_pi
 from m3d2.io.house import read_house

@@ -16,9 +16,9 @@ import pyarrow.dataset as ds
 import pytest
 from build_fixtures import build, config_for, copy_world, run_scan_or_die
 
-import m3d2.build.scan as scan_module
-from m3d2.build.config import RunOptions
-from m3d2.build.runner import run_build
+import m3d2.builder.scan as scan_module
+from m3d2.builder.config import RunOptions
+from m3d2.builder.runner import run_build
 from m3d2.cli import main
 from m3d2.errors import InputError
 from m3d2.io.house import read_house
@@ -130,9 +130,9 @@ def test_changed_input_or_output_rebuilds_that_scan(built, build_world, tmp_path
     assert (out / "mcap" / f"{scans[1]}.mcap").read_bytes() == (built / "mcap" / f"{scans[1]}.mcap").read_bytes()
 
 
-@pytest.mark.timeout(120)  # a safety net: the pool's shutdown is bounded (m3d2.build.lifeline.stop_pool)
+@pytest.mark.timeout(120)  # a safety net: the pool's shutdown is bounded (m3d2.builder.lifeline.stop_pool)
 def test_a_dead_worker_fails_its_scan_and_the_build_goes_on(build_world, tmp_path, monkeypatch):
-    import m3d2.build.runner as runner
+    import m3d2.builder.runner as runner
 
     monkeypatch.setattr(runner, "run_scan", run_scan_or_die)
     result = build(build_world, tmp_path / "out", workers=2)

@@ -15,7 +15,7 @@ from build_fixtures import build, config_for, copy_world
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from m3d2.build.depth import PARQUET_OPTIONS
+from m3d2.builder.depth import PARQUET_OPTIONS
 from m3d2.cli import main
 from m3d2.errors import InputError
 from m3d2.io.images import depth_image_name, read_depth

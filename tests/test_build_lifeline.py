@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from build_fixtures import build, config_for
 
-from m3d2.build.config import RunOptions
-from m3d2.build.runner import run_build
+from m3d2.builder.config import RunOptions
+from m3d2.builder.runner import run_build
 from m3d2.errors import InputError
 from m3d2.shards.validate import validate_build
 
@@ -23,9 +23,9 @@ TESTS = Path(__file__).resolve().parent
 HANGING_BUILD = """
 import sys
 sys.path.insert(0, sys.argv[1])
-import m3d2.build.runner as runner
+import m3d2.builder.runner as runner
 from build_fixtures import config_for, run_scan_and_hang
-from m3d2.build.config import RunOptions
+from m3d2.builder.config import RunOptions
 runner.run_scan = run_scan_and_hang
 runner.run_build(config_for(sys.argv[2]), RunOptions(out=sys.argv[3], workers=2, progress=False))
 """

@@ -15,9 +15,9 @@ import psutil
 import pytest
 from build_fixtures import config_for
 
-import m3d2.build.runner as runner
-from m3d2.build.config import RunOptions
-from m3d2.build.runner import run_build
+import m3d2.builder.runner as runner
+from m3d2.builder.config import RunOptions
+from m3d2.builder.runner import run_build
 
 TESTS = Path(__file__).resolve().parent
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the kernel's parent-death signal")
@@ -25,7 +25,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="th
 BUILD_HOLDING_THE_GIL = """
 import sys
 sys.path.insert(0, sys.argv[1])
-import m3d2.build.runner as runner
+import m3d2.builder.runner as runner
 from m3d2.cli import main
 from test_build_pool_shutdown import run_scan_holding_the_gil
 runner.run_scan = run_scan_holding_the_gil

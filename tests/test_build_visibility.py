@@ -6,7 +6,7 @@ import numpy as np
 import open3d as o3d
 import pyarrow.dataset as ds
 
-from m3d2.build.visibility import MeshRaycaster, centre_visibility
+from m3d2.builder.visibility import MeshRaycaster, centre_visibility
 from m3d2.geometry import inside_image, project_points
 from m3d2.io.images import depth_image_name, read_depth
 from m3d2.io.layout import WorldPaths

@@ -9,8 +9,8 @@ import pytest
 from build_fixtures import config_for, copy_world
 
 from bsg.cli import main as bsg
-from m3d2.build.config import RunOptions
-from m3d2.build.runner import run_build
+from m3d2.builder.config import RunOptions
+from m3d2.builder.runner import run_build
 from m3d2.cli import main as m3d2
 from m3d2.errors import FormatError
 from m3d2.io.conf import read_conf

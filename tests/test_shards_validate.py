@@ -9,7 +9,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from m3d2.build.tables import parquet_bytes
+from m3d2.builder.tables import parquet_bytes
 from m3d2.cli import main
 from m3d2.shards.fingerprint import file_record
 from m3d2.shards.validate import validate_build

@@ -22,7 +22,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from m3d2.build.lifeline import pid_alive
+from m3d2.builder.lifeline import pid_alive
 from m3d2.errors import InputError
 
 _UMASK = os.umask(0)

@@ -3,7 +3,7 @@
 Layout (keys sorted, no timestamps, so equal builds give equal bytes)::
 
     {"format": "m3d2-build/1", "tool": "m3d2 build", "version": "0.1.0",
-     "config": {m3d2.build.config.BuildConfig fields}, "complete": true,
+     "config": {m3d2.builder.config.BuildConfig fields}, "complete": true,
      "scans": {"<scan>": {"status": "ok", "split": "train",
                           "inputs": {"house" | "ply" | "conf" | "connectivity": {"path", "bytes", "sha256"},
                                      "images": {"count", "bytes", "sha256"}},

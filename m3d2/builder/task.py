@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from m3d2.build.config import BuildConfig
+from m3d2.builder.config import BuildConfig
 from m3d2.io.layout import ScanPaths
 
 

@@ -1,6 +1,6 @@
 """Plan and run a build: choose the scans, resume from the manifest, run the per-scan tasks, write the manifest.
 
-Executors run the same :func:`m3d2.build.scan.run_scan` per scan: in this process (``workers == 1``), in a
+Executors run the same :func:`m3d2.builder.scan.run_scan` per scan: in this process (``workers == 1``), in a
 process pool (``workers > 1``, one scan per task) or on Ray (``executor="ray"``: a cluster when
 ``RAY_ADDRESS`` is set, else a local Ray instance with ``workers`` CPUs; the scans and output folders must
 be on a file system every Ray worker sees). The manifest is rewritten after every finished scan, so a killed
@@ -24,10 +24,10 @@ from tqdm import tqdm
 
 from m3d2 import __version__
 from m3d2.annotations import annotations_dir, load_scan_splits
-from m3d2.build.config import BuildConfig, RunOptions
-from m3d2.build.lifeline import bind_to_parent, build_lock, servers_die_with_me, stop_pool
-from m3d2.build.resume import remove_outputs
-from m3d2.build.task import ScanTask
+from m3d2.builder.config import BuildConfig, RunOptions
+from m3d2.builder.lifeline import bind_to_parent, build_lock, servers_die_with_me, stop_pool
+from m3d2.builder.resume import remove_outputs
+from m3d2.builder.task import ScanTask
 from m3d2.errors import InputError
 from m3d2.shards.manifest import read_manifest, write_manifest
 from m3d2.shards.schema import ALL_TABLES, MANIFEST, MCAP_DIR, build_temporaries
@@ -119,13 +119,13 @@ def _worker_died(task: ScanTask, error: Exception) -> tuple[str, dict, bool]:
 
 # What the pool's server imports once, before it forks the workers; lifeline first: it binds the server to this
 # process (servers_die_with_me) before the long imports of the builder.
-POOL_PRELOAD = ["m3d2.build.lifeline", "m3d2.build.scan"]
+POOL_PRELOAD = ["m3d2.builder.lifeline", "m3d2.builder.scan"]
 
 
 def run_scan(task: ScanTask) -> tuple[str, dict, bool]:
-    """:func:`m3d2.build.scan.run_scan`, imported on first use: a build with a pool never imports the builder's
+    """:func:`m3d2.builder.scan.run_scan`, imported on first use: a build with a pool never imports the builder's
     heavy modules (Open3D, ...) in this process, the pool's server does (see :func:`pool_context`)."""
-    from m3d2.build.scan import run_scan as run
+    from m3d2.builder.scan import run_scan as run
 
     return run(task)
 
@@ -233,7 +233,7 @@ def _pool_results(tasks: list[ScanTask], workers: int) -> Iterator[tuple[str, di
 def run_build(cfg: BuildConfig, run: RunOptions) -> dict:
     """Build (or resume) ``run.out``. Returns the final manifest dict plus ``run`` counts of this invocation
     (``built``, ``reused``, ``failed`` scan lists, ``swept``: stale temporaries of a killed build removed).
-    One build at a time writes into a folder (InputError for a second one, see m3d2.build.lifeline)."""
+    One build at a time writes into a folder (InputError for a second one, see m3d2.builder.lifeline)."""
     selected = select_scans(cfg, run.scan_ids)
     if run.executor == "local" and run.workers > 1 and len(selected) > 1:
         pool_context()  # the pool's imports overlap the resume checks below

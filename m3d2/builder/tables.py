@@ -6,8 +6,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from m3d2.build.boxes import ObjectBoxes
-from m3d2.build.viewpoints import ScanViewpoints
+from m3d2.builder.boxes import ObjectBoxes
+from m3d2.builder.viewpoints import ScanViewpoints
 from m3d2.shards.schema import BOX_COLUMNS, BOXES, CAMERAS, NUM_CAMERAS, OBJECTS, VIEWPOINTS
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from m3d2.build.task import ScanTask, input_files
+from m3d2.builder.task import ScanTask, input_files
 from m3d2.shards.fingerprint import images_fingerprint, record_matches
 from m3d2.shards.schema import ALL_TABLES, mcap_file, scan_outputs
 

@@ -1,5 +1,5 @@
 """The per-scan task of ``m3d2 build``: boxes, visibility, Parquet tables and MCAP of one scan (and, with
-``--with-depth``, its depth table and depth topics: :mod:`m3d2.build.depth`).
+``--with-depth``, its depth table and depth topics: :mod:`m3d2.builder.depth`).
 
 :func:`run_scan` is what the executors (process pool, Ray) run: it holds one scan in memory, writes that scan's
 output files atomically and returns its manifest entry (it never raises for bad data; a failed scan comes back
@@ -19,14 +19,14 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from m3d2.annotations import load_classes
-from m3d2.build.boxes import ObjectBoxes, object_boxes
-from m3d2.build.depth import DepthTable, depth_table_writer, read_depth_png
-from m3d2.build.mcap_scan import ScanMcapWriter
-from m3d2.build.resume import is_up_to_date, remove_outputs
-from m3d2.build.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
-from m3d2.build.task import ScanTask, connectivity_path, input_files
-from m3d2.build.viewpoints import ScanViewpoints, scan_viewpoints
-from m3d2.build.visibility import MeshRaycaster, centre_visibility
+from m3d2.builder.boxes import ObjectBoxes, object_boxes
+from m3d2.builder.depth import DepthTable, depth_table_writer, read_depth_png
+from m3d2.builder.mcap_scan import ScanMcapWriter
+from m3d2.builder.resume import is_up_to_date, remove_outputs
+from m3d2.builder.tables import boxes_table, cameras_table, objects_table, parquet_bytes, viewpoints_table
+from m3d2.builder.task import ScanTask, connectivity_path, input_files
+from m3d2.builder.viewpoints import ScanViewpoints, scan_viewpoints
+from m3d2.builder.visibility import MeshRaycaster, centre_visibility
 from m3d2.errors import FormatError
 from m3d2.io.atomic import atomic_write, write_bytes_atomic
 from m3d2.io.conf import read_conf

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import os
 
-from m3d2.build.boxes import BOX_SOURCES
-from m3d2.build.config import EXECUTORS, build_config
-from m3d2.build.runner import run_build
+from m3d2.builder.boxes import BOX_SOURCES
+from m3d2.builder.config import EXECUTORS, build_config
+from m3d2.builder.runner import run_build
 from m3d2.shards.stats import compute_stats, format_skips, format_table
 
 

@@ -7,7 +7,7 @@ import os
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from m3d2.build.boxes import BOX_SOURCES
+from m3d2.builder.boxes import BOX_SOURCES
 from m3d2.errors import InputError
 
 EXECUTORS = ("local", "ray")

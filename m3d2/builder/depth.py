@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from m3d2.build.viewpoints import ScanViewpoints
+from m3d2.builder.viewpoints import ScanViewpoints
 from m3d2.errors import FormatError
 from m3d2.io.atomic import atomic_write
 from m3d2.shards.depth import check_depth_png, decode_depth_png
