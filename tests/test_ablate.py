@@ -344,6 +344,8 @@ def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, st
     (name,) = first["rows"][0]["runs"]
     (entry,) = first["rows"][0]["per_seed"]
     assert (entry["steps"], entry["best_step"]) == (2, 2)  # max_steps 2, validated at the end
+    logged = [json.loads(line) for line in (tmp_path / "a" / name / "log.jsonl").read_text().splitlines()]
+    assert entry["curve"] == [[r["step"], r["val/sr"], r["val/spl"]] for r in logged if "val/sr" in r] != []
     docs = tmp_path / "docs"
     assert export_records(first, write_table(first, tmp_path / "a"), tmp_path / "a", docs) == [name]
     assert sorted(p.name for p in docs.iterdir()) == ["bev-update.json", "bev-update.md", "bev-update.png", RECORDS]

@@ -42,6 +42,7 @@ from bsg.det.validation import m3d2_evaluator
 from bsg.experiments.records import export
 from bsg.experiments.table import check_selection, mean_std
 from bsg.runtime.config import apply_overrides
+from bsg.runtime.curve import validation_curve
 from bsg.runtime.distributed import resolve_device
 from bsg.runtime.run import provenance_path, write_table_files
 from bsg.writers.bev import extract
@@ -148,13 +149,8 @@ def _evaluated(eval_dir: Path) -> bool:
 def learning_curve(run: Path) -> list[list[float]]:
     """``[step, val mAP@0.25, val mAP@0.50]`` of every validation in ``run/log.jsonl`` (a step logged again after
     a resume keeps its last line)."""
-    path, points = run / "log.jsonl", {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            rec = json.loads(line)
-            if "val/mAP@0.25" in rec:
-                points[int(rec["step"])] = [int(rec["step"]), float(rec["val/mAP@0.25"]), float(rec["val/mAP@0.50"])]
-    return [points[k] for k in sorted(points)]
+    path = run / "log.jsonl"
+    return validation_curve(path, ("mAP@0.25", "mAP@0.50")) if path.exists() else []
 
 
 def _per_class(summary: dict) -> dict[str, dict]:

@@ -27,6 +27,7 @@ NAV_METRICS = {"r2r": ("sr", "spl"), "reverie": ("sr", "spl", "rgs", "rgspl")}
 DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50", "mAR@0.50")
 NAV_DET_METRICS = ("mAP@0.25", "mAR@0.25", "mAP@0.50")  # the markdown's one column of the detectors on the nav world
 LABELS = {"sr": "SR", "spl": "SPL", "rgs": "RGS", "rgspl": "RGSPL"}
+CURVE_METRICS = ("sr", "spl")  # a seed's learning curve in <table>.json: [step, val sr, val spl] per validation
 BUDGETS = {"small": ("nav_demo", "det_demo", "pretrain_demo"), "paper": ("nav_paper", "det_paper", "pretrain_paper")}
 DET_TABLES = {"bev-models": "view-transformers", "z": "z", "targets": "targets"}  # ours -> bsg.experiments.det_table's
 

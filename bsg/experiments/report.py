@@ -3,14 +3,17 @@ itself, :func:`write_table`), and the records of its runs small enough to commit
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
 import numpy as np
 
-from bsg.experiments.plan import BEV_STORES, LABELS, NAV_DET_METRICS
+from bsg.experiments.plan import BEV_STORES, CURVE_METRICS, LABELS, NAV_DET_METRICS
 from bsg.experiments.records import export
 from bsg.runtime.run import write_table_files
+from m3d2.errors import InputError
+from m3d2.io.atomic import write_bytes_atomic
 
 
 def _pct(x: float | None) -> str:
@@ -202,3 +205,59 @@ def export_records(result: dict, paths: list[Path], out: str | os.PathLike, dest
             if row["bev"] == "store" and e.get("det_run"):  # a given store's detection scores (its eval/)
                 folders.add(e["det_run"])
     return export(paths, out, dest, sorted(folders))
+
+
+def curve_series(result: dict, rows: tuple[str, ...] = (), label: str = "") -> list[dict]:
+    """The learning curves of a table's rows (those named in ``rows``, else all) for :func:`plot_curves`: per row
+    its name (``label`` prefixed), every seed's ``curve`` (``[step, sr, spl]``, from ``<table>.json``) and the
+    episodes per step (the base config's batch size)."""
+    batch = int(result.get("base_config", {}).get("train", {}).get("batch_size", 1))
+    out = []
+    for row in result["rows"]:
+        if rows and row["name"] not in rows:
+            continue
+        curves = [e["curve"] for e in row.get("per_seed", []) if e.get("curve")]
+        if not curves:
+            raise InputError(f"{result['table']} {row['name']!r}: no learning curves (rebuilt from records without "
+                             "log.jsonl?)")  # fmt: skip
+        out.append({"name": f"{label}{row['name']}", "curves": curves, "episodes_per_step": batch})
+    return out
+
+
+def plot_curves(series: list[dict], path: str | os.PathLike, metric: str = "sr", title: str = "") -> None:
+    """One panel: the validation ``metric`` (percent) against training episodes, per series the mean over its seeds
+    (a line) with the spread (mean ± sample std, shaded) at the steps every seed validated, each seed a thin line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    column = 1 + CURVE_METRICS.index(metric)
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    for i, s in enumerate(series):
+        colour = f"C{i}"
+        per_seed = [{int(p[0]): 100 * p[column] for p in c} for c in s["curves"]]
+        steps = sorted(set.intersection(*(set(c) for c in per_seed)))
+        for c in per_seed:
+            xs = sorted(c)
+            ax.plot([x * s["episodes_per_step"] for x in xs], [c[x] for x in xs], color=colour, lw=0.6, alpha=0.35)
+        if not steps:
+            continue
+        values = np.array([[c[x] for x in steps] for c in per_seed])
+        mean = values.mean(axis=0)
+        std = values.std(axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)
+        x = np.asarray(steps) * s["episodes_per_step"]
+        seeds = f"{len(values)} seed{'s' if len(values) > 1 else ''}"
+        ax.plot(x, mean, color=colour, lw=2.0, label=f"{s['name']} ({seeds})")
+        ax.fill_between(x, mean - std, mean + std, color=colour, alpha=0.18, lw=0)
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel(f"val {LABELS.get(metric, metric)} (%)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    write_bytes_atomic(path, buf.getvalue())

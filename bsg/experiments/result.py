@@ -7,9 +7,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from bsg.experiments.identity import TableDigests
-from bsg.experiments.plan import DET_METRICS, LABELS, NAV_METRICS, Row, TableInputs
+from bsg.experiments.plan import CURVE_METRICS, DET_METRICS, LABELS, NAV_METRICS, Row, TableInputs
 from bsg.experiments.runs import NavRun, checkpoint_of, rel
 from bsg.experiments.table import stats
+from bsg.runtime.curve import validation_curve
 from bsg.runtime.run import provenance_path
 
 SEED_INFO = ("det_run", "det_seed", "det", "det_nav", "pretrain_run", "pretrain_seed")  # a seed's entry keeps these
@@ -21,7 +22,8 @@ PAPER_NOTE = (
 
 def seed_entry(spec: NavRun, info: dict, summary: dict, bev: str, out: Path, name: str, metrics) -> dict:
     """One seed of a row: its run's files, scores (the table's ``metrics`` and every eval-nav metric), what it read
-    besides (:data:`SEED_INFO`, the row's BEV store), its steps and whether it was adopted."""
+    besides (:data:`SEED_INFO`, the row's BEV store), its learning curve (``[step, sr, spl]`` of every validation,
+    from ``log.jsonl`` when the run has it), its steps and whether it was adopted."""
     folder = out / "runs" / spec.key
     entry = {
         "seed": spec.cfg.train.seed,
@@ -37,6 +39,8 @@ def seed_entry(spec: NavRun, info: dict, summary: dict, bev: str, out: Path, nam
         entry["bev_store"] = provenance_path(info["store"], out)
     elif bev != "given":
         entry["bev_store"] = rel(Path(info["store"]), out)
+    if (folder / "log.jsonl").exists():  # the learning curve: every validation's metrics by step
+        entry["curve"] = validation_curve(folder / "log.jsonl", CURVE_METRICS)
     run_json = folder / "run.json"
     if run_json.exists():  # the steps a time budget gave (they differ between CPUs) and the selected one
         meta = json.loads(run_json.read_text())

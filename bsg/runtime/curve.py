@@ -31,6 +31,16 @@ def read_log(path: str | os.PathLike) -> tuple[list[dict], list[dict]]:
     return [r for r in records if "loss" in r], [r for r in records if any(k.startswith("val/") for k in r)]
 
 
+
+def validation_curve(path: str | os.PathLike, metrics) -> list[list[float]]:
+    """``[step, val/<m> for m in metrics]`` of every validation in a ``log.jsonl`` that has them all, by step (a step
+    validated again after a resume keeps its last line)."""
+    by_step = {}
+    for r in read_log(path)[1]:
+        if all(f"val/{m}" in r for m in metrics):
+            by_step[int(r["step"])] = [int(r["step"]), *(float(r[f"val/{m}"]) for m in metrics)]
+    return [by_step[s] for s in sorted(by_step)]
+
 def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike, title: str | None = None,
                         curves=DET_CURVES) -> None:
     """Write ``out_png``: top, the weighted train loss (and the validation loss when logged); bottom, the
