@@ -597,6 +597,12 @@ def test_markdown_shows_percent_mean_std_and_the_paper():
     assert ("| a\\|b | `policy.branch=pano` | 2 | 50.00 ± 10.00 | 25.00 ± 0.00 | 71.52 | 60.0 / 8.4, 40.0 / 30.0 | "
             "487 (400), 2151 (-) | runs/x, runs/y |") in md  # fmt: skip
     assert "- a|b: n." in md
+    assert "- still rising (the selected checkpoint in the last 20 % of the run): a|b seed 0 (400 of 487);" in md
+    assert "seed 1" not in md  # no selected checkpoint recorded: nothing to say
+    flat = {**row, "per_seed": [{**row["per_seed"][0], "best_step": 389}, row["per_seed"][1]]}
+    assert "still rising" not in markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "T",
+                                           "paper_note": "p", "metrics": ["sr", "spl"], "det_metrics": [],
+                                           "rows": [flat]})  # fmt: skip
     single = {**row, "seeds": [0], "runs": ["runs/x"], "per_seed": row["per_seed"][:1],
               "mean": {"sr": 0.6, "spl": 0.25}, "std": {"sr": 0.0, "spl": 0.0}}  # fmt: skip
     md = markdown({"table": "t", "dataset": "r2r", "split": "val_unseen", "source": "Table 4", "paper_note": "p",

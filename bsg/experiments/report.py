@@ -37,6 +37,16 @@ def _steps(row: dict) -> str:
     return ", ".join(parts) or "—"
 
 
+FLAT_FRACTION = 0.8  # a run has flattened when its selected checkpoint is at most this far through it
+
+
+def flattened(entry: dict) -> bool:
+    """Whether a seed's run has flattened: its selected (best) checkpoint at most :data:`FLAT_FRACTION` of the way
+    through its steps; a seed without the record of its steps counts as flattened (nothing to say)."""
+    steps, best = entry.get("steps"), entry.get("best_step")
+    return not steps or best is None or best <= FLAT_FRACTION * steps
+
+
 def markdown(result: dict) -> str:
     """The table as GitHub markdown: our mean ± std per metric (percent), the paper's row, the run folders."""
     metrics, det = result["metrics"], result.get("det_metrics") or []
@@ -95,6 +105,13 @@ def markdown(result: dict) -> str:
         lines.append("| " + " | ".join(cells) + " |")
         if r.get("note"):
             notes.append(f"- {r['name']}: {r['note']}.")
+    rising = [f"{r['name']} seed {seed} ({e['best_step']} of {e['steps']})" for r in result["rows"]
+              for seed, e in zip(r["seeds"], r["per_seed"]) if not flattened(e)]  # fmt: skip
+    if rising:
+        notes.append(
+            f"- still rising (the selected checkpoint in the last {100 - round(100 * FLAT_FRACTION)} % of the run): "
+            f"{', '.join(rising)}; a longer `train.max_steps` grows these runs."
+        )
     adopted = [e["run"] for r in result["rows"] for e in r["per_seed"] if "adopted_from" in e]
     if adopted:
         notes.append(
