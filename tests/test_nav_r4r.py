@@ -75,3 +75,25 @@ def test_test_split_is_refused(line, capsys):
     write_r2r(WorldPaths(line).task("R2R", "val_unseen"), [R2RItem(1, LINE_SCAN, ["v0"], 0.0, ["x"])])
     assert bsg(["make-r4r", "--data", str(line), "--splits", "val_unseen"]) == 2
     assert "needs full R2R paths" in capsys.readouterr().err
+
+
+def test_the_teachers_tool_walks_r4r_paths_and_names_a_missing_task_file(line, tmp_path):
+    """tools/r4r_teachers.py on the line world, whose joined paths turn back (v3 v4 v5 v4): without errors both
+    reach the goal, and ``nearest`` cuts the turn that ``ordered`` walks; without R4R task files it is one error
+    line."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "r4r_teachers.py"
+    cmd = [sys.executable, str(tool), "--data", str(line), "--split", "train", "--errors", "0", "0.5"]
+    missing = subprocess.run(cmd, capture_output=True, text=True)
+    assert missing.returncode == 2 and "R4R" in missing.stderr and missing.stderr.count("\n") == 1, missing.stderr
+    assert bsg(["make-r4r", "--data", str(line), "--splits", "train"]) == 0
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = {r.split(" | ")[1]: [float(x) for x in r.strip(" |").split(" | ")[2:]] for r in done.stdout.splitlines()
+            if r.startswith("| 0 %")}  # fmt: skip
+    assert set(rows) == {"nearest", "ordered"} and rows["nearest"][2] == rows["ordered"][2] == 100.0  # SR
+    assert rows["nearest"][1] < rows["ordered"][1]  # TL: the shortcut
+    assert "| 50 % | ordered |" in done.stdout

@@ -690,3 +690,46 @@ def test_missing_store_is_a_clear_error(nav, tiny_world, tmp_path):
         train(cfg, tiny_world, "r2r", Stores(bev=stores.bev), tmp_path / "x", **QUIET)
     with pytest.raises(InputError, match="policy.branch"):
         load_config(None, ["policy.branch=both"])
+
+
+def test_the_r4r_teachers_on_a_reference_path_with_a_loop():
+    """R4R joins two paths, so a reference path can come back to a node (here b: a b c b d). ``nearest`` heads for
+    the node after the last visit of the current one (a shortcut past the loop), ``ordered`` walks the path in its
+    order; off the path, ``nearest`` heads for the nearest reference node, ``ordered`` for the next one not walked."""
+    import networkx as nx
+
+    from bsg.nav.graph import ScanGraph
+
+    g = nx.Graph()
+    for name, x, y in [("a", 0, 0), ("b", 1, 0), ("c", 1, 1), ("d", 2, 0), ("e", 0, 1), ("f", 2, 1)]:
+        g.add_node(name, position=(float(x), float(y), 0.0))
+    for u, v in [("a", "b"), ("b", "c"), ("b", "d"), ("a", "e"), ("e", "c"), ("c", "f"), ("f", "d")]:
+        g.add_edge(u, v, weight=float(np.linalg.norm(np.subtract(g.nodes[u]["position"], g.nodes[v]["position"]))))
+    graph = ScanGraph.from_networkx("loop", g)
+    ep = Episode("1_0", "loop", ("a", "b", "c", "b", "d"), 0.0, "go", 1, True)
+
+    def walk(path):
+        """The map after visiting ``path`` in order; its last node is here."""
+        tmap = TopoMap()
+        for t, vp in enumerate(path, 1):
+            i = graph.index[vp]
+            nb = graph.neighbours(i)
+            tmap.visit(vp, graph.positions[i], t, [graph.ids[j] for j in nb], graph.positions[nb])
+        return tmap, tmap.index[path[-1]]
+
+    def target(path, teacher):
+        tmap, here = walk(path)
+        t = demonstrator_target(ep, graph, tmap, here, True, teacher)
+        return "stop" if t == 0 else tmap.ids[t - 1]
+
+    assert target(["a", "b"], "nearest") == "d"  # after b's last visit on the path: the loop b c b skipped
+    assert target(["a", "b"], "ordered") == "c"
+    assert target(["a", "b", "c"], "ordered") == "d"  # b already walked: on to d
+    assert target(["a", "b", "c", "b", "d"][:3] + ["f", "d"], "ordered") == "stop"  # every node walked, at the goal
+    # off the path at f after a b c: nearest heads for c (visited; the detour through e ties with d and comes
+    # first), ordered for d, the next reference node not walked
+    assert target(["a", "b", "c", "f"], "nearest") == "e"
+    assert target(["a", "b", "c", "f"], "ordered") == "d"
+    r2r = Episode("2_0", "loop", ("a", "b", "d"), 0.0, "go", 2, True)
+    tmap, here = walk(["a"])
+    assert demonstrator_target(r2r, graph, tmap, here, False, "ordered") == 1 + tmap.index["b"]  # R2R: the goal

@@ -13,7 +13,7 @@ BASE_PYTHON = Path(sys.base_prefix) / "bin" / "python3"
 
 
 @pytest.mark.skipif(not BASE_PYTHON.is_file() or sys.prefix == sys.base_prefix, reason="needs a venv over a base")
-@pytest.mark.parametrize("tool", ["jitter_predictions.py", "det_learning_curve.py", "nav_curves.py"])
+@pytest.mark.parametrize("tool", ["jitter_predictions.py", "det_learning_curve.py", "nav_curves.py", "r4r_teachers.py"])
 def test_tool_runs_from_a_python_without_the_package(tool, tmp_path):
     env = {"PATH": "/usr/bin:/bin", "VENV": str(Path(sys.prefix))}
     plain = subprocess.run([BASE_PYTHON, "-c", "import m3d2"], cwd=tmp_path, env=env, capture_output=True)

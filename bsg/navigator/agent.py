@@ -64,18 +64,18 @@ def nearest_direction(angles: np.ndarray, heading: np.ndarray, elevation: np.nda
     return np.argmax(c @ v.T, axis=1) if len(c) else np.zeros(0, dtype=np.int64)
 
 
-def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool) -> int:
-    """Map-space target (0 = stop, else 1 + node index) of the pseudo-interactive demonstrator."""
+def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool, teacher: str = "nearest") -> int:
+    """Map-space target (0 = stop, else 1 + node index) of the pseudo-interactive demonstrator: R2R / REVERIE head
+    for the goal; R4R for a node of the reference path, chosen by ``teacher`` (``policy.path_teacher``):
+    ``nearest`` the node after the last visit of the current one, off the path the reference node nearest to here
+    (the R4R paths' loops are skipped: a shortcut to the goal); ``ordered`` the first reference node, in path order,
+    not visited yet, and stop once every one is (the reference walked in its order, loops included)."""
     cur = graph.index[tmap.ids[here]]
     if r4r:
         ref = graph.indices(ep.path)
-        reached = [k for k, r in enumerate(ref) if r == cur]
-        if reached and reached[-1] == len(ref) - 1:
+        goal = _ordered_goal(ref, graph, tmap) if teacher == "ordered" else _nearest_goal(ref, graph, cur)
+        if goal is None:
             return 0
-        if reached:
-            goal = ref[reached[-1] + 1]
-        else:  # off the path: head for the reference viewpoint nearest to here
-            goal = ref[int(np.argmin(graph.dist[cur, ref]))]
     else:
         goal = graph.index[ep.goal]
         if cur == goal:
@@ -84,6 +84,22 @@ def demonstrator_target(ep: Episode, graph, tmap: TopoMap, here: int, r4r: bool)
     d = np.where(np.asarray(tmap.visited), np.inf, graph.dist[cur, g] + graph.dist[g, goal])
     j = int(np.argmin(d))  # the first unvisited node of the smallest finite detour, else stop
     return j + 1 if d[j] < np.inf else 0
+
+
+def _nearest_goal(ref: list[int], graph, cur: int) -> int | None:
+    """``nearest``: the reference node after the last visit of ``cur``, off the path the nearest (None: stop)."""
+    reached = [k for k, r in enumerate(ref) if r == cur]
+    if reached and reached[-1] == len(ref) - 1:
+        return None
+    if reached:
+        return ref[reached[-1] + 1]
+    return ref[int(np.argmin(graph.dist[cur, ref]))]  # off the path: head for the reference viewpoint nearest here
+
+
+def _ordered_goal(ref: list[int], graph, tmap: TopoMap) -> int | None:
+    """``ordered``: the first reference node, in path order, not visited yet (None: every one is, stop)."""
+    seen = {int(n) for n, v in zip(tmap.graph_indices(graph), tmap.visited) if v}
+    return next((r for r in ref if r not in seen), None)
 
 
 @dataclass
@@ -189,7 +205,8 @@ class Agent:
             logits = out["logits"].float()
             rows = group[active]  # (A,) the mode of each active row
             targets = [
-                demonstrator_target(every[b], env.world.graph(every[b].scan), maps[b], info["here"][i], self.r4r)
+                demonstrator_target(every[b], env.world.graph(every[b].scan), maps[b], info["here"][i], self.r4r,
+                                    self.cfg.policy.path_teacher)
                 if train[rows[i]] else 0
                 for i, b in enumerate(active)
             ]

@@ -66,6 +66,9 @@ class PolicyConfig:
     #   sigmoid(Linear([stop tokens of the two fused encoders])) per episode step, as DUET fuses its local and global
     #   scores, initialised to the constants (zero weights, bias logit(constant)); not in the paper
     max_actions: int = 15  # DUET's budget; R4R episodes get twice as many (longer paths)
+    path_teacher: str = "nearest"  # R4R's demonstrator (which reference node it heads for): nearest: after the
+    #   last visit of the node it stands on, else the reference node nearest to it (every run recorded before the
+    #   field); ordered: the first reference node, in path order, not visited yet, and stop once every one is
     return_to_best: bool = True  # at the step limit, go back to the visited node with the highest stop score
     progress_feature: bool = False  # add the action count t / limit to every stop token (not in the paper)
     stop_at_current: bool = False  # the graph encoders' stop token sits at the current node in the graph-distance
@@ -86,6 +89,7 @@ class PolicyConfig:
             check(0.0 < self.fuse_weight < 1.0, "policy.fuse_weight", "in (0, 1) with policy.fusion=learned")
             check(0.0 < self.bsg_weight < 1.0, "policy.bsg_weight", "in (0, 1) with policy.fusion=learned")
         check(self.max_actions >= 1, "policy.max_actions", ">= 1")
+        check(self.path_teacher in ("nearest", "ordered"), "policy.path_teacher", "nearest or ordered")
 
 
 @dataclass(frozen=True)

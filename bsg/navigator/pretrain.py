@@ -270,7 +270,7 @@ class PretrainObjective(nn.Module):
         for b, tmap, here in zip(g.rows, g.maps, g.here):
             ep = batch[b]
             graph = self.agent.env.world.graph(ep.scan)
-            targets.append(demonstrator_target(ep, graph, tmap, here, self.r4r))
+            targets.append(demonstrator_target(ep, graph, tmap, here, self.r4r, self.cfg.policy.path_teacher))
             idx = graph.index
             progress.append(progress_target(graph.dist, idx[g.obs.viewpoints[b]], idx[ep.start], idx[ep.goal]))
         return targets, progress

@@ -86,5 +86,7 @@ NAVIGATOR = Schema(  # the navigator's and pretraining's configs (their model an
         Added("policy", "fusion", "fixed", "2026-12-23", "learned fusion weights; the constants before"),
         Added("model", "pos_init_std", 1.0, "2026-12-23",
               "the text position embeddings' initial scale; N(0, 1) before, 0.02 the default since"),
+        Added("policy", "path_teacher", "nearest", "2026-12-25",
+              "R4R's demonstrator: the nearest reference node before, ordered (path order) an option"),
     ),
 )  # fmt: skip
