@@ -324,6 +324,19 @@ def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stor
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert grown["rows"][0]["mean"] == scratch["rows"][0]["mean"]
 
+    # the 4-step run grows again into one with the plateau stop from step 4 on (capped at 8): as from scratch
+    flat = load_config("nav_demo", [*nav, "train.max_steps=8", "train.until_flat=4"])
+    lines.clear()
+    to_plateau, _ = run_ablation("bev-update", flat, "r2r", str(tiny_world), out, **run)
+    plateau_run = out / to_plateau["rows"][0]["runs"][0]
+    assert json.loads((plateau_run / "ablate.json").read_text())["grown_from"] == long_run.name
+    scratch_flat, _ = run_ablation("bev-update", flat, "r2r", str(tiny_world), tmp_path / "scratch", **run)
+    flat_fresh = tmp_path / "scratch" / scratch_flat["rows"][0]["runs"][0]
+    assert log(plateau_run) == log(flat_fresh)
+    ends = [json.loads((f / "run.json").read_text()) for f in (plateau_run, flat_fresh)]
+    assert ends[0]["steps"] == ends[1]["steps"] and ends[0]["stopped_by"] == ends[1]["stopped_by"]
+    assert ends[0]["stopped_by"] in ("flat", "max_steps") and 4 <= ends[0]["steps"] <= 8
+
     for change in (["optim.min_lr_ratio=0.5"], ["train.eval_every=3"]):  # cosine; 2 steps end off the validations
         run_ablation("bev-update", load_config("nav_demo", [*nav, *change, "train.max_steps=2"]), "r2r",
                      str(tiny_world), out, **run)  # fmt: skip
@@ -332,6 +345,27 @@ def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stor
                                 str(tiny_world), out, **run)  # fmt: skip
         assert "grown" not in lines[0]
         assert "grown_from" not in json.loads((out / other["rows"][0]["runs"][0] / "ablate.json").read_text())
+
+
+def test_which_finished_runs_are_the_first_steps_of_a_longer_one():
+    """A finished run is a prefix of another when the other's plateau stop could not have ended it sooner."""
+
+    def key(max_steps, until_flat=0):
+        train = {"max_steps": max_steps, "eval_every": 100, "log_every": 50}
+        return {"config": {"train": train | ({"until_flat": until_flat} if until_flat else {})}}
+
+    done = {"finished": True, "stopped_by": "max_steps", "steps": 3000}
+    assert ablate._prefix_of(key(3000), done, key(8000))
+    assert ablate._prefix_of(key(3000), done, key(8000, 3000))  # checked from 3000 on: at the resume
+    assert not ablate._prefix_of(key(3000), done, key(8000, 2000))  # would it have stopped at 2000-2900? unknown
+    assert ablate._prefix_of(key(5000, 2000), done | {"steps": 5000}, key(8000, 2000))  # checked up to 5000
+    assert not ablate._prefix_of(key(5000, 2000), done | {"steps": 5000}, key(8000, 1000))
+    flat = {"finished": True, "stopped_by": "flat", "steps": 3400}
+    assert ablate._prefix_of(key(8000, 3000), flat, key(6000, 3000))  # the same stop: it ends at 3400 again
+    assert ablate._prefix_of(key(8000, 3000), flat, key(9000))  # no stop: it goes on from 3400
+    assert not ablate._prefix_of(key(8000, 3000), flat, key(3400))  # not shorter
+    assert not ablate._prefix_of(key(3000), done | {"stopped_by": "time budget"}, key(8000))
+    assert not ablate._prefix_of(key(3000), done | {"steps": 3050}, key(8000))  # ends off the validations
 
 
 def test_a_committed_run_record_resumes_a_table_in_a_fresh_folder(tiny_world, stores, tmp_path, monkeypatch):

@@ -14,7 +14,8 @@ from bsg.det.engine import train
 from bsg.det.toy import ToyReader
 from bsg.runtime import precision
 from bsg.runtime.checkpoint import load_checkpoint
-from bsg.runtime.distributed import loopback_interface
+from bsg.runtime.distributed import DistInfo, loopback_interface
+from bsg.runtime.trainer import Schedule, Trainer, Validation
 from m3d2.errors import InputError
 
 QUIET = {"progress": False, "echo": lambda s: None}
@@ -80,8 +81,66 @@ def test_a_run_stopped_by_its_time_budget_continues_exactly_under_a_longer_one(t
     assert curve(tmp_path / "a") == curve(tmp_path / "b") and len(curve(tmp_path / "a")) == 4
     assert yaml.safe_load((tmp_path / "b" / "config.yaml").read_text())["train"]["max_minutes"] == 0
     other = load_config("det_tiny", run[:-1] + ["train.max_steps=6", "train.max_minutes=0"])
-    with pytest.raises(InputError, match=r"differs .*\(train\.max_steps\).*only train\.max_minutes may change"):
+    refused = r"differs .*\(train\.max_steps\).*only train\.max_minutes, train\.until_flat may change"
+    with pytest.raises(InputError, match=refused):
         train(other, reader, tmp_path / "b", resume=True, **QUIET)  # the schedule depends on max_steps: refused
+
+
+class ScriptedTask:
+    """A task whose validation metric at step s is ``curve[s]`` (higher is better), on a one-weight model."""
+
+    def __init__(self, model, curve):
+        self.model, self.curve = model, curve
+
+    def train_step(self, step, autocast):
+        loss = (self.model.weight - 1.0).pow(2).sum()
+        return loss, {"loss": loss.item()}
+
+    def log_fields(self):
+        return {}
+
+    def validate(self, step):
+        return Validation({"val/sr": self.curve[step]}, "val/sr", True)
+
+    def format_validation(self, record):
+        return ", ".join(f"{k}={v:.2f}" for k, v in record.items())
+
+
+def _scripted_trainer(folder, curve, **schedule):
+    torch.manual_seed(0)
+    model = torch.nn.Linear(1, 1, bias=False)
+    opt = torch.optim.SGD(model.parameters(), lr=0.1)
+    plan = Schedule(**{"max_steps": 40, "log_every": 2, "eval_every": 4, "ckpt_every": 8, **schedule})
+    return Trainer(kind="nav", model=model, net=model, optimizer=opt,
+                   scheduler=torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0), task=ScriptedTask(model, curve),
+                   schedule=plan, out=folder, info=DistInfo(0, 1, 0), config={"train": {"until_flat": 0}},
+                   revision="test", device=torch.device("cpu"), **QUIET)  # fmt: skip
+
+
+def test_the_plateau_stop_ends_a_run_once_its_best_lies_in_the_first_80_percent(tmp_path):
+    """until_flat=8: validations every 4 steps; the best is at step 12 (rising until then), so the first validation
+    from step 8 on with best <= 0.8 x step is 16 (12 <= 12.8); without the stop the run goes to max_steps."""
+    curve = {s: min(s, 12) - 0.001 * max(0, s - 12) for s in range(0, 41, 4)}
+    flat = _scripted_trainer(tmp_path / "flat", curve, until_flat=8).fit()
+    assert flat["stopped_by"] == "flat" and flat["step"] == 16 and flat["best"]["step"] == 12 and flat["finished"]
+    run = json.loads((tmp_path / "flat" / "run.json").read_text())
+    assert run["stopped_by"] == "flat" and run["steps"] == 16
+    assert load_checkpoint(tmp_path / "flat" / "last.pt")["step"] == 16  # checkpointed where it stopped
+    late = _scripted_trainer(tmp_path / "late", curve, until_flat=32).fit()  # checked from 32 on only
+    assert late["stopped_by"] == "flat" and late["step"] == 32
+    whole = _scripted_trainer(tmp_path / "whole", curve).fit()
+    assert whole["stopped_by"] == "max_steps" and whole["step"] == 40 and whole["best"]["step"] == 12
+    rising = _scripted_trainer(tmp_path / "rising", {s: float(s) for s in range(0, 41, 4)}, until_flat=8).fit()
+    assert rising["stopped_by"] == "max_steps" and rising["step"] == 40  # max_steps stays the cap
+
+    # a run that went past its plateau without the stop, resumed with it at a validation step, ends there
+    grown = tmp_path / "grown"
+    _scripted_trainer(grown, curve, max_steps=20).fit()
+    again = _scripted_trainer(grown, curve, until_flat=20)
+    again.resume(grown / "last.pt")
+    assert again.fit()["stopped_by"] == "flat" and again.step == 20
+    with pytest.raises(InputError, match=r"'train.until_flat': expected >= 0"):
+        load_config("det_tiny", ["train.until_flat=-1"])
 
 
 def test_checkpoint_of_another_kind_or_format_is_refused(tmp_path):

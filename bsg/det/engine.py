@@ -160,7 +160,7 @@ def train(
     scheduler = build_scheduler(cfg, optimizer)
     torch.manual_seed(t.seed + info.rank)  # dropout differs per process
     revision = git_revision()
-    schedule = Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes)
+    schedule = Schedule.of(t)
     trainer = Trainer(kind="det", model=model, net=model, optimizer=optimizer, scheduler=scheduler, task=None,
                       schedule=schedule, out=out, info=info, config=to_dict(cfg), revision=revision,
                       grad_clip=cfg.optim.grad_clip, amp=t.amp, device=device, desc="train-det", progress=progress,

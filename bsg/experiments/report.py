@@ -11,6 +11,7 @@ import numpy as np
 
 from bsg.experiments.plan import BEV_STORES, CURVE_METRICS, LABELS, NAV_DET_METRICS
 from bsg.experiments.records import export
+from bsg.runtime.curve import FLAT_FRACTION, has_flattened
 from bsg.runtime.run import write_table_files
 from m3d2.errors import InputError
 from m3d2.io.atomic import write_bytes_atomic
@@ -37,14 +38,10 @@ def _steps(row: dict) -> str:
     return ", ".join(parts) or "—"
 
 
-FLAT_FRACTION = 0.8  # a run has flattened when its selected checkpoint is at most this far through it
-
-
 def flattened(entry: dict) -> bool:
-    """Whether a seed's run has flattened: its selected (best) checkpoint at most :data:`FLAT_FRACTION` of the way
-    through its steps; a seed without the record of its steps counts as flattened (nothing to say)."""
-    steps, best = entry.get("steps"), entry.get("best_step")
-    return not steps or best is None or best <= FLAT_FRACTION * steps
+    """Whether a seed's run has flattened (:func:`bsg.runtime.curve.has_flattened`); a seed without the record of
+    its steps counts as flattened (nothing to say)."""
+    return has_flattened(entry.get("best_step"), entry.get("steps") or 0)
 
 
 def markdown(result: dict) -> str:
@@ -110,7 +107,8 @@ def markdown(result: dict) -> str:
     if rising:
         notes.append(
             f"- still rising (the selected checkpoint in the last {100 - round(100 * FLAT_FRACTION)} % of the run): "
-            f"{', '.join(rising)}; a longer `train.max_steps` grows these runs."
+            f"{', '.join(rising)}; a longer `train.max_steps` grows these runs, and `train.until_flat` grows each "
+            "to its plateau."
         )
     adopted = [e["run"] for r in result["rows"] for e in r["per_seed"] if "adopted_from" in e]
     if adopted:

@@ -12,7 +12,8 @@
 Every step is skipped when its output is complete: training when ``run.json`` says ``finished`` (resumed from
 ``last.pt`` when it is there and not finished), navigation when the submission exists, the evaluation when its JSON
 exists (each written atomically, in this order). A run that differs from a finished one of the same folder only by
-a larger ``train.max_steps``, under a constant rate after warm-up, grows from it (:func:`shorter_run`): a copy of
+a larger ``train.max_steps`` (or by its plateau stop, ``train.until_flat``), under a constant rate after warm-up,
+grows from it (:func:`shorter_run`): a copy of
 that run resumed to the new step count, which gives exactly the log and weights of training it from the start;
 its ``ablate.json`` names the run it grew from (``grown_from``). Records trained on another machine are taken over
 by :mod:`bsg.experiments.adopt`.
@@ -118,36 +119,52 @@ def scored_name(split: str, instructions: str = "given") -> str:
 
 
 # -- shorter runs grow -----------------------------------------------------------------------------------------------
-def _without_steps(inputs: dict) -> dict:
-    config = {**inputs["config"], "train": {k: v for k, v in inputs["config"]["train"].items() if k != "max_steps"}}
+STOPS = ("max_steps", "until_flat")  # the train fields that say where a run ends, not what its steps compute
+
+
+def _without_stops(inputs: dict) -> dict:
+    config = {**inputs["config"], "train": {k: v for k, v in inputs["config"]["train"].items() if k not in STOPS}}
     return {**inputs, "config": config}
+
+
+def _prefix_of(theirs: dict, run: dict, inputs: dict) -> bool:
+    """Whether a finished run (its key ``theirs``, its ``run.json`` ``run``) is the first steps of the run of
+    ``inputs``: stopped by its step count or its plateau at a step S before the other's ``max_steps``, at a
+    validation and a log line the other makes too, and the other's plateau stop (``until_flat``: from that step on)
+    would not have ended it sooner: off, from S on, or from no earlier than the shorter run's own (which held at
+    every validation it checked before S)."""
+    train, mine = theirs["config"]["train"], inputs["config"]["train"]
+    steps = run.get("steps")
+    if not run.get("finished") or run.get("stopped_by") not in ("max_steps", "flat") or not isinstance(steps, int):
+        return False
+    if steps >= mine["max_steps"] or steps % mine["eval_every"] or steps % mine["log_every"]:
+        return False
+    flat, their_flat = mine.get("until_flat", 0), train.get("until_flat", 0)
+    return not flat or flat >= steps or (their_flat > 0 and flat >= their_flat)
 
 
 def shorter_run(inputs: dict, runs: Path) -> Path | None:
     """The finished run under ``runs`` that the run of ``inputs`` continues, or None: the longest one whose inputs
-    differ only by a smaller ``train.max_steps`` (a multiple of ``eval_every`` and ``log_every``, so that its last
-    validation and log line are ones the longer run makes too), stopped by its step count, with a ``last.pt``, under a
-    constant rate after warm-up (``optim.min_lr_ratio`` 1). Its steps are then the first steps of the longer run,
-    exactly: the trainer resumes a run with a larger ``max_steps`` only under such a rate
-    (:func:`bsg.runtime.trainer.resume_free`)."""
+    differ only by where it stops (``train.max_steps``, ``train.until_flat``) and whose steps are the first steps
+    of that run (:func:`_prefix_of`), with a ``last.pt``, under a constant rate after warm-up (``optim.min_lr_ratio``
+    1). Its steps are then the first steps of the longer run, exactly: the trainer resumes a run with a larger
+    ``max_steps`` only under such a rate (:func:`bsg.runtime.trainer.resume_free`); one that reached its plateau
+    and grows into a run of the same plateau stop ends where it did."""
     config = inputs["config"]
     if "train.max_steps" not in resume_free(config) or not runs.is_dir():
         return None
-    target, same, best = config["train"]["max_steps"], _without_steps(inputs), None
+    same, best = _without_stops(inputs), None
     for record in sorted(runs.glob("*/ablate.json")):
         folder = record.parent
         info = json.loads(record.read_text())
         theirs = {k: v for k, v in info.items() if k not in RECORD_EXTRA}
-        steps = theirs.get("config", {}).get("train", {}).get("max_steps")
-        if not isinstance(steps, int) or steps >= target or set(theirs) != set(inputs):
+        if set(theirs) != set(inputs) or not isinstance(theirs.get("config", {}).get("train"), dict):
             continue
-        if steps % config["train"]["eval_every"] or steps % config["train"]["log_every"]:
-            continue  # its end validation or log line is one the longer run would not make
-        if _without_steps(theirs) != same or not (folder / "last.pt").exists():
+        if _without_stops(theirs) != same or not (folder / "last.pt").exists():
             continue
         run = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
-        if run.get("finished") and run.get("stopped_by") == "max_steps" and (best is None or steps > best[0]):
-            best = (steps, folder)
+        if _prefix_of(theirs, run, inputs) and (best is None or run["steps"] > best[0]):
+            best = (run["steps"], folder)
     return best[1] if best else None
 
 

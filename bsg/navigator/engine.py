@@ -365,7 +365,7 @@ def _train(cfg, data, dataset, stores, out_dir, *, resume, init, stop_after, pro
         optimizer=optimizer,
         scheduler=scheduler,
         task=None,
-        schedule=Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes),
+        schedule=Schedule.of(t),
         out=out,
         info=info,
         config=to_dict(cfg),

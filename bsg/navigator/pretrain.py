@@ -534,7 +534,7 @@ def _pretrain(cfg, data, dataset, stores, out_dir, *, resume, stop_after, progre
         optimizer=optimizer,
         scheduler=scheduler,
         task=task,
-        schedule=Schedule(t.max_steps, t.log_every, t.eval_every, t.ckpt_every, t.max_minutes),
+        schedule=Schedule.of(t),
         out=out,
         info=info,
         config=to_dict(cfg),

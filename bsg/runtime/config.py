@@ -40,8 +40,8 @@ def check(ok: bool, where: str, expected: str) -> None:
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """The ``train`` section every training run has: length, batch (per process), log / validation / checkpoint
-    periods, seed, device, precision and a wall-clock budget. The detector's and the navigator's sections derive
-    from it with their own defaults and fields (:class:`bsg.det.config.TrainConfig`,
+    periods, seed, device, precision, a wall-clock budget and the plateau stop. The detector's and the navigator's
+    sections derive from it with their own defaults and fields (:class:`bsg.det.config.TrainConfig`,
     :class:`bsg.navigator.config.TrainConfig`)."""
 
     max_steps: int = 1000
@@ -55,6 +55,8 @@ class TrainConfig:
     #   bfloat16, float32 on any CPU) or fastest (also a CPU's native bfloat16 when a probe shows it faster):
     #   bsg.runtime.precision
     max_minutes: float = 0.0  # wall-clock budget: stop at max_steps or after this many minutes of training (0: off)
+    until_flat: int = 0  # from this step on, stop at the first validation whose best checkpoint lies in the first
+    #   80 % of the steps so far: the curve has flattened (0: off; max_steps stays the cap). bsg.runtime.curve
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "log_every", "eval_every", "ckpt_every"):
@@ -62,6 +64,7 @@ class TrainConfig:
         check(is_device_name(self.device), "train.device", DEVICE_FORMS)
         check(self.amp in AMP_SETTINGS, "train.amp", "true, false, auto or fastest")
         check(self.max_minutes >= 0, "train.max_minutes", ">= 0 (0: no time budget)")
+        check(self.until_flat >= 0, "train.until_flat", ">= 0 (0: train to max_steps)")
 
 
 def to_dict(cfg) -> dict:

@@ -4,6 +4,10 @@ Reads the run's ``log.jsonl`` (written by :class:`bsg.runtime.trainer.Trainer`: 
 validation lines ``val/loss`` and ``val/<metric>``) and draws one PNG with two panels sharing the step axis. The
 detector draws mAP / mAR at IoU 0.25 and 0.50 (:data:`DET_CURVES`), the navigator SR / SPL / OSR
 (:data:`NAV_CURVES`).
+
+A curve has *flattened* when the selected (best) checkpoint lies in the first :data:`FLAT_FRACTION` of the steps
+trained (:func:`has_flattened`): the tables note the seeds that have not, and ``train.until_flat`` stops a run
+there.
 """
 
 from __future__ import annotations
@@ -23,13 +27,19 @@ DET_CURVES = (
 )
 NAV_CURVES = (("sr", "-", "tab:blue"), ("spl", "-", "tab:orange"), ("osr", "--", "tab:blue"),
               ("ndtw", ":", "tab:green"), ("rgs", "-", "tab:red"))
+FLAT_FRACTION = 0.8  # a run has flattened when its selected checkpoint is at most this far through it
+
+
+def has_flattened(best_step: int | None, steps: int) -> bool:
+    """Whether a run of ``steps`` steps whose best validation came at ``best_step`` has flattened (none selected, or
+    no steps: nothing rises)."""
+    return not steps or best_step is None or best_step <= FLAT_FRACTION * steps
 
 
 def read_log(path: str | os.PathLike) -> tuple[list[dict], list[dict]]:
     """(training records, validation records) of a ``log.jsonl``, in file order."""
     records = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
     return [r for r in records if "loss" in r], [r for r in records if any(k.startswith("val/") for k in r)]
-
 
 
 def validation_curve(path: str | os.PathLike, metrics) -> list[list[float]]:
@@ -40,6 +50,7 @@ def validation_curve(path: str | os.PathLike, metrics) -> list[list[float]]:
         if all(f"val/{m}" in r for m in metrics):
             by_step[int(r["step"])] = [int(r["step"]), *(float(r[f"val/{m}"]) for m in metrics)]
     return [by_step[s] for s in sorted(by_step)]
+
 
 def plot_learning_curve(log_path: str | os.PathLike, out_png: str | os.PathLike, title: str | None = None,
                         curves=DET_CURVES) -> None:

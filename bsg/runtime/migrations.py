@@ -77,6 +77,7 @@ DETECTOR = Schema(
         Added("model", "decoder_points", 4, "2026-12-24", "the deformable decoder's samples per head"),
         Added("model", "decoder_image_attention", False, "2026-12-24",
               "DETR3D's camera-feature sampling in the decoder, off before"),
+        Added("train", "until_flat", 0, "2026-12-25", "the plateau stop; every earlier run trained to max_steps"),
     ),
 )  # fmt: skip
 
@@ -88,5 +89,6 @@ NAVIGATOR = Schema(  # the navigator's and pretraining's configs (their model an
               "the text position embeddings' initial scale; N(0, 1) before, 0.02 the default since"),
         Added("policy", "path_teacher", "nearest", "2026-12-25",
               "R4R's demonstrator: the nearest reference node before, ordered (path order) an option"),
+        Added("train", "until_flat", 0, "2026-12-25", "the plateau stop; every earlier run trained to max_steps"),
     ),
 )  # fmt: skip

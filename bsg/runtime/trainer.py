@@ -10,10 +10,12 @@ the model on the validation split (main process only). The :class:`Trainer` owns
   metric improves;
 - ``last.pt`` every ``ckpt_every`` steps and at the end, with the RNG states of every process and the log
   accumulator, so :meth:`Trainer.resume` continues the exact loss curve of an uninterrupted run;
-- the stop: ``max_steps``, or the wall-clock budget ``max_minutes`` (cumulative over resumes), whichever comes
-  first; a resume may change ``max_minutes``, so a run stopped by its budget goes on, and ``max_steps`` when the
-  rate is constant after warm-up (``optim.min_lr_ratio`` 1), so a finished run is given more steps; non-finite
-  losses stop before the update (:class:`NonFiniteLoss`); ``run.json`` records how it stopped;
+- the stop: ``max_steps``, or the wall-clock budget ``max_minutes`` (cumulative over resumes), or with
+  ``until_flat`` the plateau (from that step on, the first validation whose best checkpoint lies in the first 80 %
+  of the steps: :func:`bsg.runtime.curve.has_flattened`), whichever comes first; a resume may change
+  ``max_minutes`` (a run stopped by its budget goes on) and ``until_flat`` (from the resumed step on), and
+  ``max_steps`` when the rate is constant after warm-up (``optim.min_lr_ratio`` 1: a finished run is given more
+  steps); non-finite losses stop before the update (:class:`NonFiniteLoss`); ``run.json`` records how it stopped;
 - under ``torchrun``, logs averaged over the processes and every collective taken by all of them.
 """
 
@@ -32,6 +34,7 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from bsg.runtime.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from bsg.runtime.curve import has_flattened
 from bsg.runtime.distributed import DistInfo, barrier, mean_over_ranks
 from bsg.runtime.migrations import Schema
 from bsg.runtime.run import RunLog, bar_interval, update_json
@@ -78,14 +81,23 @@ class Schedule:
     eval_every: int
     ckpt_every: int
     max_minutes: float = 0.0  # 0: no wall-clock budget
+    until_flat: int = 0  # 0: no plateau stop
+
+    @classmethod
+    def of(cls, train) -> Schedule:
+        """The schedule of a config's ``train`` section (:class:`bsg.runtime.config.TrainConfig`)."""
+        return cls(train.max_steps, train.log_every, train.eval_every, train.ckpt_every, train.max_minutes,
+                   train.until_flat)
 
 
-RESUME_FREE = ("train.max_minutes",)  # fields a --resume may change: the wall-clock budget, which no step depends on
+RESUME_FREE = ("train.max_minutes", "train.until_flat")  # fields a --resume may change: where the run stops (the
+#   wall-clock budget, the plateau stop from the resumed step on), which no step depends on
 CONSTANT_RATE_FREE = ("train.max_steps",)  # and, when the rate is constant after warm-up, the length of the run
 
 
 def resume_free(config: dict) -> tuple[str, ...]:
-    """The fields a ``--resume`` of a run saved with ``config`` may change: ``train.max_minutes`` always, and
+    """The fields a ``--resume`` of a run saved with ``config`` may change: ``train.max_minutes`` and
+    ``train.until_flat`` always, and
     ``train.max_steps`` when ``optim.min_lr_ratio`` is 1 (warm-up, then a constant rate: no step's rate depends on
     the run's length, so a finished run given more steps continues exactly as one run of that length)."""
     constant = float(config.get("optim", {}).get("min_lr_ratio", 0.0)) == 1.0
@@ -194,6 +206,13 @@ class Trainer:
             over = bool(flag.item())
         return over
 
+    def _flat(self) -> bool:
+        """Whether the plateau stop (``until_flat``) ends the run at this step: a validation step at or past
+        ``until_flat`` whose best checkpoint lies in the first 80 % of the steps (the same on every process)."""
+        s = self.schedule
+        return (s.until_flat > 0 and self.step >= s.until_flat and self.step % s.eval_every == 0
+                and self.best is not None and has_flattened(self.best["step"], self.step))
+
     def fit(self, stop_after: int | None = None) -> dict:
         """Train until ``max_steps``, the time budget, or ``stop_after`` steps (an interruption, for tests)."""
         s, info = self.schedule, self.info
@@ -208,6 +227,8 @@ class Trainer:
         start, base = time.perf_counter(), self.seconds
         if self.step < end and self._over_budget(self.seconds):  # resumed after the budget was spent
             reason, end = "time budget", self.step
+        elif self.resumed and self._flat():  # resumed at the plateau (a run grown from a shorter one that reached it)
+            reason, end = "flat", self.step
         self.net.train()
         try:  # an error (a corrupt image, a non-finite loss) leaves the bar and the log closed
             while self.step < end:
@@ -244,14 +265,17 @@ class Trainer:
                     self.accum = {}
                 if self.step % s.eval_every == 0 or self.step == s.max_steps or over:
                     self._validate(log, say)
-                if self.step % s.ckpt_every == 0 or self.step == end or over:
+                flat = not over and self._flat()
+                if flat:
+                    reason = "flat"
+                if self.step % s.ckpt_every == 0 or self.step == end or over or flat:
                     self.checkpoint(self.out / "last.pt")
-                if over:
+                if over or flat:
                     break
         finally:
             bar.close()
             log.close()
-        finished = reason in ("max_steps", "time budget", "already complete")
+        finished = reason in ("max_steps", "time budget", "flat", "already complete")
         if info.is_main:
             update_json(self.out / "run.json", finished=finished, stopped_by=reason, steps=self.step,
                         train_minutes=round(self.seconds / 60, 2), best=self.best)
