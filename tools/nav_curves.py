@@ -19,25 +19,13 @@ except ModuleNotFoundError:  # run from a shell without the venv: re-run with th
     rerun_with_repo_venv("bsg")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from bsg.experiments.plan import CURVE_METRICS  # noqa: E402
 from bsg.experiments.report import curve_series, plot_curves  # noqa: E402
+from bsg.experiments.summary import load_table  # noqa: E402
 from m3d2.errors import InputError  # noqa: E402
-
-
-def read_table(item: str) -> tuple[dict, str]:
-    """(the table, the row prefix) of ``PATH`` or ``PATH=PREFIX``."""
-    path, _, prefix = item.partition("=")
-    try:
-        result = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise InputError(f"{path}: not a readable table JSON ({e}; expected a <table>.json of 'bsg ablate')") from e
-    if not isinstance(result, dict) or "rows" not in result:
-        raise InputError(f"{path}: no 'rows' (expected a <table>.json of 'bsg ablate')")
-    return result, (f"{prefix.rstrip(': ')}: " if prefix else "")
 
 
 def main() -> int:
@@ -51,7 +39,7 @@ def main() -> int:
     try:
         series = []
         for item in args.tables:
-            result, prefix = read_table(item)
+            result, prefix = load_table(item)
             series += curve_series(result, tuple(args.rows), prefix)
         if not series:
             raise InputError(f"--rows {' '.join(args.rows)}: in none of the tables")
