@@ -347,6 +347,33 @@ def test_a_longer_run_grows_from_a_shorter_finished_one_exactly(tiny_world, stor
         assert "grown_from" not in json.loads((out / other["rows"][0]["runs"][0] / "ablate.json").read_text())
 
 
+def test_a_run_another_process_completes_is_waited_for_not_trained_twice(tmp_path):
+    """Two ablates on one folder: the run whose lock another holds is waited for, then read, not trained again."""
+    import threading
+    import time
+
+    run, lines, done = tmp_path / "runs" / "k", [], []
+    holder = ablate.run_lock(run)
+    holder.__enter__()  # the other process, completing the run
+    assert ablate.is_locked(run) and not ablate.is_locked(tmp_path / "runs" / "other")
+    spec = ablate.NavRun("k", None, {}, {})  # nothing of it is read when the run is complete
+    waiter = threading.Thread(target=lambda: done.append(
+        ablate.complete_nav_run(spec, "", "r2r", tmp_path, echo=lines.append)))  # fmt: skip
+    waiter.start()
+    for _ in range(100):
+        if lines:
+            break
+        time.sleep(0.05)
+    assert lines == ["  runs/k: another process is completing it; waiting for it"] and waiter.is_alive()
+    (run / "eval").mkdir(parents=True)
+    (run / "eval" / "val_unseen.json").write_text(json.dumps({"summary": {"sr": 0.5}}))
+    holder.__exit__(None, None, None)
+    waiter.join(10)
+    ((summary, steps),) = done
+    assert summary == {"sr": 0.5} and (steps.trained, steps.navigated, steps.evaluated) == (0, 0, 0)
+    assert not ablate.is_locked(run)
+
+
 def test_which_finished_runs_are_the_first_steps_of_a_longer_one():
     """A finished run is a prefix of another when the other's plateau stop could not have ended it sooner."""
 

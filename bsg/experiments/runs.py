@@ -16,7 +16,8 @@ a larger ``train.max_steps`` (or by its plateau stop, ``train.until_flat``), und
 grows from it (:func:`shorter_run`): a copy of
 that run resumed to the new step count, which gives exactly the log and weights of training it from the start;
 its ``ablate.json`` names the run it grew from (``grown_from``). Records trained on another machine are taken over
-by :mod:`bsg.experiments.adopt`.
+by :mod:`bsg.experiments.adopt`. A run (and a pretraining) is completed under its lock, ``runs/<key>.lock``
+(:func:`run_lock`): two processes completing tables on one folder train a run they share once.
 
 The navigator runs in this process (``train``, ``navigate``, ``evaluate`` directly), or, with ``jobs > 1``, in a
 pool of ``jobs`` processes, each run with ``train.threads=1``, or with ``executor="ray"`` as Ray tasks of one CPU each
@@ -26,6 +27,7 @@ pool of ``jobs`` processes, each run with ``train.threads=1``, or with ``executo
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing as mp
 import os
@@ -36,6 +38,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no run locks
+    fcntl = None
 
 from bsg.det.config import to_dict as det_dict
 from bsg.det.data import open_reader
@@ -181,6 +188,43 @@ def grow_run(source: Path, run: Path) -> None:
     tmp.rename(run)
 
 
+# -- one process per run ----------------------------------------------------------------------------------------------
+def _lock_path(run: Path) -> Path:
+    return run.with_name(run.name + ".lock")
+
+
+@contextlib.contextmanager
+def run_lock(run: Path, echo: Callable[[str], None] | None = None):
+    """Hold ``<run>.lock`` beside the run folder (an exclusive ``flock``) while the run trains and is scored, so
+    that two processes completing tables which share a run (two ablates on one folder) train it once: the second
+    says so and waits, then finds it complete. The lock goes with the process, however it ends."""
+    if fcntl is None:
+        yield
+        return
+    path = _lock_path(run)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            (echo or print)(f"  {run.parent.name}/{run.name}: another process is completing it; waiting for it")
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
+def is_locked(run: Path) -> bool:
+    """Whether another process holds the run's lock now (a probe: it may be taken or released just after)."""
+    if fcntl is None or not _lock_path(run).exists():
+        return False
+    with open(_lock_path(run), "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return False
+
+
 # -- one navigator run -----------------------------------------------------------------------------------------------
 def _learning_curve(run: Path) -> None:
     """The run's learning_curve.png, as train-nav writes it (drawn once, from log.jsonl)."""
@@ -280,10 +324,11 @@ def complete_nav_run(
     split: str = "val_unseen",
     progress: bool = False,
     instructions: str = "given",
+    echo: Callable[[str], None] | None = None,
 ) -> tuple[dict, NavSteps]:
-    """Train (or resume), navigate ``split`` and score it in ``out/runs/<key>``, skipping complete steps; returns
-    eval-nav's mean metrics and the step counts. ``instructions="shuffled"``: the navigation reads another path's
-    instructions (the vision-only probe), scored under ``<split>-shuffled``."""
+    """Train (or resume), navigate ``split`` and score it in ``out/runs/<key>``, skipping complete steps, under the
+    run's lock (:func:`run_lock`); returns eval-nav's mean metrics and the step counts. ``instructions="shuffled"``:
+    the navigation reads another path's instructions (the vision-only probe), scored under ``<split>-shuffled``."""
     run = Path(out) / "runs" / spec.key
     steps = NavSteps()
     name = scored_name(split, instructions)
@@ -292,13 +337,17 @@ def complete_nav_run(
     if scores.exists():
         _learning_curve(run)
         return json.loads(scores.read_text())["summary"], steps
-    steps.trained += _train(spec, data, dataset, run, progress)
-    _learning_curve(run)
-    ckpt = checkpoint_of(run)
-    if not sub.exists():
-        _navigate(spec, ckpt, data, dataset, split, instructions, sub)
-        steps.navigated += 1
-    summary = _score(sub, ckpt, data, dataset, split, instructions, scores)
+    with run_lock(run, echo):
+        if scores.exists():  # completed by the process that held the lock
+            _learning_curve(run)
+            return json.loads(scores.read_text())["summary"], steps
+        steps.trained += _train(spec, data, dataset, run, progress)
+        _learning_curve(run)
+        ckpt = checkpoint_of(run)
+        if not sub.exists():
+            _navigate(spec, ckpt, data, dataset, split, instructions, sub)
+            steps.navigated += 1
+        summary = _score(sub, ckpt, data, dataset, split, instructions, scores)
     steps.evaluated += 1
     return summary, steps
 
@@ -307,8 +356,16 @@ def complete_pretrain_run(pre_cfg, data: str, dataset: str, stores: dict[str, st
                           world: str, progress: bool = False) -> bool:  # fmt: skip
     """Pretrain (or resume) ``pre_cfg`` into ``folder`` unless it is finished; whether it trained now. ``world``: the
     world's identity, for its ``ablate.json``."""
+    if run_state(folder) == "finished":
+        return False
+    with run_lock(folder):
+        return _pretrain(pre_cfg, data, dataset, stores, folder, inputs, world, progress)
+
+
+def _pretrain(pre_cfg, data: str, dataset: str, stores: dict[str, str], folder: Path, inputs: dict, world: str,
+              progress: bool) -> bool:  # fmt: skip
     state = run_state(folder)
-    if state == "finished":
+    if state == "finished":  # pretrained by the process that held the lock
         return False
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / "ablate.json", run_record(inputs, stores, folder, world))
@@ -401,9 +458,10 @@ def run_pending(
             steps.add(st)
             echo(f"  run {n}/{len(one)} done: runs/{key}")
         return results, steps
+    todo.sort(key=lambda s: is_locked(out / "runs" / s.key))  # runs another process completes now: last
     for n, s in enumerate(todo, 1):
         echo(f"  run {n}/{len(todo)}: runs/{s.key} ({run_state(out / 'runs' / s.key)})")
-        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress, instructions)
+        results[s.key], st = complete_nav_run(s, data, dataset, out, split, progress, instructions, echo)
         steps.add(st)
     return results, steps
 
