@@ -96,4 +96,5 @@ def test_the_teachers_tool_walks_r4r_paths_and_names_a_missing_task_file(line, t
             if r.startswith("| 0 %")}  # fmt: skip
     assert set(rows) == {"nearest", "ordered"} and rows["nearest"][2] == rows["ordered"][2] == 100.0  # SR
     assert rows["nearest"][1] < rows["ordered"][1]  # TL: the shortcut
+    assert rows["nearest"][3] <= rows["ordered"][3] and rows["ordered"][4] == 0.0  # actions; the stop came first
     assert "| 50 % | ordered |" in done.stdout

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """How R4R's demonstrators walk and correct a student that errs, without a model: per teacher (policy.path_teacher)
-the paths walked in the map's action space, scored against the reference (nDTW, TL, SR).
+the paths walked in the map's action space, scored against the reference (nDTW, TL, SR), with the actions they
+take (stop included) and how often the budget runs out before a stop.
 
     tools/r4r_teachers.py --data WORLD [--split val_unseen] [--errors 0 0.2 0.4] [--episodes 300] [--seed 0]
 
@@ -36,11 +37,12 @@ TEACHERS = ("nearest", "ordered")
 BUDGET = 30  # R4R's actions: policy.max_actions 15, twice for R4R's paths
 
 
-def walk(world: NavWorld, ep, teacher: str, error: float, rng: random.Random) -> tuple[float, float, float]:
-    """(nDTW, TL in metres, success) of one episode walked by ``teacher`` with a student erring at rate ``error``."""
+def walk(world: NavWorld, ep, teacher: str, error: float, rng: random.Random) -> tuple[float, ...]:
+    """(nDTW, TL in metres, success, actions taken, whether the budget ran out) of one episode walked by
+    ``teacher`` with a student erring at rate ``error``."""
     graph = world.graph(ep.scan)
     ref = graph.indices(ep.path)
-    tmap, cur, walked = TopoMap(), ref[0], [ref[0]]
+    tmap, cur, walked, actions, stopped = TopoMap(), ref[0], [ref[0]], 0, False
     for t in range(BUDGET):
         nb = graph.neighbours(cur)
         here, _ = tmap.visit(graph.ids[cur], graph.positions[cur], t + 1, [graph.ids[k] for k in nb],
@@ -49,13 +51,15 @@ def walk(world: NavWorld, ep, teacher: str, error: float, rng: random.Random) ->
         frontier = [i + 1 for i, seen in enumerate(tmap.visited) if not seen]
         if frontier and rng.random() < error:
             action = rng.choice(frontier)
+        actions += 1
         if action == 0:
+            stopped = True
             break
         dest = graph.index[tmap.ids[action - 1]]
         walked += graph.shortest_path(cur, dest)[1:]
         cur = dest
     success = float(graph.dist[cur, ref[-1]] <= MARGIN)  # within 3 m of the goal, as SR
-    return ndtw(graph.dist, walked, ref), graph.path_length(walked), success
+    return ndtw(graph.dist, walked, ref), graph.path_length(walked), success, actions, float(not stopped)
 
 
 def main() -> int:
@@ -78,13 +82,14 @@ def main() -> int:
     episodes = random.Random(args.seed).sample(episodes, min(args.episodes, len(episodes)))
     ref_len = np.mean([world.graph(ep.scan).path_length(world.graph(ep.scan).indices(ep.path)) for ep in episodes])
     print(f"R4R {args.split}: {len(episodes)} episodes, reference paths {ref_len:.1f} m on average")
-    print("| student errors | teacher | nDTW | TL (m) | SR |\n|---|---|---|---|---|")
+    print("| student errors | teacher | nDTW | TL (m) | SR | actions | budget spent (%) |\n|---|---|---|---|---|---|---|")
     for error in args.errors:
         for teacher in TEACHERS:
             rng = random.Random(args.seed)
             scores = np.array([walk(world, ep, teacher, error, rng) for ep in episodes])
-            ndtw_, tl, sr = scores.mean(axis=0)
-            print(f"| {100 * error:.0f} % | {teacher} | {100 * ndtw_:.1f} | {tl:.1f} | {100 * sr:.1f} |")
+            ndtw_, tl, sr, actions, spent = scores.mean(axis=0)
+            print(f"| {100 * error:.0f} % | {teacher} | {100 * ndtw_:.1f} | {tl:.1f} | {100 * sr:.1f} | {actions:.1f} "
+                  f"| {100 * spent:.1f} |")
     return 0
 
 
