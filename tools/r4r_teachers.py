@@ -82,7 +82,8 @@ def main() -> int:
     episodes = random.Random(args.seed).sample(episodes, min(args.episodes, len(episodes)))
     ref_len = np.mean([world.graph(ep.scan).path_length(world.graph(ep.scan).indices(ep.path)) for ep in episodes])
     print(f"R4R {args.split}: {len(episodes)} episodes, reference paths {ref_len:.1f} m on average")
-    print("| student errors | teacher | nDTW | TL (m) | SR | actions | budget spent (%) |\n|---|---|---|---|---|---|---|")
+    print("| student errors | teacher | nDTW | TL (m) | SR | actions | budget spent (%) |")
+    print("|---|---|---|---|---|---|---|")
     for error in args.errors:
         for teacher in TEACHERS:
             rng = random.Random(args.seed)
